@@ -1,0 +1,1 @@
+"""Simulation: the Go1 MJCF asset, batched physics, tasks, the TorchRL env and its transforms."""

@@ -1,0 +1,1 @@
+"""Evaluation: predictability model, closed-loop tracking rollouts, metrics and reports."""

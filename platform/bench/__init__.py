@@ -1,0 +1,1 @@
+"""Benchmarks: `python -m platform.bench {env,train,learn} ...`; each prints one JSON object last."""

@@ -1,0 +1,23 @@
+"""Dispatch `python -m platform.bench <suite> [options]` to the suite's module."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+SUITES = {
+    "env": "platform.bench.env",  # batched env vs raw mujoco.rollout stepping
+    "train": "platform.bench.train",  # training frames/s vs env-only frames/s
+    "learn": "platform.bench.learn",  # train for M minutes, then evaluate tracking
+}
+
+
+def main(argv: list[str] | None = None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if not argv or argv[0] not in SUITES:
+        sys.exit(f"usage: python -m platform.bench {{{','.join(SUITES)}}} [options]  (got {argv[:1] or 'nothing'})")
+    importlib.import_module(SUITES[argv[0]]).main(argv[1:])
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Motion generation: clips, retargeting, sketches, trajectory optimization, the state machine."""

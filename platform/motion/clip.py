@@ -1,0 +1,222 @@
+"""The clip format (DESIGN.md) and the one function that derives everything else from it.
+
+A clip stores only: name, source (mocap, sketch, trajopt, synthetic), fps, loop flag,
+base position (T, 3) in metres (world, z up), base quaternion (T, 4, w x y z) and joint
+positions (T, 12, joint order FR FL RR RL x hip thigh calf). Velocities, the 19-number
+reference frames x_ref, foot positions and foot contacts come from :func:`derive`.
+
+``skill`` is an optional label (``locomotion`` by default) that the multi-skill sampler uses.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from envs.go1 import constants as go1
+from platform.motion.kinematics import feet_in_world
+from platform.motion.rotations import (
+    gravity_in_body,
+    quat_log_angular_velocity,
+    quat_normalize,
+    quat_to_matrix,
+    yaw_of,
+)
+
+SOURCES = ("mocap", "sketch", "trajopt", "synthetic")
+X_REF_DIM = 19
+#: x_ref layout: slices into the 19 numbers.
+V_HAT = slice(0, 3)  # forward, lateral velocity (yaw frame, m/s), yaw rate (rad/s)
+RG_HAT = slice(3, 6)  # unit gravity direction in the trunk frame
+H_HAT = slice(6, 7)  # trunk height (m)
+QJ_HAT = slice(7, 19)  # joint positions (rad)
+#: A foot whose sphere bottom is lower than this (m) counts as in contact in a reference.
+CONTACT_HEIGHT = 0.01
+JOINT_LIMIT_TOLERANCE = 1e-3  # rad
+
+
+class ClipError(ValueError):
+    """A malformed clip: the message names the file and the field."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Clip:
+    name: str
+    source: str
+    fps: float
+    loop: bool
+    base_pos: np.ndarray  # (T, 3)
+    base_quat: np.ndarray  # (T, 4) w x y z
+    joint_pos: np.ndarray  # (T, 12)
+    skill: str = "locomotion"
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.base_pos.shape[0])
+
+    @property
+    def duration(self) -> float:
+        return self.num_frames / self.fps
+
+    def validate(self, origin: str = "<memory>") -> "Clip":
+        """Raise ClipError naming ``origin`` and the field if anything is malformed."""
+        validate(self, origin)
+        return self
+
+
+@dataclasses.dataclass(frozen=True)
+class ClipFeatures:
+    """Everything derived from a clip, at the clip's fps. Shapes use T frames."""
+
+    x_ref: np.ndarray  # (T, 19)
+    base_lin_vel: np.ndarray  # (T, 3) world frame, m/s
+    base_ang_vel: np.ndarray  # (T, 3) trunk frame, rad/s
+    joint_vel: np.ndarray  # (T, 12) rad/s
+    foot_pos: np.ndarray  # (T, 4, 3) foot-sphere centres, world frame
+    foot_contact: np.ndarray  # (T, 4) bool
+
+
+def _fail(origin: str, field: str, why: str) -> ClipError:
+    return ClipError(f"clip {origin}: field '{field}' {why}")
+
+
+def validate(clip: Clip, origin: str = "<memory>") -> None:
+    """Check shapes, finite values, unit quaternions and joint limits."""
+    if clip.source not in SOURCES:
+        raise _fail(origin, "source", f"is {clip.source!r}; allowed: {', '.join(SOURCES)}")
+    if not (np.isfinite(clip.fps) and clip.fps > 0):
+        raise _fail(origin, "fps", f"must be a positive number, got {clip.fps}")
+    t = clip.base_pos.shape[0] if clip.base_pos.ndim == 2 else -1
+    for field, width in (("base_pos", 3), ("base_quat", 4), ("joint_pos", go1.NUM_JOINTS)):
+        arr = getattr(clip, field)
+        if arr.ndim != 2 or arr.shape[1] != width:
+            raise _fail(origin, field, f"must have shape (T, {width}), got {arr.shape}")
+        if arr.shape[0] != t:
+            raise _fail(origin, field, f"has {arr.shape[0]} frames but base_pos has {t}")
+        if not np.all(np.isfinite(arr)):
+            bad = int(np.argwhere(~np.isfinite(arr))[0, 0])
+            raise _fail(origin, field, f"has a non-finite value at frame {bad}")
+    if t < 2:
+        raise _fail(origin, "base_pos", f"needs at least 2 frames, got {t}")
+    norms = np.linalg.norm(clip.base_quat, axis=1)
+    if np.any(np.abs(norms - 1.0) > 1e-3):
+        bad = int(np.argmax(np.abs(norms - 1.0)))
+        raise _fail(origin, "base_quat", f"is not a unit quaternion at frame {bad} (norm {norms[bad]:.4f})")
+    low = clip.joint_pos < go1.JOINT_LOWER - JOINT_LIMIT_TOLERANCE
+    high = clip.joint_pos > go1.JOINT_UPPER + JOINT_LIMIT_TOLERANCE
+    if np.any(low | high):
+        frame, joint = (int(i) for i in np.argwhere(low | high)[0])
+        raise _fail(
+            origin,
+            "joint_pos",
+            f"violates the limit of {go1.JOINT_NAMES[joint]} at frame {frame}: "
+            f"{clip.joint_pos[frame, joint]:.3f} not in [{go1.JOINT_LOWER[joint]}, {go1.JOINT_UPPER[joint]}]",
+        )
+
+
+def derive(clip: Clip) -> ClipFeatures:
+    """Velocities, x_ref, foot positions and contacts of a clip, by finite differences."""
+    dt = 1.0 / clip.fps
+    quat = quat_normalize(clip.base_quat)
+    base_lin_vel = np.gradient(clip.base_pos, dt, axis=0)
+    base_ang_vel = quat_log_angular_velocity(quat, dt)
+    joint_vel = np.gradient(clip.joint_pos, dt, axis=0)
+    yaw = yaw_of(quat)
+    c, s = np.cos(yaw), np.sin(yaw)
+    v_forward = c * base_lin_vel[:, 0] + s * base_lin_vel[:, 1]
+    v_lateral = -s * base_lin_vel[:, 0] + c * base_lin_vel[:, 1]
+    yaw_rate = np.einsum("tij,tj->ti", quat_to_matrix(quat), base_ang_vel)[:, 2]
+    x_ref = np.concatenate(
+        [
+            np.stack([v_forward, v_lateral, yaw_rate], axis=-1),
+            gravity_in_body(quat),
+            clip.base_pos[:, 2:3],
+            clip.joint_pos,
+        ],
+        axis=-1,
+    )
+    foot_pos = feet_in_world(clip.base_pos, quat, clip.joint_pos)
+    foot_contact = foot_pos[..., 2] - go1.FOOT_RADIUS < CONTACT_HEIGHT
+    return ClipFeatures(x_ref, base_lin_vel, base_ang_vel, joint_vel, foot_pos, foot_contact)
+
+
+def save(clip: Clip, path: str | os.PathLike) -> Path:
+    """Write a clip whole (temp file in the same folder, then rename)."""
+    clip.validate(str(path))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            np.savez(
+                f,
+                name=np.array(clip.name),
+                source=np.array(clip.source),
+                skill=np.array(clip.skill),
+                fps=np.array(float(clip.fps)),
+                loop=np.array(bool(clip.loop)),
+                base_pos=clip.base_pos.astype(np.float64),
+                base_quat=clip.base_quat.astype(np.float64),
+                joint_pos=clip.joint_pos.astype(np.float64),
+            )
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+_REQUIRED = ("name", "source", "fps", "loop", "base_pos", "base_quat", "joint_pos")
+
+
+def load(path: str | os.PathLike) -> Clip:
+    """Read and validate a clip; a malformed file raises ClipError naming file and field."""
+    path = Path(path)
+    try:
+        data = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise ClipError(f"clip {path}: file not found") from None
+    except Exception as exc:  # zip or pickle errors from a corrupt file
+        raise ClipError(f"clip {path}: not a readable .npz clip ({exc})") from exc
+    with data:
+        missing = [k for k in _REQUIRED if k not in data.files]
+        if missing:
+            raise ClipError(f"clip {path}: missing field(s) {', '.join(missing)}; a clip needs {', '.join(_REQUIRED)}")
+        clip = Clip(
+            name=str(data["name"]),
+            source=str(data["source"]),
+            fps=float(data["fps"]),
+            loop=bool(data["loop"]),
+            base_pos=np.asarray(data["base_pos"], dtype=np.float64),
+            base_quat=np.asarray(data["base_quat"], dtype=np.float64),
+            joint_pos=np.asarray(data["joint_pos"], dtype=np.float64),
+            skill=str(data["skill"]) if "skill" in data.files else "locomotion",
+        )
+    return clip.validate(str(path))
+
+
+def resample(clip: Clip, fps: float = 100.0) -> Clip:
+    """Resample to ``fps`` (linear in positions and joints, normalized lerp in quaternions)."""
+    if abs(clip.fps - fps) < 1e-9:
+        return clip
+    t_src = np.arange(clip.num_frames) / clip.fps
+    n = max(2, int(np.floor(t_src[-1] * fps + 1e-9)) + 1)
+    t_dst = np.arange(n) / fps
+
+    def lerp(arr: np.ndarray) -> np.ndarray:
+        return np.stack([np.interp(t_dst, t_src, arr[:, k]) for k in range(arr.shape[1])], axis=-1)
+
+    quat = clip.base_quat.copy()
+    flip = np.cumprod(np.concatenate([[1.0], np.sign(np.sum(quat[1:] * quat[:-1], axis=1) + 1e-12)]))
+    quat = quat * flip[:, None]
+    return dataclasses.replace(
+        clip,
+        fps=float(fps),
+        base_pos=lerp(clip.base_pos),
+        base_quat=quat_normalize(lerp(quat)),
+        joint_pos=lerp(clip.joint_pos),
+    )

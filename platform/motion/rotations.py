@@ -1,0 +1,133 @@
+"""Quaternion helpers in numpy, batched over leading axes. Quaternions are (w, x, y, z)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+GRAVITY_WORLD = np.array([0.0, 0.0, -1.0])
+
+
+def quat_normalize(q: np.ndarray) -> np.ndarray:
+    """Unit quaternion(s), (..., 4)."""
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product a * b, (..., 4)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conjugate(q: np.ndarray) -> np.ndarray:
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def quat_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4); columns are the body axes."""
+    w, x, y, z = np.moveaxis(quat_normalize(q), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )
+
+
+def matrix_to_quat(m: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4), w >= 0, of rotation matrices (..., 3, 3) (Shepperd's method)."""
+    m = np.asarray(m, dtype=float)
+    flat = m.reshape(-1, 3, 3)
+    out = np.empty((flat.shape[0], 4))
+    for i, r in enumerate(flat):  # offline use only (clip building), never in a hot path
+        tr = np.trace(r)
+        if tr > 0:
+            s = 2.0 * np.sqrt(tr + 1.0)
+            out[i] = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+        else:
+            k = int(np.argmax(np.diag(r)))
+            a, b, c = k, (k + 1) % 3, (k + 2) % 3
+            s = 2.0 * np.sqrt(1.0 + r[a, a] - r[b, b] - r[c, c])
+            q = np.empty(4)
+            q[0] = (r[c, b] - r[b, c]) / s
+            q[1 + a] = 0.25 * s
+            q[1 + b] = (r[b, a] + r[a, b]) / s
+            q[1 + c] = (r[c, a] + r[a, c]) / s
+            out[i] = q
+    out *= np.where(out[:, :1] < 0, -1.0, 1.0)
+    return out.reshape(m.shape[:-2] + (4,))
+
+
+def quat_from_euler(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    """Quaternion of intrinsic z-y'-x'' (yaw, then pitch, then roll) Euler angles, radians."""
+    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
+    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    return np.stack(
+        [
+            cr * cp * cy + sr * sp * sy,
+            sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+        ],
+        axis=-1,
+    )
+
+
+def quat_to_euler(q: np.ndarray) -> np.ndarray:
+    """(roll, pitch, yaw) radians, (..., 3), of quaternions (..., 4) (z-y'-x'' convention)."""
+    w, x, y, z = np.moveaxis(quat_normalize(q), -1, 0)
+    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+def yaw_of(q: np.ndarray) -> np.ndarray:
+    """Heading angle (rad) of quaternions (..., 4)."""
+    return quat_to_euler(q)[..., 2]
+
+
+def rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Express world vectors v (..., 3) in the frame of q (..., 4): R(q)^T v."""
+    return np.einsum("...ji,...j->...i", quat_to_matrix(q), v)
+
+
+def gravity_in_body(q: np.ndarray) -> np.ndarray:
+    """Unit gravity direction in the trunk frame, r_g (..., 3)."""
+    return rotate_inverse(q, np.broadcast_to(GRAVITY_WORLD, q.shape[:-1] + (3,)))
+
+
+def quat_log_angular_velocity(q: np.ndarray, dt: float) -> np.ndarray:
+    """Body-frame angular velocity (T, 3) of a quaternion sequence (T, 4) sampled every dt s.
+
+    Central differences inside (one-sided at the ends): omega_t = log(q_{t-1}^* q_{t+1}) / (2 dt).
+    """
+    q = quat_normalize(q)
+    # make the sequence sign-continuous so that differences take the short way round
+    signs = np.sign(np.sum(q[1:] * q[:-1], axis=-1))
+    signs = np.concatenate([[1.0], np.cumprod(np.where(signs == 0, 1.0, signs))])
+    q = q * signs[:, None]
+    if len(q) < 2:
+        return np.zeros((len(q), 3))
+    prev = np.concatenate([q[:1], q[:-2], q[-2:-1]])
+    nxt = np.concatenate([q[1:2], q[2:], q[-1:]])
+    span = np.full(len(q), 2.0 * dt)
+    span[0] = span[-1] = dt
+    rel = quat_multiply(quat_conjugate(prev), nxt)
+    rel *= np.where(rel[:, :1] < 0, -1.0, 1.0)
+    vec = rel[:, 1:]
+    norm = np.linalg.norm(vec, axis=-1)
+    angle = 2.0 * np.arctan2(norm, rel[:, 0])
+    axis = vec / np.maximum(norm, 1e-12)[:, None]
+    return axis * (angle / span)[:, None]
