@@ -26,6 +26,7 @@ STEP_COUNT = "step_count"  # (B, 1) int64: policy steps since the episode began
 DIVERGED = "diverged"  # (B, 1) bool: the physics of this environment went unstable and was reset
 FOOT_CONTACT = "foot_contact"  # (B, 4) bool: per-foot ground contact, joint order FR FL RR RL
 BASE_VELOCITY = "base_velocity"  # (B, 3): forward, lateral (yaw frame) velocity and yaw rate
+REFERENCE = "reference"  # (B, 19): the x_ref frame this step's reward compared the robot against
 IS_INIT = "is_init"  # (B, 1) bool: first step of an episode (recurrent state reset)
 
 # --- policy ---------------------------------------------------------------------------------------
