@@ -1,0 +1,136 @@
+"""Tracking errors per step, their RMSE, and the RMSE per predictability bin (the paper's Fig. 8).
+
+Per-step errors (B, T), the definitions every figure and table of the report uses:
+- velocity (m/s): the Euclidean norm of the (forward, lateral) velocity error in the yaw frame,
+  ``|v_xy - v_hat_xy|``; the yaw rate is reported on its own (rad/s), not mixed into m/s;
+- joint (rad): the root mean square over the 12 joints, ``sqrt(mean_j (q_j - qj_hat)^2)``;
+- posture (rad): the angle between the robot's and the reference's gravity directions in the
+  trunk frame, ``arccos(r_g . rg_hat)`` (the paper's section 5.5, as an angle).
+An RMSE is ``sqrt(mean of e_t^2)`` over the steps that count (alive, and in the mask or bin).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+
+from evals.rollout import TrackingLog
+
+METRICS = ("velocity", "joint", "posture")
+
+
+def velocity_error(log: TrackingLog) -> np.ndarray:
+    """(B, T) m/s: norm of the forward/lateral velocity error."""
+    return np.linalg.norm(log.velocity[..., :2] - log.velocity_ref[..., :2], axis=-1)
+
+
+def yaw_rate_error(log: TrackingLog) -> np.ndarray:
+    """(B, T) rad/s: absolute yaw-rate error."""
+    return np.abs(log.velocity[..., 2] - log.velocity_ref[..., 2])
+
+
+def joint_error(log: TrackingLog) -> np.ndarray:
+    """(B, T) rad: RMS over the 12 joints of q_j - qj_hat."""
+    return np.sqrt(np.mean((log.joint_pos - log.joint_ref) ** 2, axis=-1))
+
+
+def posture_error(log: TrackingLog) -> np.ndarray:
+    """(B, T) rad: angle arccos(r_g . rg_hat) between the two (normalized) gravity directions."""
+    r_g = log.r_g / np.maximum(np.linalg.norm(log.r_g, axis=-1, keepdims=True), 1e-9)
+    rg_hat = log.rg_hat / np.maximum(np.linalg.norm(log.rg_hat, axis=-1, keepdims=True), 1e-9)
+    return np.arccos(np.clip(np.sum(r_g * rg_hat, axis=-1), -1.0, 1.0))
+
+
+def step_errors(log: TrackingLog) -> dict[str, np.ndarray]:
+    """The three Fig. 8 errors per step, {metric: (B, T)}."""
+    return {"velocity": velocity_error(log), "joint": joint_error(log), "posture": posture_error(log)}
+
+
+def rmse(errors: np.ndarray, mask: np.ndarray | None = None) -> float:
+    """sqrt(mean(errors^2)) over the True entries of ``mask`` (all if None); NaN if none count."""
+    errors = np.asarray(errors, dtype=np.float64)
+    mask = np.ones(errors.shape, dtype=bool) if mask is None else np.broadcast_to(mask, errors.shape)
+    n = int(mask.sum())
+    return float(np.sqrt(np.sum(np.where(mask, errors, 0.0) ** 2) / n)) if n else float("nan")
+
+
+def _combined_mask(log: TrackingLog, mask: np.ndarray | None) -> np.ndarray:
+    return log.alive if mask is None else log.alive & np.broadcast_to(mask, log.alive.shape)
+
+
+def tracking_metrics(log: TrackingLog, mask: np.ndarray | None = None) -> dict[str, float]:
+    """Summary figures of a rollout.
+
+    Args:
+        log: the rollout (B envs x T steps).
+        mask: optional (B, T) or (T,) bool: which steps count (combined with ``log.alive``).
+    Returns:
+        fall_rate (fraction of the B episodes that terminated: fall or drift), velocity_rmse_mps,
+        yaw_rate_rmse_radps, joint_rmse_rad, posture_rmse_rad, mean_reward (per counted step),
+        steps (counted), episodes (B), mean_episode_s.
+    """
+    m = _combined_mask(log, mask)
+    counted = int(m.sum())
+    return {
+        "fall_rate": float(np.mean(log.fell)) if log.num_envs else float("nan"),
+        "velocity_rmse_mps": rmse(velocity_error(log), m),
+        "yaw_rate_rmse_radps": rmse(yaw_rate_error(log), m),
+        "joint_rmse_rad": rmse(joint_error(log), m),
+        "posture_rmse_rad": rmse(posture_error(log), m),
+        "mean_reward": float(np.sum(np.where(m, log.reward, 0.0)) / counted) if counted else float("nan"),
+        "steps": counted,
+        "episodes": log.num_envs,
+        "mean_episode_s": float(np.mean(log.episode_steps) * log.dt),
+    }
+
+
+def assign_bins(pred_error: np.ndarray, edges: Sequence[float]) -> np.ndarray:
+    """Bin index per step: k where edges[k] <= e < edges[k+1]; -1 below edges[0]; K (= len(edges)-1)
+    at or above edges[-1] (the paper's bins stop at 0.60: such steps are counted apart, in no bin);
+    NaN (no prediction available) gives -1.
+    """
+    edges = np.asarray(edges, dtype=np.float64)
+    if edges.ndim != 1 or edges.size < 2 or np.any(np.diff(edges) <= 0):
+        raise ValueError(f"bin edges must be a strictly increasing list of >= 2 numbers, got {edges.tolist()}")
+    e = np.asarray(pred_error, dtype=np.float64)
+    idx = np.searchsorted(edges, e, side="right") - 1  # e in [edges[k], edges[k+1]) -> k
+    idx = np.where(e >= edges[-1], edges.size - 1, idx)
+    return np.where(np.isnan(e), -1, idx).astype(np.int64)
+
+
+def rmse_by_bin(
+    errors: np.ndarray,
+    bins_per_step: np.ndarray,
+    edges: Sequence[float],
+    mask: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """RMSE of ``errors`` per predictability bin.
+
+    Args:
+        errors: (B, T) or (T,) per-step tracking errors.
+        bins_per_step: the predictability error of each step (same shape, or (T,) broadcast over B).
+        edges: K+1 increasing bin edges, e.g. (0.0, 0.05, 0.30, 0.60).
+        mask: optional bool, broadcastable to ``errors``: which steps count.
+    Returns:
+        (rmse (K,), counts (K,)): NaN where a bin holds no step; steps outside [edges[0], edges[-1])
+        are in no bin.
+    """
+    errors = np.asarray(errors, dtype=np.float64)
+    idx = np.broadcast_to(assign_bins(bins_per_step, edges), errors.shape)
+    valid = np.ones(errors.shape, bool) if mask is None else np.broadcast_to(mask, errors.shape)
+    k = len(edges) - 1
+    values = np.full(k, np.nan)
+    counts = np.zeros(k, dtype=np.int64)
+    for b in range(k):  # K = 3 bins: a loop over bins, not over steps
+        sel = valid & (idx == b)
+        counts[b] = int(sel.sum())
+        values[b] = rmse(errors, sel)
+    return values, counts
+
+
+def episode_rmse_by_bin(
+    errors: np.ndarray, bins_per_step: np.ndarray, edges: Sequence[float], mask: np.ndarray
+) -> np.ndarray:
+    """(B, K) RMSE per episode (row) and bin: the spread over episodes. NaN where empty."""
+    return np.stack([rmse_by_bin(errors[b], bins_per_step[b], edges, mask[b])[0] for b in range(errors.shape[0])])

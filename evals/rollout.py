@@ -1,0 +1,217 @@
+"""Closed-loop tracking rollouts: a policy in a batched env, every step recorded as numpy arrays.
+
+Each of the B environments contributes exactly ONE episode: the one that starts at the reset
+before the first step. When an environment's episode ends (``done``) the env resets it (TorchRL's
+``step_and_maybe_reset``), but everything recorded after that end is masked out (``alive`` is
+False), never mixed into the metrics. The step on which an episode ends is still counted (its
+values are what the robot did on that step, e.g. the fall itself).
+
+Time alignment: entry ``t`` holds the ``("next", ...)`` values of step ``t``: the robot state after
+the action of step ``t`` and the reference frame x_ref that this step's reward compared it against
+(``keys.REFERENCE``), so ``velocity[:, t]`` and ``velocity_ref[:, t]`` belong together.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from tqdm import trange
+
+from platform import keys
+from platform.motion.clip import QJ_HAT, RG_HAT, V_HAT
+
+#: Robot state layout (DESIGN.md): q_j (12), dq_j (12), trunk angular velocity (3), r_g (3).
+STATE_QJ = slice(0, 12)
+STATE_DQJ = slice(12, 24)
+STATE_OMEGA = slice(24, 27)
+STATE_RG = slice(27, 30)
+
+Actor = Callable[[TensorDictBase], TensorDictBase]
+
+
+@dataclasses.dataclass
+class TrackingLog:
+    """One episode per environment, B environments, T policy steps (dt seconds each).
+
+    Shapes: (B, T, ...) for per-step arrays; ``alive[b, t]`` is True while step ``t`` belongs to
+    environment b's first episode. Units: m/s, rad/s, rad, the env's reward units.
+    """
+
+    dt: float
+    velocity: np.ndarray  # (B, T, 3) robot: forward, lateral (yaw frame, m/s), yaw rate (rad/s)
+    reference: np.ndarray  # (B, T, 19) x_ref this step's reward used
+    robot_state: np.ndarray  # (B, T, 30) q_j, dq_j, trunk angular velocity, r_g
+    action: np.ndarray  # (B, T, 12) the action the policy sent on step t (desired joint positions)
+    foot_contact: np.ndarray  # (B, T, 4) bool, FR FL RR RL
+    reward: np.ndarray  # (B, T)
+    terminated: np.ndarray  # (B, T) bool
+    truncated: np.ndarray  # (B, T) bool
+    alive: np.ndarray  # (B, T) bool
+    clip_index: np.ndarray  # (B, T) int64 (-1 where the env does not report it)
+    clip_time: np.ndarray  # (B, T) int64 frame on the clip (-1 where the env does not report it)
+
+    @property
+    def num_envs(self) -> int:
+        return int(self.reward.shape[0])
+
+    @property
+    def num_steps(self) -> int:
+        return int(self.reward.shape[1])
+
+    @property
+    def velocity_ref(self) -> np.ndarray:
+        """(B, T, 3) v_hat: forward, lateral (m/s), yaw rate (rad/s)."""
+        return self.reference[..., V_HAT]
+
+    @property
+    def joint_pos(self) -> np.ndarray:
+        """(B, T, 12) q_j, rad."""
+        return self.robot_state[..., STATE_QJ]
+
+    @property
+    def joint_ref(self) -> np.ndarray:
+        """(B, T, 12) qj_hat, rad."""
+        return self.reference[..., QJ_HAT]
+
+    @property
+    def r_g(self) -> np.ndarray:
+        """(B, T, 3) unit gravity direction in the trunk frame (robot)."""
+        return self.robot_state[..., STATE_RG]
+
+    @property
+    def rg_hat(self) -> np.ndarray:
+        """(B, T, 3) unit gravity direction in the trunk frame (reference)."""
+        return self.reference[..., RG_HAT]
+
+    @property
+    def fell(self) -> np.ndarray:
+        """(B,) bool: the episode ended by termination (fall or drift from the reference)."""
+        return np.any(self.terminated & self.alive, axis=1)
+
+    @property
+    def episode_steps(self) -> np.ndarray:
+        """(B,) int: steps each environment's episode lasted within the rollout."""
+        return self.alive.sum(axis=1)
+
+
+def pitch_up_rad(r_g: np.ndarray) -> np.ndarray:
+    """Trunk pitch, nose up positive (rad), from the gravity direction in the trunk frame (..., 3).
+
+    Pitching the nose up by theta gives r_g = (-sin theta, 0, -cos theta) (x forward, z up), so
+    theta = atan2(-r_g_x, -r_g_z).
+    """
+    return np.arctan2(-r_g[..., 0], -r_g[..., 2])
+
+
+_RECORDED = {  # TrackingLog field -> (key in the step's "next" tensordict, trailing shape, dtype)
+    "velocity": (keys.BASE_VELOCITY, (3,), torch.float32),
+    "reference": (keys.REFERENCE, (19,), torch.float32),
+    "robot_state": (keys.ROBOT_STATE, (30,), torch.float32),
+    "foot_contact": (keys.FOOT_CONTACT, (4,), torch.bool),
+    "reward": (keys.REWARD, (), torch.float32),
+    "terminated": (keys.TERMINATED, (), torch.bool),
+    "truncated": (keys.TRUNCATED, (), torch.bool),
+    "clip_index": (keys.CLIP_INDEX, (), torch.int64),
+    "clip_time": (keys.CLIP_TIME, (), torch.int64),
+}
+_OPTIONAL = ("clip_index", "clip_time")
+
+
+def _buffers(num_steps: int, batch: int) -> dict[str, torch.Tensor]:
+    """Preallocated (T, B, ...) buffers, filled with ``copy_`` during the rollout."""
+    out = {
+        name: torch.zeros((num_steps, batch, *shape), dtype=dtype) for name, (_, shape, dtype) in _RECORDED.items()
+    }
+    for name in _OPTIONAL:
+        out[name].fill_(-1)
+    out["action"] = torch.zeros((num_steps, batch, 12))
+    out["alive"] = torch.zeros((num_steps, batch), dtype=torch.bool)
+    return out
+
+
+def _record(buf: dict[str, torch.Tensor], t: int, step: TensorDictBase, present: dict[str, bool]) -> None:
+    """Copy step t's values into the buffers (``step`` is the tensordict env.step returned)."""
+    nxt = step.get(keys.NEXT)
+    for name, (key, shape, _) in _RECORDED.items():
+        if present[name]:
+            buf[name][t].copy_(nxt.get(key).reshape(buf[name][t].shape))
+    buf["action"][t].copy_(step.get(keys.ACTION).reshape(buf["action"][t].shape))
+
+
+def _check_keys(step: TensorDictBase) -> dict[str, bool]:
+    """Which recorded keys the env provides; a missing required key is a clear error."""
+    nxt = step.get(keys.NEXT)
+    have = {name: key in nxt.keys(include_nested=True) for name, (key, _, _) in _RECORDED.items()}
+    missing = [_RECORDED[n][0] for n, ok in have.items() if not ok and n not in _OPTIONAL]
+    if missing:
+        raise KeyError(
+            f"run_tracking: the env's step output lacks {missing}; it needs {[v[0] for v in _RECORDED.values()]} "
+            "(platform/keys.py), e.g. the env of envs.factory.make_env"
+        )
+    return have
+
+
+def run_tracking(
+    env: EnvBase,
+    actor: Actor,
+    num_steps: int,
+    *,
+    progress: bool = True,
+    dt: float = 0.01,
+    stop_when_all_done: bool = True,
+) -> TrackingLog:
+    """Run ``actor`` deterministically in ``env`` for ``num_steps`` policy steps, one episode per env.
+
+    Args:
+        env: a batched TorchRL env (batch_size [B]) writing the keys of platform/keys.py.
+        actor: a TensorDictModule (or any callable td -> td) writing ``keys.ACTION``; run under
+            ``torch.inference_mode`` and deterministic exploration (the Gaussian's mean).
+        num_steps: T, policy steps to record (at 100 Hz, 100 steps = 1 s).
+        progress: show a tqdm bar.
+        dt: seconds per policy step (the env's 0.01 s).
+        stop_when_all_done: stop stepping once every env's first episode has ended (the rest of
+            the arrays is masked out anyway).
+    Returns:
+        A TrackingLog with (B, T, ...) arrays.
+    """
+    if num_steps < 1:
+        raise ValueError(f"run_tracking: num_steps must be >= 1, got {num_steps}")
+    batch = int(env.batch_size[0]) if len(env.batch_size) else 1
+    buf = _buffers(num_steps, batch)
+    alive = torch.ones(batch, dtype=torch.bool)
+    present: dict[str, bool] | None = None
+    with torch.inference_mode(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = env.reset()
+        for t in trange(num_steps, desc="tracking", disable=not progress, leave=False):
+            td = actor(td)
+            step, td = env.step_and_maybe_reset(td)
+            present = present or _check_keys(step)
+            _record(buf, t, step, present)
+            buf["alive"][t].copy_(alive)
+            alive &= ~step.get((keys.NEXT, keys.DONE)).reshape(batch)
+            if stop_when_all_done and not bool(alive.any()):
+                break
+    return _to_log(buf, dt)
+
+
+def _to_log(buf: dict[str, torch.Tensor], dt: float) -> TrackingLog:
+    """(T, B, ...) torch buffers -> (B, T, ...) numpy arrays."""
+    arrays = {name: np.ascontiguousarray(value.transpose(0, 1).numpy()) for name, value in buf.items()}
+    return TrackingLog(dt=dt, **arrays)
+
+
+def concat_logs(logs: list[TrackingLog]) -> TrackingLog:
+    """Stack logs of equal length along the environment axis (e.g. several seeds)."""
+    if not logs:
+        raise ValueError("concat_logs: no logs given")
+    steps = {log.num_steps for log in logs}
+    if len(steps) != 1:
+        raise ValueError(f"concat_logs: logs have different lengths {sorted(steps)}")
+    fields = {f.name for f in dataclasses.fields(TrackingLog)} - {"dt"}
+    return TrackingLog(dt=logs[0].dt, **{n: np.concatenate([getattr(g, n) for g in logs], axis=0) for n in fields})
