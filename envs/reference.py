@@ -1,0 +1,136 @@
+"""The clip bank: every reference clip's derived frames in one array, and the reference window.
+
+All clips are resampled to the policy rate (100 Hz, one frame per policy step) and derived once
+(:func:`platform.motion.clip.derive`); their frames are concatenated along one axis with per-clip
+``offsets``, ``lengths`` and ``loop`` flags. An environment is at ``(clip_index, clip_time)``;
+any set of frames is gathered with one vectorized index computation (:meth:`ClipBank.frame_index`).
+
+End-of-clip rule (documented in envs/README.md):
+- a looping clip wraps: local frame ``t`` reads frame ``t mod L`` (frame L is frame 0 again);
+- a non-looping clip holds its last frame: frame ``min(t, L - 1)``; the task truncates the
+  episode when the clip time reaches ``L - 1``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import numpy as np
+
+from platform.motion.clip import Clip, ClipError, derive, resample
+
+POLICY_FPS = 100.0
+#: Skill labels with fixed indices (SKILL_INDEX); other labels found in the clips follow, sorted.
+KNOWN_SKILLS: tuple[str, ...] = ("locomotion", "kick", "jump")
+
+
+@dataclasses.dataclass(frozen=True)
+class ClipBank:
+    """All clips' frames concatenated (F = total frames) plus per-clip bookkeeping (C clips).
+
+    x_ref: (F, 19) float32, the 19-number reference frames.
+    base_pos (F, 3) m world; base_quat (F, 4) w x y z; joint_pos (F, 12) rad;
+    base_lin_vel (F, 3) m/s world; base_ang_vel (F, 3) rad/s trunk frame; joint_vel (F, 12) rad/s:
+    what reference state initialization writes into the simulator (float64).
+    offsets, lengths: (C,) int64; loop: (C,) bool; skill_index: (C,) int64 into ``skills``.
+    """
+
+    names: tuple[str, ...]
+    skills: tuple[str, ...]
+    x_ref: np.ndarray
+    base_pos: np.ndarray
+    base_quat: np.ndarray
+    joint_pos: np.ndarray
+    base_lin_vel: np.ndarray
+    base_ang_vel: np.ndarray
+    joint_vel: np.ndarray
+    offsets: np.ndarray
+    lengths: np.ndarray
+    loop: np.ndarray
+    skill_index: np.ndarray
+
+    @property
+    def num_clips(self) -> int:
+        return len(self.names)
+
+    def frame_index(self, clip_index: np.ndarray, clip_time: np.ndarray) -> np.ndarray:
+        """Global frame indices for local times, applying the end-of-clip rule.
+
+        clip_index: (B,) int; clip_time: (B,) or (B, K) int (local frame numbers, >= 0).
+        Returns an int64 array of clip_time's shape indexing the (F, ...) arrays.
+        """
+        lead = (slice(None),) + (None,) * (clip_time.ndim - 1)
+        length = self.lengths[clip_index][lead]
+        local = np.where(self.loop[clip_index][lead], clip_time % length, np.minimum(clip_time, length - 1))
+        return self.offsets[clip_index][lead] + local
+
+    def window(self, clip_index: np.ndarray, clip_time: np.ndarray, horizon: int) -> np.ndarray:
+        """Reference window x_ref at t+1 .. t+N: (B, N, 19) float32 for clip_time t (B,)."""
+        steps = np.arange(1, horizon + 1)
+        return self.x_ref[self.frame_index(clip_index, clip_time[:, None] + steps)]
+
+    def last_frame(self, clip_index: np.ndarray) -> np.ndarray:
+        """Local index of each clip's last frame, L - 1: (B,) int64."""
+        return self.lengths[clip_index] - 1
+
+    def sample_start(self, clip_index: np.ndarray, rng: np.random.Generator, random_time: bool) -> np.ndarray:
+        """Initial clip times (k,): uniform over the frames from which a step is possible, or 0.
+
+        Looping clips: any frame 0 .. L-1. Non-looping clips: 0 .. L-2 (the last frame ends the episode).
+        """
+        if not random_time:
+            return np.zeros_like(clip_index)
+        span = np.where(self.loop[clip_index], self.lengths[clip_index], self.lengths[clip_index] - 1)
+        return np.floor(rng.random(clip_index.shape) * span).astype(np.int64)
+
+
+def _skill_vocabulary(clips: Sequence[Clip]) -> tuple[str, ...]:
+    extra = sorted({c.skill for c in clips} - set(KNOWN_SKILLS))
+    return KNOWN_SKILLS + tuple(extra)
+
+
+def build_clip_bank(clips: Sequence[Clip]) -> ClipBank:
+    """Validate, resample to 100 Hz, derive and concatenate ``clips`` (at least one)."""
+    if len(clips) == 0:
+        raise ClipError("clip bank: no clips given; pass at least one Clip (e.g. envs.demo_clips.demo_clips())")
+    derived = []
+    for i, clip in enumerate(clips):
+        if not isinstance(clip, Clip):
+            raise ClipError(f"clip bank: item {i} is a {type(clip).__name__}, not a platform.motion.clip.Clip")
+        clip.validate(f"{clip.name!r} (clip {i})")
+        clip = resample(clip, POLICY_FPS)
+        derived.append((clip, derive(clip)))
+    skills = _skill_vocabulary(clips)
+    lengths = np.array([c.num_frames for c, _ in derived], dtype=np.int64)
+
+    def cat(get) -> np.ndarray:
+        return np.concatenate([get(c, f) for c, f in derived], axis=0)
+
+    return ClipBank(
+        names=tuple(c.name for c, _ in derived),
+        skills=skills,
+        x_ref=cat(lambda c, f: f.x_ref).astype(np.float32),
+        base_pos=cat(lambda c, f: c.base_pos),
+        base_quat=cat(lambda c, f: c.base_quat / np.linalg.norm(c.base_quat, axis=1, keepdims=True)),
+        joint_pos=cat(lambda c, f: c.joint_pos),
+        base_lin_vel=cat(lambda c, f: f.base_lin_vel),
+        base_ang_vel=cat(lambda c, f: f.base_ang_vel),
+        joint_vel=cat(lambda c, f: f.joint_vel),
+        offsets=np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64),
+        lengths=lengths,
+        loop=np.array([c.loop for c, _ in derived], dtype=bool),
+        skill_index=np.array([skills.index(c.skill) for c, _ in derived], dtype=np.int64),
+    )
+
+
+def normalize_weights(weights: Sequence[float] | None, num_clips: int) -> np.ndarray:
+    """Per-clip sampling probabilities (C,) from non-negative weights (uniform when None)."""
+    if weights is None:
+        return np.full(num_clips, 1.0 / num_clips)
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (num_clips,):
+        raise ValueError(f"clip_weights: need one weight per clip ({num_clips}), got shape {w.shape}")
+    if not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+        raise ValueError(f"clip_weights: must be finite, >= 0 and not all zero, got {w.tolist()}")
+    return w / w.sum()
