@@ -1,0 +1,34 @@
+# Dog keypoints -> Go1 clips (platform/motion/retarget.py) and clip segmentation into the nine
+# locomotion states (platform/motion/segmentation.py). How each number was chosen:
+# platform/motion/README.md, sections "Retargeting" and "Segmentation".
+retarget:
+  axes: unity_left_handed  # capture axes (platform/motion/mocap.py AXES)
+  capture_fps: 60.0
+  fps: 100.0  # output clip rate (DESIGN.md)
+  # capture joint ids per Go1 leg, in leg order FR, FL, RR, RL (6/10/16/19 lie on the dog's right)
+  shoulder_ids: [6, 11, 16, 20]
+  toe_ids: [10, 15, 19, 23]
+  # animal -> robot scale: Go1 nominal hip height 0.288 m (thigh-to-foot 0.2648 + foot radius
+  # 0.023) over the dog's median shoulder/hip height above ground in walking, 0.36 m
+  scale: 0.8
+  # the dog's median skeleton (walking frames of the captures): shoulder-to-hip length and the
+  # lateral distance between the left and right shoulder keypoints
+  animal_shoulder_hip_length_m: 0.43
+  animal_shoulder_width_m: 0.085
+  smoothing_sigma_s: 0.01  # Gaussian smoothing of the keypoints before fitting (0: off)
+  ground_percentile: 15.0  # per toe: the contact level is this percentile of its height
+  foot_height_threshold_m: 0.02  # thresholding (Kang et al. 2021), robot scale: below -> 0
+  foot_height_blend_m: 0.03  # ... then a smooth (C1) rise to the captured height over this band
+
+segmentation:
+  stand_speed_mps: 0.12  # |forward speed| below: stand
+  fast_speed_mps: 0.75  # forward speed above: fast (between: slow)
+  turn_rate_radps: 0.35  # |yaw rate| above: left (positive) or right (negative)
+  hysteresis: 0.15  # fraction of each threshold by which a label must cross it to switch
+  smoothing_s: 0.3  # Gaussian smoothing of speed and yaw rate before labelling
+  min_segment_s: 0.6  # shorter runs of one label are merged into their neighbours
+  max_pitch_deg: 25.0  # frames with more trunk pitch/roll (sitting, rearing) are "other"
+  min_height_m: 0.2  # ... and frames with a lower trunk
+  loop_min_s: 0.6  # a looping state clip lasts at least this long
+  loop_max_s: 2.0  # ... and at most this long
+  transition_pad_s: 0.5  # a transition clip spans this long before and after the label change

@@ -1,0 +1,112 @@
+"""Dog motion-capture keypoint files (../shared/mocap/README.md) and their axis conversion.
+
+A ``*_joint_pos.txt`` file holds one frame per line at 60 fps: 27 skeleton joints x (x, y, z)
+world positions in metres, comma-separated, in the capture tool's axes (Unity: left-handed,
+y up, z the initial direction of travel). :func:`load_keypoints` parses it and converts the
+points to the project's right-handed frame (DESIGN.md: z up, x forward, y left).
+
+The conversion for the Unity axes (x right, y up, z forward) is
+``(x, y, z)_project = (z_u, -x_u, y_u)``: a reflection (determinant -1), which is what turns a
+left-handed frame into a right-handed one. It is verified on the turns of dog_walk09 listed in
+the README: the left turn (frames ~1085-1124) comes out with a positive yaw rate, the right
+turn (~2404-2450) with a negative one (tests/test_retarget.py).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+
+import numpy as np
+
+NUM_KEYPOINTS = 27
+CAPTURE_FPS = 60.0
+
+#: Maps from capture axes to the project's (x forward, y left, z up): rows are project axes.
+AXES: dict[str, np.ndarray] = {
+    # Unity, left-handed: x right, y up, z forward.
+    "unity_left_handed": np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+    # a right-handed y-up capture with z forward: x is then left.
+    "right_handed_y_up": np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
+}
+
+
+class MocapError(ValueError):
+    """A malformed keypoint file: the message names the file, the line and what is wrong."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Keypoints:
+    """Captured keypoints in the project frame.
+
+    positions: (T, 27, 3) metres, world, z up, x the initial direction of travel.
+    fps: frames per second of ``positions``.
+    """
+
+    name: str
+    positions: np.ndarray
+    fps: float = CAPTURE_FPS
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.positions.shape[0])
+
+
+def convert_axes(points: np.ndarray, axes: str = "unity_left_handed") -> np.ndarray:
+    """Capture-frame points (..., 3) -> project frame (..., 3)."""
+    if axes not in AXES:
+        raise MocapError(f"unknown capture axes {axes!r}; allowed: {', '.join(AXES)}")
+    return np.einsum("ij,...j->...i", AXES[axes], points)
+
+
+def _parse_line(text: str, path: Path, line_no: int) -> np.ndarray:
+    fields = [f.strip() for f in text.split(",")]
+    if fields and fields[-1] == "":
+        fields = fields[:-1]  # tolerate a trailing comma
+    if len(fields) != 3 * NUM_KEYPOINTS:
+        raise MocapError(
+            f"{path}: line {line_no}: expected {3 * NUM_KEYPOINTS} comma-separated numbers "
+            f"(27 joints x xyz), got {len(fields)}"
+        )
+    try:
+        values = np.array([float(f) for f in fields])
+    except ValueError:
+        bad = next(i for i, f in enumerate(fields) if not _is_float(f))
+        raise MocapError(f"{path}: line {line_no}: field {bad + 1} is {fields[bad]!r}, not a number") from None
+    if not np.all(np.isfinite(values)):
+        bad = int(np.argwhere(~np.isfinite(values))[0, 0])
+        raise MocapError(f"{path}: line {line_no}: field {bad + 1} is not finite ({fields[bad]})")
+    return values
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def read_keypoint_file(path: str | os.PathLike) -> np.ndarray:
+    """Raw keypoints (T, 27, 3) in the capture's own axes; MocapError on a malformed file."""
+    path = Path(path)
+    if not path.is_file():
+        raise MocapError(f"{path}: keypoint file not found")
+    rows = []
+    with path.open() as f:
+        for line_no, text in enumerate(f, start=1):
+            if text.strip():
+                rows.append(_parse_line(text, path, line_no))
+    if len(rows) < 2:
+        raise MocapError(f"{path}: needs at least 2 frames, got {len(rows)}")
+    return np.stack(rows).reshape(-1, NUM_KEYPOINTS, 3)
+
+
+def load_keypoints(
+    path: str | os.PathLike, axes: str = "unity_left_handed", fps: float = CAPTURE_FPS
+) -> Keypoints:
+    """Parse a ``*_joint_pos.txt`` file and convert it to the project frame."""
+    path = Path(path)
+    name = path.name.removesuffix(".txt").removesuffix("_joint_pos")
+    return Keypoints(name=name, positions=convert_axes(read_keypoint_file(path), axes), fps=fps)

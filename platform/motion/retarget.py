@@ -1,0 +1,230 @@
+"""Retargeting dog motion capture to the Go1 (the paper's section 3.2).
+
+Steps, per capture (all batched over frames):
+1. keypoints in the project frame (platform/motion/mocap.py), lightly smoothed and resampled
+   to 100 Hz with a cubic spline;
+2. ground: each toe's contact level is a low percentile of its height (robust to capture noise,
+   and to toe markers that sit at different heights above the floor); heights are measured
+   from it;
+3. scale animal -> robot by ``scale`` (Go1 hip height over the dog's);
+4. trunk position and orientation: least-squares rigid fit (Kabsch) of the Go1's four hip
+   positions (HIP_OFFSETS) to the four scaled shoulder/hip keypoints;
+5. feet from the toes: horizontal position = scaled toe moved, in the trunk's yaw frame, from
+   the dog's nominal foot placement to the Go1's (under the thigh joint); height = the
+   thresholded toe height (below ``foot_height_threshold_m`` -> 0, then a C1 rise back to the
+   captured value over ``foot_height_blend_m``) + the foot radius;
+6. joint angles by analytic IK per foot (platform/motion/kinematics.py), within the joint
+   limits, unreachable targets clamped and counted.
+The clip starts at the origin heading +x.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.ndimage import gaussian_filter1d
+
+from envs.go1 import constants as go1
+from platform.motion.clip import Clip
+from platform.motion.kinematics import feet_ik, feet_in_world, feet_world_to_trunk
+from platform.motion.mocap import Keypoints, load_keypoints
+from platform.motion.rotations import matrix_to_quat, yaw_of
+
+CONFIG_FILE = Path(__file__).resolve().parents[2] / "conf" / "motion" / "retarget.yaml"
+T = TypeVar("T")
+
+
+def config_from_mapping(cls: type[T], mapping: Mapping[str, Any] | None, section: str) -> T:
+    """Build the frozen dataclass ``cls`` from ``mapping``; unknown keys are an error naming them."""
+    mapping = dict(mapping or {})
+    allowed = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    unknown = sorted(set(mapping) - allowed)
+    if unknown:
+        raise ValueError(f"{section}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
+    return cls(**mapping)
+
+
+def load_section(section: str, path: str | Path | None = None) -> dict[str, Any]:
+    """The ``section`` of a YAML config file (default conf/motion/retarget.yaml) as a plain dict."""
+    from omegaconf import OmegaConf
+
+    path = Path(path) if path is not None else CONFIG_FILE
+    cfg = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
+    if not isinstance(cfg, dict) or section not in cfg:
+        raise ValueError(f"{path}: has no '{section}' section")
+    return dict(cfg[section])
+
+
+@dataclasses.dataclass(frozen=True)
+class RetargetConfig:
+    """Retargeting parameters (conf/motion/retarget.yaml, section ``retarget``)."""
+
+    axes: str = "unity_left_handed"
+    capture_fps: float = 60.0
+    fps: float = 100.0
+    shoulder_ids: tuple[int, ...] = (6, 11, 16, 20)
+    toe_ids: tuple[int, ...] = (10, 15, 19, 23)
+    scale: float = 0.8
+    animal_shoulder_hip_length_m: float = 0.43
+    animal_shoulder_width_m: float = 0.085
+    smoothing_sigma_s: float = 0.01
+    ground_percentile: float = 15.0
+    foot_height_threshold_m: float = 0.02
+    foot_height_blend_m: float = 0.03
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "shoulder_ids", tuple(int(i) for i in self.shoulder_ids))
+        object.__setattr__(self, "toe_ids", tuple(int(i) for i in self.toe_ids))
+        for key in ("shoulder_ids", "toe_ids"):
+            ids = getattr(self, key)
+            if len(ids) != go1.NUM_LEGS or not all(0 <= i < 27 for i in ids):
+                raise ValueError(f"retarget.{key}: needs 4 joint ids in 0..26 (leg order FR FL RR RL), got {ids}")
+        for key in ("scale", "fps", "capture_fps", "foot_height_blend_m"):
+            if not getattr(self, key) > 0:
+                raise ValueError(f"retarget.{key}: must be > 0, got {getattr(self, key)}")
+        if not 0.0 <= self.ground_percentile <= 50.0:
+            raise ValueError(f"retarget.ground_percentile: must be in [0, 50], got {self.ground_percentile}")
+
+    @classmethod
+    def from_mapping(cls, mapping: Mapping[str, Any] | None) -> "RetargetConfig":
+        return config_from_mapping(cls, mapping, "retarget")
+
+    @classmethod
+    def load(cls, path: str | Path | None = None) -> "RetargetConfig":
+        return cls.from_mapping(load_section("retarget", path))
+
+
+@dataclasses.dataclass(frozen=True)
+class RetargetResult:
+    """A retargeted clip and what it was fitted to, all at the clip's fps (T frames)."""
+
+    clip: Clip
+    foot_targets: np.ndarray  # (T, 4, 3) world, scaled and thresholded foot-centre targets
+    reachable: np.ndarray  # (T, 4) bool: the IK met the target
+    metrics: dict[str, float | int]
+
+
+def threshold_foot_height(height: np.ndarray, threshold: float, blend: float) -> np.ndarray:
+    """Thresholded foot height (Kang et al. 2021), any shape, metres.
+
+    h' = 0 for h <= threshold; h' = h * s(u), u = (h - threshold) / blend, s(u) = 3u^2 - 2u^3
+    for threshold < h < threshold + blend; h' = h above. h' and dh'/dh are continuous: at the top
+    s = 1, and dh'/dh = s'(1) h / blend + s(1) = 1.
+    """
+    u = np.clip((height - threshold) / blend, 0.0, 1.0)
+    return np.where(height <= threshold, 0.0, height * u * u * (3.0 - 2.0 * u))
+
+
+def kabsch(template: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rigid fit: R (T, 3, 3), t (T, 3) minimizing sum_k |R template_k + t - points_k|^2.
+
+    template: (K, 3) in the body frame; points: (T, K, 3) observed. Proper rotations only (det +1).
+    """
+    c_p = template.mean(axis=0)
+    c_q = points.mean(axis=1)
+    cov = np.einsum("ki,tkj->tij", template - c_p, points - c_q[:, None, :])
+    u, _, vt = np.linalg.svd(cov)
+    d = np.sign(np.linalg.det(np.einsum("tji,tkj->tik", vt, u)))
+    fix = np.ones((len(points), 3))
+    fix[:, 2] = d
+    rot = np.einsum("tji,tj,tkj->tik", vt, fix, u)
+    return rot, c_q - np.einsum("tij,j->ti", rot, c_p)
+
+
+def _resample(positions: np.ndarray, fps_in: float, fps_out: float) -> np.ndarray:
+    """Cubic-spline resampling of (T, ...) along time."""
+    t_src = np.arange(len(positions)) / fps_in
+    n = int(np.floor(t_src[-1] * fps_out + 1e-9)) + 1
+    return CubicSpline(t_src, positions, axis=0)(np.arange(n) / fps_out)
+
+
+def _heading_frame(rot: np.ndarray) -> np.ndarray:
+    """(T, 2, 2) yaw-only rotations of trunk orientations (T, 3, 3)."""
+    yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def foot_offsets(cfg: RetargetConfig) -> np.ndarray:
+    """(4, 2) shift, in the yaw frame, from the dog's scaled nominal foot placement to the Go1's.
+
+    The dog's toes fall roughly under its shoulder/hip keypoints, at (+-L/2, +-W/2) times the scale;
+    the Go1's nominal foot is under its thigh joint, HIP_OFFSETS + (0, ABDUCTION_OFFSETS).
+    """
+    sign_x = np.sign(go1.HIP_OFFSETS[:, 0])
+    sign_y = np.sign(go1.ABDUCTION_OFFSETS)
+    animal = cfg.scale * np.stack(
+        [sign_x * cfg.animal_shoulder_hip_length_m / 2, sign_y * cfg.animal_shoulder_width_m / 2], -1
+    )
+    robot = go1.HIP_OFFSETS[:, :2] + np.stack([np.zeros(4), go1.ABDUCTION_OFFSETS], -1)
+    return robot - animal
+
+
+def _prepare(keypoints: Keypoints, cfg: RetargetConfig) -> np.ndarray:
+    """Smoothed, 100 Hz, scaled keypoints (T, 27, 3), ground at z = 0 per toe (see module doc).
+
+    The toe heights are measured from each toe's own contact level, the other points from their
+    mean; the result starts with the trunk at the origin heading +x.
+    """
+    pos = keypoints.positions.astype(float)
+    if cfg.smoothing_sigma_s > 0:
+        pos = gaussian_filter1d(pos, cfg.smoothing_sigma_s * keypoints.fps, axis=0, mode="nearest")
+    pos = _resample(pos, keypoints.fps, cfg.fps)
+    toes = list(cfg.toe_ids)
+    ground = np.percentile(pos[:, toes, 2], cfg.ground_percentile, axis=0)  # (4,)
+    pos[..., 2] -= ground.mean()
+    pos[:, toes, 2] -= (ground - ground.mean())[None, :]
+    pos = pos * cfg.scale
+    rot0, t0 = kabsch(go1.HIP_OFFSETS, pos[:1, list(cfg.shoulder_ids)])
+    heading0 = _heading_frame(rot0)[0]
+    pos[..., :2] = np.einsum("ji,tkj->tki", heading0, pos[..., :2] - t0[0, :2])
+    return pos
+
+
+def retarget(keypoints: Keypoints, cfg: RetargetConfig | None = None, name: str | None = None) -> RetargetResult:
+    """Retarget captured keypoints (T0, 27, 3) at keypoints.fps to a Go1 clip at cfg.fps."""
+    cfg = cfg or RetargetConfig()
+    pos = _prepare(keypoints, cfg)
+    rot, base_pos = kabsch(go1.HIP_OFFSETS, pos[:, list(cfg.shoulder_ids)])
+    base_quat = matrix_to_quat(rot)
+    toes = pos[:, list(cfg.toe_ids)]  # (T, 4, 3)
+    shift = np.einsum("tij,kj->tki", _heading_frame(rot), foot_offsets(cfg))
+    height = threshold_foot_height(np.maximum(toes[..., 2], 0.0), cfg.foot_height_threshold_m, cfg.foot_height_blend_m)
+    targets = np.concatenate([toes[..., :2] + shift, height[..., None] + go1.FOOT_RADIUS], axis=-1)
+    ik = feet_ik(feet_world_to_trunk(base_pos, base_quat, targets))
+    clip = Clip(
+        name=name or keypoints.name,
+        source="mocap",
+        fps=cfg.fps,
+        loop=False,
+        base_pos=base_pos,
+        base_quat=base_quat,
+        joint_pos=ik.joints,
+    )
+    return RetargetResult(clip, targets, ik.reachable, retarget_metrics(clip, targets, ik.reachable))
+
+
+def retarget_metrics(clip: Clip, targets: np.ndarray, reachable: np.ndarray) -> dict[str, float | int]:
+    """foot_rmse_m, unreachable_fraction, max_joint_limit_violation_rad, min_foot_height_m, frames."""
+    feet = feet_in_world(clip.base_pos, clip.base_quat, clip.joint_pos)
+    violation = np.maximum(go1.JOINT_LOWER - clip.joint_pos, clip.joint_pos - go1.JOINT_UPPER)
+    return {
+        "foot_rmse_m": float(np.sqrt(np.mean(np.sum((feet - targets) ** 2, axis=-1)))),
+        "unreachable_fraction": float(np.mean(~reachable.all(axis=-1))),
+        "max_joint_limit_violation_rad": float(max(violation.max(), 0.0)),
+        "min_foot_height_m": float((feet[..., 2] - go1.FOOT_RADIUS).min()),
+        "frames": int(clip.num_frames),
+        "duration_s": float(clip.duration),
+        "mean_yaw_rate_radps": float(np.mean(np.gradient(np.unwrap(yaw_of(clip.base_quat)))) * clip.fps),
+    }
+
+
+def retarget_file(path: str | Path, cfg: RetargetConfig | None = None) -> RetargetResult:
+    """Load a ``*_joint_pos.txt`` capture and retarget it."""
+    cfg = cfg or RetargetConfig()
+    return retarget(load_keypoints(path, axes=cfg.axes, fps=cfg.capture_fps), cfg)
