@@ -1,0 +1,275 @@
+"""Batched Go1 physics: B simulations, each with its own model values and MjData, on T threads.
+
+``BatchedPhysics`` steps all B environments ``substeps`` physics steps (400 Hz) per policy step
+(100 Hz) in ONE call into MuJoCo's C++ batch API (``mujoco.batch.Batch``, persistent: one
+``MjData`` per environment, the GIL released, bit-identical to a loop of ``mj_step`` over one
+``MjData`` per environment at any thread count). The model fields that domain randomization
+touches (body masses and inertias, geom sizes, the floor's friction) are per-environment copies
+("expanded" fields), always written as nominal value x scale, so scales never compound.
+
+State and sensors are exposed as batched numpy arrays that stay valid (live views) for the
+object's life: ``qpos`` (B, nq), ``qvel`` (B, nv), ``sensordata`` (B, nsensordata). After
+``step`` positions, velocities and position/velocity sensors describe the new state
+(``mjSTAGE_VEL``); acceleration-stage sensors (touch, accelerometer, actuator force) describe
+the last substep, as after ``mj_step``. Free-joint conventions: ``qpos[:, root_qpos]`` = trunk
+position (world, m) and quaternion (w x y z); ``qvel[:, root_qvel]`` = trunk linear velocity
+(world frame, m/s) and angular velocity (trunk frame, rad/s).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import mujoco
+import numpy as np
+from mujoco import batch
+
+from envs.go1.robot import RobotConfig, RobotIndex, load_model
+
+#: MuJoCo warnings counted as a divergence (every kind: bad qacc/qpos/qvel/ctrl, full buffers, ...).
+_WARNING_NUMBER = 1  # column of mjWarningStat.number in Batch.warning (nsim, mjNWARNING, 2)
+_STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
+_STAGE_NONE = mujoco.mjtStage.mjSTAGE_NONE.value
+_AABB_HALF = slice(3, 6)  # geom_aabb rows: centre (3), half sizes (3)
+
+
+def _env_ids(env_ids: np.ndarray, num_envs: int) -> tuple[np.ndarray, np.ndarray]:
+    """Sorted unique env ids (k,) and the permutation that sorts the caller's rows.
+
+    Raises ValueError naming the bad ids (out of range, repeated).
+    """
+    ids = np.asarray(env_ids, dtype=np.int64).reshape(-1)
+    order = np.argsort(ids, kind="stable")
+    sorted_ids = ids[order]
+    if sorted_ids.size and (sorted_ids[0] < 0 or sorted_ids[-1] >= num_envs):
+        raise ValueError(f"env_ids must lie in [0, {num_envs}), got {ids.tolist()}")
+    if np.any(sorted_ids[1:] == sorted_ids[:-1]):
+        raise ValueError(f"env_ids must be unique, got {ids.tolist()}")
+    return sorted_ids, order
+
+
+def _check_shape(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``value`` as float64 with exactly ``shape``; a mismatch is an error naming the argument."""
+    array = np.asarray(value, dtype=np.float64)
+    if array.shape != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {array.shape}")
+    return array
+
+
+class BatchedPhysics:
+    """B Go1 simulations stepped together; see the module docstring for conventions.
+
+    Args:
+        robot_cfg: the ``robot`` config node (conf/robot/go1.yaml), a dict or a RobotConfig.
+        num_envs: B >= 1.
+        threads: T >= 1 stepping threads (the calling thread is one of them).
+        substeps: physics steps per policy step (4: 400 Hz physics, 100 Hz policy).
+    """
+
+    def __init__(
+        self,
+        robot_cfg: RobotConfig | Mapping[str, Any] | None,
+        num_envs: int,
+        threads: int,
+        substeps: int = 4,
+    ) -> None:
+        for key, value in (("env.num_envs", num_envs), ("env.threads", threads), ("substeps", substeps)):
+            if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{key} must be an integer >= 1, got {value!r}")
+        self.robot_cfg = RobotConfig.from_cfg(robot_cfg)
+        self.model = load_model(self.robot_cfg)
+        self.index = RobotIndex.from_model(self.model)
+        self.num_envs = int(num_envs)
+        self.threads = int(threads)
+        self.substeps = int(substeps)
+        self.dt_policy = self.substeps * float(self.model.opt.timestep)
+        self._batch = batch.Batch(self.model, self.num_envs, self.threads, persistent=True)
+        self._bind_views()
+        self._expand_randomized_fields()
+        self.stand_qpos = self.model.key_qpos[self.index.stand_key].copy()  # (nq,)
+        self.set_state(
+            np.arange(self.num_envs),
+            np.tile(self.stand_qpos, (self.num_envs, 1)),
+            np.zeros((self.num_envs, self.index.nv)),
+        )
+        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._render_model: mujoco.MjModel | None = None
+        self._render_data: mujoco.MjData | None = None
+
+    # --- construction ----------------------------------------------------------------------------
+    def _bind_views(self) -> None:
+        """Live batched views of the state rows and of the sensor output (read-only for callers)."""
+        b = self._batch
+        self._qpos = b.bind("qpos")
+        self._qvel = b.bind("qvel")
+        self._ctrl = b.bind("ctrl")
+        self._xfrc = b.bind("xfrc_applied")  # (B, nbody, 6)
+        self.qpos = self._qpos.view()
+        self.qvel = self._qvel.view()
+        self.qpos.flags.writeable = False
+        self.qvel.flags.writeable = False
+        self.sensordata = b.bind("sensordata")  # read-only output, refreshed by every call
+        self._pushing = False
+        act = self.index.actuators
+        self._act = slice(None) if np.array_equal(act, np.arange(self.index.nu)) else act
+
+    def _expand_randomized_fields(self) -> None:
+        """Per-environment copies of the randomized model fields, and their nominal values."""
+        b, m = self._batch, self.model
+        self._body_mass = b.expand("body_mass")  # (B, nbody)
+        self._body_inertia = b.expand("body_inertia")  # (B, nbody, 3)
+        self._geom_size = b.expand("geom_size")  # (B, ngeom, 3)
+        self._geom_rbound = b.expand("geom_rbound")  # (B, ngeom)
+        self._geom_aabb = b.expand("geom_aabb")  # (B, ngeom, 6)
+        self._geom_friction = b.expand("geom_friction")  # (B, ngeom, 3)
+        self.nominal_body_mass = m.body_mass.copy()
+        self.nominal_body_inertia = m.body_inertia.copy()
+        self.nominal_geom_size = m.geom_size.copy()
+        self.nominal_geom_rbound = m.geom_rbound.copy()
+        self.nominal_geom_aabb = m.geom_aabb.copy()
+        self.nominal_floor_friction = float(m.geom_friction[self.index.floor_geom, 0])
+
+    # --- stepping --------------------------------------------------------------------------------
+    def step(self, q_des: np.ndarray, xfrc_trunk: np.ndarray | None = None) -> np.ndarray:
+        """Advance every env one policy step (``substeps`` physics steps) under PD control.
+
+        Args:
+            q_des: (B, 12) desired joint positions (rad, joint order), held over the substeps
+                (clipped to the joint ranges by the actuators' ctrlrange).
+            xfrc_trunk: (B, 6) world-frame force (N) and torque (N m) on the trunk at its centre
+                of mass, held over the substeps; None for no push.
+
+        Returns:
+            diverged: (B,) bool, True where a MuJoCo warning fired during the step, MuJoCo raised,
+            or the state holds NaN/inf. Those envs are left for the caller to reset (set_state).
+        """
+        b = self._batch
+        self._ctrl[:, self._act] = q_des
+        if xfrc_trunk is not None:
+            self._xfrc[:, self.index.trunk_body] = xfrc_trunk
+            self._pushing = True
+        elif self._pushing:
+            self._xfrc[:, self.index.trunk_body] = 0.0
+            self._pushing = False
+        warnings_before = b.warning[:, :, _WARNING_NUMBER].sum(axis=1)
+        failed = np.zeros(self.num_envs, dtype=bool)
+        try:
+            b.step(None, self.substeps, _STAGE_VEL)
+        except batch.SimulationError as error:  # those envs kept their previous state
+            failed[error.ids] = True
+        diverged = b.warning[:, :, _WARNING_NUMBER].sum(axis=1) > warnings_before
+        diverged |= failed
+        diverged |= ~np.isfinite(self._qpos).all(axis=1)
+        diverged |= ~np.isfinite(self._qvel).all(axis=1)
+        return diverged
+
+    def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Reset envs ``env_ids`` (k,) to the state qpos (k, nq), qvel (k, nv), then mj_forward.
+
+        The reset clears each env's warnings, controls, pushes and solver warm start (as
+        ``mj_resetData``); after it, ``qpos``, ``qvel`` and ``sensordata`` describe the new state.
+        """
+        ids, order = _env_ids(env_ids, self.num_envs)
+        k = ids.size
+        qpos = _check_shape("qpos", qpos, (k, self.index.nq))[order]
+        qvel = _check_shape("qvel", qvel, (k, self.index.nv))[order]
+        if k == 0:
+            return
+        self._batch.reset(ids, -1, _STAGE_NONE)
+        self._qpos[ids] = qpos
+        self._qvel[ids] = qvel
+        self._ctrl[ids[:, None], self.index.actuators] = qpos[:, self.index.joint_qpos]
+        try:
+            self._batch.forward(ids)
+        except batch.SimulationError as error:
+            raise ValueError(f"set_state: MuJoCo rejected the state of envs {ids[error.ids].tolist()}") from error
+
+    # --- randomization ---------------------------------------------------------------------------
+    def scale_body_masses(self, env_ids: np.ndarray, scale: np.ndarray) -> None:
+        """Set mass and inertia of every body of envs ``env_ids`` (k,) to nominal x scale (k, nbody)."""
+        ids, order = _env_ids(env_ids, self.num_envs)
+        scale = _check_shape("scale", scale, (ids.size, self.index.nbody))[order]
+        if ids.size == 0:
+            return
+        self._body_mass[ids] = self.nominal_body_mass * scale
+        self._body_inertia[ids] = self.nominal_body_inertia * scale[..., None]
+        self._batch.set_const(ids)  # subtree masses, inverse weights, ... follow the new masses
+
+    def scale_geom_sizes(self, env_ids: np.ndarray, scale: np.ndarray) -> None:
+        """Set the size (and bounding radius, box) of every geom of envs (k,) to nominal x scale (k, ngeom)."""
+        ids, order = _env_ids(env_ids, self.num_envs)
+        scale = _check_shape("scale", scale, (ids.size, self.index.ngeom))[order]
+        if ids.size == 0:
+            return
+        self._geom_size[ids] = self.nominal_geom_size * scale[..., None]
+        self._geom_rbound[ids] = self.nominal_geom_rbound * scale
+        aabb = np.tile(self.nominal_geom_aabb, (ids.size, 1, 1))
+        aabb[..., _AABB_HALF] *= scale[..., None]
+        self._geom_aabb[ids] = aabb
+
+    def set_floor_friction(self, env_ids: np.ndarray, mu: np.ndarray) -> None:
+        """Set the floor's sliding friction of envs (k,) to mu (k,) (the floor has contact priority)."""
+        ids, order = _env_ids(env_ids, self.num_envs)
+        mu = _check_shape("mu", mu, (ids.size,))[order]
+        if np.any(mu < 0):
+            raise ValueError(f"floor friction must be >= 0, got {mu.tolist()}")
+        self._geom_friction[ids, self.index.floor_geom, 0] = mu
+
+    @property
+    def body_mass(self) -> np.ndarray:
+        """(B, nbody) current per-env body masses (kg), read-only."""
+        return self._batch.expanded("body_mass")
+
+    @property
+    def geom_size(self) -> np.ndarray:
+        """(B, ngeom, 3) current per-env geom sizes (m), read-only."""
+        return self._batch.expanded("geom_size")
+
+    @property
+    def floor_friction(self) -> np.ndarray:
+        """(B,) current per-env sliding friction of the floor, read-only view."""
+        return self._batch.expanded("geom_friction")[:, self.index.floor_geom, 0]
+
+    # --- contacts and sensors --------------------------------------------------------------------
+    def sensor(self, name: str) -> np.ndarray:
+        """(B, dim) live read-only view of sensor ``name`` in sensordata."""
+        if name not in self.index.sensors:
+            raise KeyError(f"unknown sensor {name!r}; the Go1 model has {sorted(self.index.sensors)}")
+        return self.sensordata[:, self.index.sensors[name]]
+
+    def foot_contact(self) -> np.ndarray:
+        """(B, 4) bool, joint order FR FL RR RL: the foot's touch sensor reads a normal force > 0."""
+        return self.sensordata[:, self.index.foot_touch] > 0.0
+
+    def trunk_contact(self) -> np.ndarray:
+        """(B,) bool: the trunk presses on the ground (a fall)."""
+        return self.sensordata[:, self.index.trunk_touch] > 0.0
+
+    def joint_torque(self) -> np.ndarray:
+        """(B, 12) motor torques (N m, joint order) applied in the last substep, clipped to the limits."""
+        return self.sensordata[:, self.index.torque]
+
+    # --- rendering -------------------------------------------------------------------------------
+    def render(self, env_index: int = 0, width: int = 640, height: int = 480, camera: str = "track") -> np.ndarray:
+        """(height, width, 3) uint8 image of env ``env_index`` (its randomized sizes included)."""
+        if not 0 <= env_index < self.num_envs:
+            raise ValueError(f"env_index must lie in [0, {self.num_envs}), got {env_index}")
+        if self._render_model is None:
+            self._render_model = self._batch.get_model(env_index)
+            self._render_data = mujoco.MjData(self._render_model)
+        model = self._batch.get_model(env_index, self._render_model)
+        data = self._batch.get_data(env_index, self._render_data)
+        mujoco.mj_forward(model, data)
+        key = (width, height)
+        if key not in self._renderers:
+            self._renderers[key] = mujoco.Renderer(model, height=height, width=width)
+        renderer = self._renderers[key]
+        renderer.update_scene(data, camera=camera)
+        return renderer.render()
+
+    def close(self) -> None:
+        """Release the renderers (the batch's threads go with the object)."""
+        for renderer in self._renderers.values():
+            renderer.close()
+        self._renderers.clear()
