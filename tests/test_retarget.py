@@ -1,0 +1,155 @@
+"""Mocap parsing and axes, the trunk fit, foot-height thresholding, and retargeting targets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from envs.go1 import constants as go1
+from platform.motion.clip import derive
+from platform.motion.mocap import Keypoints, MocapError, convert_axes, load_keypoints, read_keypoint_file
+from platform.motion.retarget import RetargetConfig, kabsch, retarget, retarget_file, threshold_foot_height
+from platform.motion.rotations import quat_from_euler, quat_to_matrix
+
+TARGETS = {"foot_rmse_m": 0.01, "unreachable_fraction": 0.02}
+
+
+def assert_meets_targets(metrics: dict) -> None:
+    assert metrics["foot_rmse_m"] <= TARGETS["foot_rmse_m"], metrics
+    assert metrics["unreachable_fraction"] <= TARGETS["unreachable_fraction"], metrics
+    assert metrics["max_joint_limit_violation_rad"] == 0.0, metrics
+    assert metrics["min_foot_height_m"] >= -1e-9, metrics
+
+
+def test_unity_axes_by_hand() -> None:
+    # Unity (x right, y up, z forward) -> project (x forward, y left, z up): (1, 2, 3) -> (3, -1, 2)
+    np.testing.assert_allclose(convert_axes(np.array([1.0, 2.0, 3.0])), [3.0, -1.0, 2.0])
+    with pytest.raises(MocapError, match="allowed: unity_left_handed"):
+        convert_axes(np.zeros(3), "z_down")
+
+
+def test_malformed_file_names_file_line_and_problem(tmp_path: Path) -> None:
+    good = ", ".join(["0.1"] * 81)
+    short = tmp_path / "short_joint_pos.txt"
+    short.write_text(good + "\n" + ", ".join(["0.1"] * 80) + "\n")
+    with pytest.raises(MocapError, match=r"short_joint_pos.txt: line 2: expected 81 .* got 80"):
+        read_keypoint_file(short)
+    word = tmp_path / "word_joint_pos.txt"
+    word.write_text(good + "\n" + good + "\n" + good.replace("0.1", "abc", 1) + "\n")
+    with pytest.raises(MocapError, match=r"word_joint_pos.txt: line 3: field 1 is 'abc', not a number"):
+        read_keypoint_file(word)
+    one = tmp_path / "one_joint_pos.txt"
+    one.write_text(good + "\n")
+    with pytest.raises(MocapError, match="at least 2 frames"):
+        read_keypoint_file(one)
+    with pytest.raises(MocapError, match="not found"):
+        read_keypoint_file(tmp_path / "missing.txt")
+
+
+def test_kabsch_recovers_a_known_rigid_motion() -> None:
+    # the Go1's four hips turned by yaw 30 deg, pitch -10 deg, roll 5 deg and moved to (1, 2, 0.3)
+    quat = quat_from_euler(np.radians([5.0, 0.0]), np.radians([-10.0, 0.0]), np.radians([30.0, 90.0]))
+    rot_true = quat_to_matrix(quat)
+    t_true = np.array([[1.0, 2.0, 0.3], [-0.5, 0.0, 0.28]])
+    points = np.einsum("tij,kj->tki", rot_true, go1.HIP_OFFSETS) + t_true[:, None, :]
+    rot, t = kabsch(go1.HIP_OFFSETS, points)
+    np.testing.assert_allclose(rot, rot_true, atol=1e-12)
+    np.testing.assert_allclose(t, t_true, atol=1e-12)
+    # second frame, by hand: yaw 90 deg maps the trunk's x axis to world y
+    np.testing.assert_allclose(rot[1, :, 0], [0.0, 1.0, 0.0], atol=1e-12)
+
+
+def test_kabsch_is_least_squares_with_noise() -> None:
+    rng = np.random.default_rng(0)
+    points = go1.HIP_OFFSETS[None] + rng.normal(0.0, 0.005, size=(200, 4, 3))
+    rot, t = kabsch(go1.HIP_OFFSETS, points)
+    np.testing.assert_allclose(np.linalg.det(rot), 1.0, atol=1e-12)
+    residual = np.sum((np.einsum("tij,kj->tki", rot, go1.HIP_OFFSETS) + t[:, None] - points) ** 2)
+    # identity is the true motion; the fit can only do as well or better on the noisy points
+    assert residual <= np.sum((go1.HIP_OFFSETS[None] - points) ** 2)
+
+
+def test_threshold_foot_height_by_hand() -> None:
+    # threshold 0.02, band 0.03: 0.035 is half way, s(0.5) = 3/4 - 2/8 = 0.5 -> 0.0175
+    h = np.array([-0.01, 0.0, 0.01, 0.02, 0.035, 0.05, 0.1])
+    np.testing.assert_allclose(
+        threshold_foot_height(h, 0.02, 0.03), [0.0, 0.0, 0.0, 0.0, 0.0175, 0.05, 0.1], atol=1e-12
+    )
+    # continuous, monotone and C1 across both ends of the band
+    fine = np.linspace(0.0, 0.1, 100001)
+    out = threshold_foot_height(fine, 0.02, 0.03)
+    slope = np.diff(out) / np.diff(fine)
+    assert np.all(slope >= -1e-9)
+    assert np.max(np.abs(np.diff(slope))) < 1e-2
+
+
+def test_config_rejects_unknown_keys_and_bad_values() -> None:
+    with pytest.raises(ValueError, match="unknown key.*scael.*allowed"):
+        RetargetConfig.from_mapping({"scael": 0.8})
+    with pytest.raises(ValueError, match="retarget.scale: must be > 0"):
+        RetargetConfig.from_mapping({"scale": 0.0})
+    assert RetargetConfig.load().scale == pytest.approx(0.8)
+
+
+def _turn_yaw_rate(clip_yaw_rate: np.ndarray, first: int, last: int) -> float:
+    return float(np.mean(clip_yaw_rate[int(first / 60 * 100) : int(last / 60 * 100)]))
+
+
+def test_handedness_on_the_walk09_turns(mocap_dir: Path) -> None:
+    result = retarget_file(mocap_dir / "dog_walk09_joint_pos.txt")
+    yaw_rate = derive(result.clip).x_ref[:, 2]
+    assert _turn_yaw_rate(yaw_rate, 1085, 1124) > 0.5  # the README's left turn: counter-clockwise
+    assert _turn_yaw_rate(yaw_rate, 2404, 2450) < -0.5  # the right turn
+
+
+def test_side_mapping_from_the_data(mocap_dir: Path) -> None:
+    # FR (shoulder 6) must lie right of FL (shoulder 11) in the trunk frame: y < 0
+    result = retarget_file(mocap_dir / "dog_walk03_joint_pos.txt")
+    feet = derive(result.clip).foot_pos
+    local = np.einsum("tji,tkj->tki", quat_to_matrix(result.clip.base_quat), feet - result.clip.base_pos[:, None])
+    assert np.median(local[:, 0, 1]) < -0.05 and np.median(local[:, 1, 1]) > 0.05
+
+
+@pytest.mark.parametrize("name", ["dog_trot", "dog_pace"])
+def test_short_capture_meets_targets(mocap_dir: Path, name: str) -> None:
+    result = retarget_file(mocap_dir / f"{name}_joint_pos.txt")
+    assert_meets_targets(result.metrics)
+    clip = result.clip
+    assert clip.fps == 100.0 and clip.source == "mocap"
+    clip.validate()
+    # 0.64 s of capture at 60 fps -> 64 frames at 100 Hz; the clip starts at the origin heading +x
+    np.testing.assert_allclose(clip.base_pos[0, :2], 0.0, atol=1e-9)
+    assert 0.22 < np.median(clip.base_pos[:, 2]) < 0.34  # Go1 trunk height range (go1.md)
+
+
+def _unseen_capture(keypoints: Keypoints) -> Keypoints:
+    """A capture the method never saw: a 10 % smaller dog, mirrored, turned 2 rad, moved away."""
+    pos = keypoints.positions * 0.9
+    pos[..., 1] *= -1.0
+    mirror = np.arange(27)
+    for a, b in ((6, 11), (7, 12), (8, 13), (9, 14), (10, 15), (16, 20), (17, 21), (18, 22), (19, 23)):
+        mirror[a], mirror[b] = b, a
+    pos = pos[:, mirror]
+    c, s = np.cos(2.0), np.sin(2.0)
+    pos = np.einsum("ij,tkj->tki", np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]), pos) + [3.0, -4.0, 0.05]
+    return Keypoints(name="unseen", positions=pos, fps=keypoints.fps)
+
+
+def test_unseen_transformed_capture_meets_targets(mocap_dir: Path) -> None:
+    keypoints = load_keypoints(mocap_dir / "dog_walk03_joint_pos.txt")
+    keypoints = Keypoints("walk03_part", keypoints.positions[400:700], keypoints.fps)
+    result = retarget(_unseen_capture(keypoints))
+    assert_meets_targets(result.metrics)
+    # the mirrored dog walks forward just the same
+    assert np.mean(derive(result.clip).x_ref[:, 0]) > 0.3
+
+
+@pytest.mark.slow
+def test_every_capture_meets_targets(mocap_dir: Path) -> None:
+    files = sorted(mocap_dir.glob("*_joint_pos.txt"))
+    assert files
+    for path in files:
+        result = retarget_file(path)
+        assert_meets_targets(result.metrics)
