@@ -1,0 +1,317 @@
+"""The motion library: a folder of clips (.npz, :func:`platform.motion.clip.save`) plus graph.json.
+
+graph.json names the animation state machine's graph and where every clip lies::
+
+    {"version": 1, "fps": 100,
+     "states": {"stand": "stand", ...},                    # state -> clip name (looping)
+     "transitions": {"stand->slow": "stand->slow", ...},   # "A->B" -> clip name
+     "skills": {"kick": "kick", "jump": "jump"},           # skill -> clip name (from and to stand)
+     "clips": {"stand": {"file": "states/stand.npz", "skill": "locomotion", "source": "synthetic",
+                         "from_data": false, "loop": true, "frames": 100}, ...},
+     "report": {...}}                                      # the coverage report of the build
+
+The default library needs no data: the nine states and 72 transitions come from the procedural
+gait generator (:mod:`platform.motion.gaits`), the kick from the sketch (:mod:`platform.motion.kick`),
+the jump from trajectory optimization (:mod:`platform.motion.jump`). With ``mocap_dir`` the states
+and transitions the capture contains come from it (retargeting and segmentation,
+:mod:`platform.motion.retarget` / :mod:`platform.motion.segmentation`) and the rest from the generator.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+
+from platform.motion import clip as clip_format
+from platform.motion import gaits
+from platform.motion.clip import Clip
+
+GRAPH_FILE = "graph.json"
+GRAPH_VERSION = 1
+REPO_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = REPO_ROOT / "conf" / "motion" / "default.yaml"
+SKILL_NAMES: tuple[str, ...] = ("kick", "jump")
+#: source files whose change invalidates a cached library (the "code version" of the cache key)
+_CODE_FILES = ("gaits.py", "kick.py", "jump.py", "library.py", "clip.py", "kinematics.py", "retarget.py", "segmentation.py")
+
+
+class LibraryError(ValueError):
+    """A missing or malformed library: the message names the folder or file and the field."""
+
+
+def transition_key(a: str, b: str) -> str:
+    """The graph's name of the transition A -> B: 'A->B'."""
+    return f"{a}->{b}"
+
+
+@dataclasses.dataclass(frozen=True)
+class MotionLibrary:
+    """A loaded library. ``clips`` maps clip name -> Clip; the graph maps states, transitions and
+    skills to clip names."""
+
+    root: Path
+    graph: dict[str, Any]
+    clips: dict[str, Clip]
+
+    @property
+    def states(self) -> dict[str, str]:
+        """State name -> clip name (looping clips)."""
+        return dict(self.graph["states"])
+
+    @property
+    def transitions(self) -> dict[tuple[str, str], str]:
+        """(from, to) -> clip name."""
+        return {tuple(k.split("->")): v for k, v in self.graph["transitions"].items()}  # type: ignore[misc]
+
+    @property
+    def skills(self) -> dict[str, str]:
+        """Skill name (kick, jump) -> clip name; each runs from stand back to stand."""
+        return dict(self.graph["skills"])
+
+    def clips_by_skill(self) -> dict[str, list[str]]:
+        """Skill label -> clip names, e.g. {"locomotion": [81 names], "kick": ["kick"], "jump": ["jump"]}."""
+        out: dict[str, list[str]] = {}
+        for name, clip in self.clips.items():
+            out.setdefault(clip.skill, []).append(name)
+        return out
+
+    def from_data(self, name: str) -> bool:
+        """Whether clip ``name`` came from motion capture."""
+        return bool(self.graph["clips"][name]["from_data"])
+
+
+# --- configuration -------------------------------------------------------------------------------
+
+
+def motion_config(cfg: Mapping[str, Any] | None) -> DictConfig:
+    """The motion section: the packaged default if None, ``cfg.motion`` of a root config, or ``cfg`` itself."""
+    if cfg is None:
+        return OmegaConf.load(DEFAULT_CONFIG)  # type: ignore[return-value]
+    if not isinstance(cfg, DictConfig):
+        cfg = OmegaConf.create(dict(cfg))
+    if "motion" in cfg:
+        cfg = cfg.motion
+    if "gaits" not in cfg:
+        raise LibraryError("motion config: missing section 'gaits' (see conf/motion/default.yaml)")
+    return cfg  # type: ignore[return-value]
+
+
+def _resolve_dir(path: str | os.PathLike | None, default: Path) -> Path:
+    """A configured folder; relative paths are taken from the repository root."""
+    if path is None:
+        return default
+    path = Path(path)
+    return path if path.is_absolute() else REPO_ROOT / path
+
+
+# --- building ------------------------------------------------------------------------------------
+
+
+def _clip_file(kind: str, name: str) -> str:
+    return f"{kind}/{name.replace('->', '__to__')}.npz"
+
+
+def _build_skills(cfg: DictConfig, progress: bool) -> dict[str, Clip]:
+    """The kick sketch and the optimized jump (whichever the config has a section for)."""
+    skills: dict[str, Clip] = {}
+    if "kick" in cfg:
+        from platform.motion import kick
+
+        skills["kick"] = kick.sketch_kick(cfg.kick, gaits.gait_settings(cfg.gaits, float(cfg.fps)))
+    if "jump" in cfg:
+        from platform.motion import jump
+
+        cache = _resolve_dir(cfg.jump.get("cache_dir"), _resolve_dir(cfg.get("cache_dir"), REPO_ROOT / ".cache/motion") / "jump")
+        skills["jump"] = jump.jump_clip(cfg.jump, cache_dir=cache, trunk_height_m=float(cfg.gaits.trunk_height_m), progress=progress).clip
+    return skills
+
+
+def _locomotion(
+    cfg: DictConfig, mocap_dir: Path | None, progress: bool
+) -> tuple[dict[str, Clip], dict[tuple[str, str], Clip], set[str]]:
+    """States and transitions: from the capture where it has them, the rest from the gait generator.
+    Returns the states, the transitions and the names of the clips that came from data."""
+    states, transitions = gaits.generate(cfg.gaits, fps=float(cfg.fps), progress=progress)
+    from_data: set[str] = set()
+    if mocap_dir is not None:
+        data_states, data_transitions = segment_capture(Path(mocap_dir), cfg, progress)
+        for name, clip in data_states.items():
+            states[name] = dataclasses.replace(clip, name=name, skill="locomotion")
+            from_data.add(name)
+        for (a, b), clip in data_transitions.items():
+            transitions[(a, b)] = dataclasses.replace(clip, name=transition_key(a, b), skill="locomotion", loop=False)
+            from_data.add(transition_key(a, b))
+    return states, transitions, from_data
+
+
+def segment_capture(mocap_dir: Path, cfg: DictConfig, progress: bool) -> tuple[dict[str, Clip], dict[tuple[str, str], Clip]]:
+    """Retarget every ``*_joint_pos.txt`` capture in ``mocap_dir`` and cut it into states and transitions
+    (M1's retarget + segment_library; their settings from ``cfg.retarget`` / ``cfg.segmentation``
+    or conf/motion/retarget.yaml)."""
+    from platform.motion import retarget, segmentation
+
+    files = sorted(Path(mocap_dir).glob("*_joint_pos.txt"))
+    if not files:
+        raise LibraryError(f"mocap_dir {mocap_dir}: no *_joint_pos.txt capture files")
+    section = lambda name: cfg[name] if name in cfg else retarget.load_section(name)  # noqa: E731
+    rcfg = retarget.config_from_mapping(retarget.RetargetConfig, OmegaConf.to_container(OmegaConf.create(section("retarget"))), "retarget")
+    if progress:
+        from tqdm import tqdm
+
+        files = tqdm(files, desc="retargeting captures", leave=False)
+    clips = [retarget.retarget_file(f, rcfg).clip for f in files]
+    result = segmentation.segment_library(clips, section("segmentation"))
+    return dict(result.states), dict(result.transitions)
+
+
+def _graph(states: dict[str, Clip], transitions: dict[tuple[str, str], Clip], skills: dict[str, Clip], from_data: set[str], fps: float) -> dict[str, Any]:
+    entries: dict[str, Any] = {}
+
+    def add(kind: str, clip: Clip) -> str:
+        entries[clip.name] = {
+            "file": _clip_file(kind, clip.name),
+            "skill": clip.skill,
+            "source": clip.source,
+            "from_data": clip.name in from_data,
+            "loop": clip.loop,
+            "frames": clip.num_frames,
+        }
+        return clip.name
+
+    return {
+        "version": GRAPH_VERSION,
+        "fps": fps,
+        "states": {n: add("states", c) for n, c in states.items()},
+        "transitions": {transition_key(a, b): add("transitions", c) for (a, b), c in transitions.items()},
+        "skills": {n: add("skills", c) for n, c in skills.items()},
+        "clips": entries,
+    }
+
+
+def coverage_report(graph: dict[str, Any]) -> dict[str, Any]:
+    """What the library holds and where it came from (the `build` command's last line)."""
+    clips = graph["clips"]
+    data_states = sorted(n for n in graph["states"].values() if clips[n]["from_data"])
+    data_transitions = sorted(k for k, n in graph["transitions"].items() if clips[n]["from_data"])
+    return {
+        "states": len(graph["states"]),
+        "transitions": len(graph["transitions"]),
+        "states_from_data": len(data_states),
+        "transitions_from_data": len(data_transitions),
+        "from_data": {"states": data_states, "transitions": data_transitions},
+        "filled_from_generator": {
+            "states": sorted(n for n in graph["states"] if n not in data_states),
+            "transitions": len(graph["transitions"]) - len(data_transitions),
+        },
+        "skills": sorted(graph["skills"]),
+        "clips": {name: entry["file"] for name, entry in clips.items()},
+    }
+
+
+def _write_folder(out: Path, clips: dict[str, Clip], graph: dict[str, Any]) -> None:
+    """Write the library whole: into a sibling temp folder, then swap it in place of ``out``."""
+    if out.exists() and any(out.iterdir()) and not (out / GRAPH_FILE).is_file():
+        raise LibraryError(f"library {out}: the folder exists and is not a motion library (no {GRAPH_FILE}); refusing to replace it")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.tmp"))
+    try:
+        for name, clip in clips.items():
+            clip_format.save(clip, tmp / graph["clips"][name]["file"])
+        (tmp / GRAPH_FILE).write_text(json.dumps(graph, indent=1) + "\n")
+        if out.exists():
+            shutil.rmtree(out)
+        os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def build_library(out: Path, cfg: Mapping[str, Any] | None = None, mocap_dir: Path | None = None, progress: bool = True) -> dict[str, Any]:
+    """Build the library into folder ``out`` and return its coverage report (see :func:`coverage_report`).
+
+    cfg: the motion config (or a root config with a ``motion`` section); None = conf/motion/default.yaml.
+    mocap_dir: a folder of dog captures (../shared/mocap format); None = no data (all synthetic).
+    """
+    cfg = motion_config(cfg)
+    if mocap_dir is None and cfg.get("mocap_dir"):
+        mocap_dir = _resolve_dir(cfg.mocap_dir, REPO_ROOT)
+    states, transitions, from_data = _locomotion(cfg, mocap_dir, progress)
+    skills = _build_skills(cfg, progress)
+    graph = _graph(states, transitions, skills, from_data, float(cfg.fps))
+    graph["report"] = {k: v for k, v in coverage_report(graph).items() if k != "clips"}
+    clips = {c.name: c for group in (states, transitions, skills) for c in group.values()}
+    _write_folder(Path(out), clips, graph)
+    return coverage_report(graph)
+
+
+# --- loading and caching -------------------------------------------------------------------------
+
+
+def _read_graph(root: Path) -> dict[str, Any]:
+    path = root / GRAPH_FILE
+    if not path.is_file():
+        raise LibraryError(f"library {root}: no {GRAPH_FILE} (build one with `python -m platform.motion build --out {root}`)")
+    try:
+        graph = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise LibraryError(f"library {path}: not valid JSON ({exc})") from exc
+    for field in ("states", "transitions", "skills", "clips"):
+        if not isinstance(graph.get(field), dict):
+            raise LibraryError(f"library {path}: field '{field}' missing or not an object")
+    return graph
+
+
+def load_library(path: Path) -> MotionLibrary:
+    """Read graph.json and every clip it names; a missing or malformed file raises LibraryError/ClipError."""
+    root = Path(path)
+    graph = _read_graph(root)
+    clips: dict[str, Clip] = {}
+    for name, entry in graph["clips"].items():
+        if "file" not in entry:
+            raise LibraryError(f"library {root / GRAPH_FILE}: clip '{name}' has no field 'file'")
+        clip = clip_format.load(root / entry["file"])
+        clips[name] = dataclasses.replace(clip, name=name, skill=entry.get("skill", clip.skill))
+    for field in ("states", "transitions", "skills"):
+        for key, name in graph[field].items():
+            if name not in clips:
+                raise LibraryError(f"library {root / GRAPH_FILE}: {field} entry '{key}' names clip '{name}', which is not in 'clips'")
+    return MotionLibrary(root=root, graph=graph, clips=clips)
+
+
+def _mocap_fingerprint(mocap_dir: Path | None) -> list[list[Any]]:
+    if mocap_dir is None:
+        return []
+    return [[p.name, p.stat().st_size, int(p.stat().st_mtime)] for p in sorted(Path(mocap_dir).glob("*.txt"))]
+
+
+def library_key(cfg: Mapping[str, Any] | None) -> str:
+    """Hash of the inputs of a build: the motion config, the code of the motion generators and the
+    capture files (names, sizes, times) when the config names a mocap_dir."""
+    cfg = motion_config(cfg)
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    mocap = _resolve_dir(cfg.mocap_dir, REPO_ROOT) if cfg.get("mocap_dir") else None
+    digest = hashlib.sha256(json.dumps([plain, _mocap_fingerprint(mocap)], sort_keys=True, default=str).encode())
+    here = Path(__file__).parent
+    for name in _CODE_FILES:
+        if (here / name).is_file():
+            digest.update((here / name).read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def ensure_default_library(cache_dir: Path, cfg: Mapping[str, Any] | None = None, progress: bool = True) -> Path:
+    """Path of a built library for ``cfg`` under ``cache_dir``: built once, reused while its inputs
+    (config, generator code, capture files) are unchanged. cfg as in :func:`build_library`."""
+    cfg = motion_config(cfg)
+    root = Path(cache_dir) / f"library-{library_key(cfg)}"
+    if not (root / GRAPH_FILE).is_file():
+        build_library(root, cfg, progress=progress)
+    return root

@@ -1,0 +1,84 @@
+"""The motion library: build with no data, graph file, load, cache reuse, the build command."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from platform.motion import library
+from platform.motion.clip import load
+from platform.motion.gaits import STATE_NAMES
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    out = tmp_path_factory.mktemp("lib") / "default"
+    return out, library.build_library(out, None, progress=False)
+
+
+def test_default_build_has_every_state_and_transition(built) -> None:
+    out, report = built
+    assert report["states"] == 9 and report["transitions"] == 72  # 9 * 8 ordered pairs
+    assert report["transitions_from_data"] == 0 and report["states_from_data"] == 0
+    for name, file in report["clips"].items():
+        assert (out / file).is_file(), name
+    graph = json.loads((out / "graph.json").read_text())
+    assert set(graph["states"]) == set(STATE_NAMES)
+    assert graph["clips"][graph["transitions"]["stand->fast-left"]]["source"] == "synthetic"
+
+
+def test_load_library_groups_clips_by_skill(built) -> None:
+    out, report = built
+    lib = library.load_library(out)
+    by_skill = lib.clips_by_skill()
+    assert len(by_skill["locomotion"]) == 81  # 9 states + 72 transitions
+    assert lib.transitions[("slow", "fast")] == "slow->fast"
+    assert lib.clips[lib.states["fast"]].loop and not lib.clips["slow->fast"].loop
+    for skill, name in lib.skills.items():
+        assert lib.clips[name].skill == skill
+    assert not lib.from_data("stand")
+
+
+def test_malformed_library_names_file_and_field(tmp_path: Path, built) -> None:
+    with pytest.raises(library.LibraryError, match="graph.json"):
+        library.load_library(tmp_path)
+    (tmp_path / "graph.json").write_text(json.dumps({"states": {"stand": "stand"}, "transitions": {}, "skills": {}, "clips": {}}))
+    with pytest.raises(library.LibraryError, match="states entry 'stand'"):
+        library.load_library(tmp_path)
+    keep = tmp_path / "not_a_library"
+    keep.mkdir()
+    (keep / "thesis.txt").write_text("precious")
+    with pytest.raises(library.LibraryError, match="not a motion library"):
+        library.build_library(keep, None, progress=False)
+    assert (keep / "thesis.txt").read_text() == "precious"
+
+
+def test_ensure_default_library_builds_once(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    first = library.ensure_default_library(tmp_path, None, progress=False)
+    stamp = (first / "graph.json").stat().st_mtime_ns
+    calls = []
+    monkeypatch.setattr(library, "build_library", lambda *a, **k: calls.append(a))
+    assert library.ensure_default_library(tmp_path, None, progress=False) == first
+    assert calls == [] and (first / "graph.json").stat().st_mtime_ns == stamp
+    # a changed input (trunk height) is a different library
+    cfg = library.motion_config(None)
+    cfg.gaits.trunk_height_m = 0.27
+    assert library.library_key(cfg) != library.library_key(None)
+
+
+def test_build_command_prints_the_report_last(tmp_path: Path) -> None:
+    out = tmp_path / "lib"
+    run = subprocess.run(
+        [sys.executable, "-m", "platform.motion", "build", "--out", str(out), "--quiet"],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    report = json.loads(run.stdout.strip().splitlines()[-1])
+    assert report["states"] == 9 and report["transitions"] == 72
+    assert load(out / report["clips"]["fast-right"]).loop
