@@ -1,0 +1,153 @@
+"""The batched imitation environment: ONE TorchRL ``EnvBase`` with ``batch_size=[B]``.
+
+It holds E1's :class:`envs.physics.BatchedPhysics` (B MuJoCo models and datas, stepped on T
+threads in one call) and a task (envs/tasks, dm_control's task protocol, vectorized over B).
+Specs are built from the task's :meth:`observation_shapes`, so no size is typed twice.
+
+Per step the env emits (keys in platform/keys.py): ROBOT_STATE (B, 30), REFERENCE_WINDOW
+(B, N, 19) (frames t+1 .. t+N; the ReferenceWindow transform pads it and assembles
+OBSERVATION), PRIVILEGED (B, 10), REFERENCE (B, 19), BASE_VELOCITY (B, 3), FOOT_CONTACT (B, 4),
+CLIP_INDEX / CLIP_TIME / SKILL_INDEX (B,), STEP_COUNT (B, 1), DIVERGED (B, 1), REWARD (B, 1),
+REWARD_TERMS/<term> (B, 1), DONE / TERMINATED / TRUNCATED (B, 1).
+
+Seeding: one numpy Generator drives every random choice of the task (clips, start frames,
+domain, pushes) and one torch Generator (``torch_generator``) drives the observation noise
+transform; ``set_seed`` reseeds both, so the same seed and actions give the same trajectory.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Binary, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from envs.go1.constants import NUM_JOINTS
+from platform import keys
+
+#: task observation name -> TensorDict key (the task speaks plain names, the env the project's keys)
+OBSERVATION_KEYS: dict[str, str] = {
+    "robot_state": keys.ROBOT_STATE,
+    "reference_window": keys.REFERENCE_WINDOW,
+    "privileged": keys.PRIVILEGED,
+    "reference": keys.REFERENCE,
+    "base_velocity": keys.BASE_VELOCITY,
+    "foot_contact": keys.FOOT_CONTACT,
+    "clip_index": keys.CLIP_INDEX,
+    "clip_time": keys.CLIP_TIME,
+    "skill_index": keys.SKILL_INDEX,
+    "step_count": keys.STEP_COUNT,
+    "diverged": keys.DIVERGED,
+}
+_TORCH_DTYPE = {np.float32: torch.float32, np.int64: torch.int64, np.bool_: torch.bool}
+
+
+def _leaf_spec(shape: tuple[int, ...], dtype: torch.dtype) -> Unbounded | Binary:
+    if dtype is torch.bool:
+        return Binary(n=shape[-1], shape=shape, dtype=torch.bool)
+    return Unbounded(shape=shape, dtype=dtype)
+
+
+class ImitationEnv(EnvBase):
+    """B Go1 robots tracking reference clips; see the module docstring for the keys.
+
+    Args:
+        physics: a BatchedPhysics with ``num_envs`` = B.
+        task: a registered task (envs.tasks.make_task), not yet bound.
+        seed: seed of the task's and the noise's random generators.
+    """
+
+    _batch_locked = True
+
+    def __init__(self, physics, task, *, seed: int | None = None) -> None:  # noqa: ANN001
+        super().__init__(batch_size=torch.Size([physics.num_envs]), device="cpu")
+        self.physics = physics
+        self.task = task
+        self.num_envs = physics.num_envs
+        self.torch_generator = torch.Generator()
+        self._np_rng = np.random.default_rng(seed)
+        self._set_seed(seed)
+        task.bind(physics)
+        self._make_specs()
+        self._all_ids = np.arange(self.num_envs)
+
+    # --- specs -----------------------------------------------------------------------------------
+    def _make_specs(self) -> None:
+        b = self.num_envs
+        observation = {
+            OBSERVATION_KEYS[name]: _leaf_spec((b, *shape), _TORCH_DTYPE[dtype])
+            for name, (shape, dtype) in self.task.observation_shapes().items()
+        }
+        observation[keys.REWARD_TERMS] = Composite(
+            {name: Unbounded(shape=(b, 1)) for name in self.task.reward_terms}, shape=(b,)
+        )
+        self.observation_spec = Composite(observation, shape=(b,))
+        self.action_spec = Unbounded(shape=(b, NUM_JOINTS))
+        self.reward_spec = Unbounded(shape=(b, 1))
+        flag = lambda: Binary(n=1, shape=(b, 1), dtype=torch.bool)  # noqa: E731
+        self.full_done_spec = Composite(
+            {keys.DONE: flag(), keys.TERMINATED: flag(), keys.TRUNCATED: flag()}, shape=(b,)
+        )
+
+    # --- TorchRL API -----------------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            seed = int(np.random.SeedSequence().entropy % (2**63))
+        self._np_rng = np.random.default_rng(seed)
+        self.torch_generator.manual_seed(int(seed))
+
+    @property
+    def diverged_count(self) -> int:
+        """How many env-steps diverged (and were put back on their reference) since construction."""
+        return self.task.diverged_count
+
+    def set_clip_weights(self, clip_weights) -> None:  # noqa: ANN001 (sequence of C floats or None)
+        """Per-clip sampling weights (C,) for later resets (e.g. per-skill weights spread over clips)."""
+        self.task.set_clip_weights(None if clip_weights is None else np.asarray(clip_weights, dtype=np.float64))
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:  # noqa: ANN003
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        ids = self._all_ids if reset is None else np.flatnonzero(reset.reshape(-1).numpy())
+        self.task.initialize_episode(self.physics, ids, self._np_rng)
+        out = self._outputs()
+        zeros = torch.zeros((self.num_envs, 1), dtype=torch.bool)
+        out.set(keys.DONE, zeros)
+        out.set(keys.TERMINATED, zeros.clone())
+        out.set(keys.TRUNCATED, zeros.clone())
+        terms = out.get(keys.REWARD_TERMS)
+        for name in self.task.reward_terms:
+            terms.set(name, torch.zeros((self.num_envs, 1)))
+        return out
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get(keys.ACTION).numpy().astype(np.float64)
+        q_des, wrench = self.task.before_step(action, self.physics, self._np_rng)
+        diverged = self.physics.step(q_des, wrench)
+        self.task.after_step(self.physics, diverged)
+        out = self._outputs()
+        reward, terms = self.task.get_reward(self.physics)
+        terminated, truncated = self.task.get_termination(self.physics)
+        out.set(keys.REWARD, torch.from_numpy(reward.astype(np.float32)[:, None]))
+        td_terms = out.get(keys.REWARD_TERMS)
+        for name, value in terms.items():
+            td_terms.set(name, torch.from_numpy(value.astype(np.float32)[:, None]))
+        out.set(keys.TERMINATED, torch.from_numpy(terminated[:, None]))
+        out.set(keys.TRUNCATED, torch.from_numpy(truncated[:, None]))
+        out.set(keys.DONE, torch.from_numpy((terminated | truncated)[:, None]))
+        return out
+
+    def _outputs(self) -> TensorDictBase:
+        """The task's observation entries as a (B,) TensorDict (with an empty REWARD_TERMS node)."""
+        obs = self.task.get_observation(self.physics)
+        source = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
+        source[keys.REWARD_TERMS] = TensorDict({}, batch_size=self.batch_size)
+        return TensorDict(source, batch_size=self.batch_size)
+
+    def render(self, env_index: int = 0, width: int = 640, height: int = 480, camera: str = "track") -> np.ndarray:
+        """(H, W, 3) uint8 frame of environment ``env_index``."""
+        return self.physics.render(env_index, width, height, camera)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self.physics.close()
+        super().close(raise_if_closed=raise_if_closed)

@@ -1,0 +1,254 @@
+"""Typed structured configs of the environment (task, reference, randomization, env) and their checks.
+
+A Hydra node is merged into its dataclass schema (:func:`parse`): an unknown key is an error
+naming it (with the allowed keys), a wrong type names the key and the expected type, and
+:meth:`check` methods reject impossible values with the allowed range. Configs are never
+mutated: parsing builds new dataclass instances.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, TypeVar
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """An invalid environment config value: the message names the key and what is allowed."""
+
+
+# --- task ------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class RewardWeights:
+    """Eq. (1): r = 0.2 r_v + 0.1 r_h + 0.1 r_b + 0.2 r_tau + 0.4 r_j."""
+
+    r_v: float = 0.2
+    r_h: float = 0.1
+    r_b: float = 0.1
+    r_tau: float = 0.2
+    r_j: float = 0.4
+
+
+@dataclasses.dataclass
+class RewardConfig:
+    """Constants of eq. (2)-(6); each kernel is exp(-scale * ||error||^2) unless said otherwise.
+
+    r_tau = torque_mix * exp(-||torque_coef * tau||^2) + (1 - torque_mix) * exp(-||torque_rate_coef * dtau||^2),
+    dtau = the torque change per policy step (N m per 0.01 s; see envs/README.md).
+    r_j = joint_pos_weight * exp(-joint_pos_scale ||dq_j||^2) + joint_vel_weight * exp(-joint_vel_scale ||d dq_j||^2).
+    """
+
+    weights: RewardWeights = dataclasses.field(default_factory=RewardWeights)
+    velocity_scale: float = 8.0
+    height_scale: float = 80.0
+    posture_scale: float = 80.0
+    torque_coef: float = 0.05
+    torque_rate_coef: float = 0.5
+    torque_mix: float = 0.5
+    joint_pos_scale: float = 2.0
+    joint_vel_scale: float = 2.0
+    joint_pos_weight: float = 0.25
+    joint_vel_weight: float = 0.75
+
+
+@dataclasses.dataclass
+class TerminationConfig:
+    """Early termination: falls and drift from the reference (thresholds; see envs/README.md)."""
+
+    min_height: float = 0.12  # m, trunk height below this is a fall
+    max_tilt: float = 1.2  # rad, angle between trunk z axis and world z
+    trunk_contact: bool = True  # trunk touching the ground is a fall
+    max_height_error: float = 0.15  # m, |h - h_hat|
+    max_posture_error: float = 0.8  # ||r_g - rg_hat|| (0.8 = about 47 degrees)
+    max_joint_error: float = 1.0  # rad, RMS over the 12 joints of q_j - qj_hat
+
+
+@dataclasses.dataclass
+class TaskConfig:
+    name: str = "imitation"
+    init: str = "random"  # random: RSI at a random frame; start: frame 0 (evaluation)
+    action_mode: str = "absolute"  # absolute | residual
+    action_scale: float = 0.5  # rad per unit action
+    episode_seconds: float = 10.0
+    reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
+    termination: TerminationConfig = dataclasses.field(default_factory=TerminationConfig)
+
+    def check(self) -> None:
+        _one_of("task.init", self.init, ("random", "start"))
+        _one_of("task.action_mode", self.action_mode, ("absolute", "residual"))
+        _positive("task.action_scale", self.action_scale)
+        _positive("task.episode_seconds", self.episode_seconds)
+        if not 0.0 <= self.reward.torque_mix <= 1.0:
+            raise ConfigError(f"task.reward.torque_mix must be in [0, 1], got {self.reward.torque_mix}")
+        for f in dataclasses.fields(RewardWeights):
+            if getattr(self.reward.weights, f.name) < 0:
+                raise ConfigError(f"task.reward.weights.{f.name} must be >= 0, got {getattr(self.reward.weights, f.name)}")
+
+
+# --- reference window --------------------------------------------------------------------------
+@dataclasses.dataclass
+class ReferenceConfig:
+    horizon: int = 32  # N: frames t+1 .. t+N in the observation
+    pad_to: int = 32  # frames after zero-padding (observation 30 + 19 * pad_to)
+
+    def check(self) -> None:
+        if self.pad_to < 1:
+            raise ConfigError(f"reference.pad_to must be >= 1, got {self.pad_to}")
+        if not 1 <= self.horizon <= self.pad_to:
+            raise ConfigError(
+                f"reference.horizon must be in [1, reference.pad_to={self.pad_to}], got {self.horizon}"
+            )
+
+
+# --- randomization (paper Table 2 + pushes) ------------------------------------------------------
+@dataclasses.dataclass
+class NoiseConfig:
+    """Observation noise standard deviations (zero-mean Gaussians)."""
+
+    joint_pos: float = 0.0  # rad
+    joint_vel: float = 0.0  # rad/s
+    posture: float = 0.0  # rad, rotation of r_g (see envs/README.md)
+    angular_velocity: float = 0.0  # rad/s
+
+
+@dataclasses.dataclass
+class PushConfig:
+    """Random external wrenches on the trunk: each env waits U(interval) s, then is pushed for U(duration) s."""
+
+    enabled: bool = False
+    force_max: float = 0.0  # N, horizontal force magnitude ~ U(0, force_max), random direction
+    torque_max: float = 0.0  # N m, torque magnitude ~ U(0, torque_max), random direction
+    duration: tuple[float, float] = (0.05, 0.2)  # s
+    interval: tuple[float, float] = (2.0, 6.0)  # s
+
+
+@dataclasses.dataclass
+class RandomizationConfig:
+    name: str = "none"
+    mass_std: float = 0.0  # per-body mass (and inertia) x N(1, mass_std)
+    size_std: float = 0.0  # per-geom size x N(1, size_std)
+    friction: tuple[float, float] | None = None  # floor sliding friction ~ U(low, high); None: the model's
+    noise: NoiseConfig = dataclasses.field(default_factory=NoiseConfig)
+    push: PushConfig = dataclasses.field(default_factory=PushConfig)
+
+    def check(self) -> None:
+        for key in ("mass_std", "size_std"):
+            if not 0.0 <= getattr(self, key) < 0.5:
+                raise ConfigError(f"randomization.{key} must be in [0, 0.5), got {getattr(self, key)}")
+        if self.friction is not None:
+            _range("randomization.friction", self.friction, low_bound=0.0)
+        for f in dataclasses.fields(NoiseConfig):
+            if getattr(self.noise, f.name) < 0:
+                raise ConfigError(f"randomization.noise.{f.name} must be >= 0, got {getattr(self.noise, f.name)}")
+        _range("randomization.push.duration", self.push.duration, low_bound=0.0)
+        _range("randomization.push.interval", self.push.interval, low_bound=0.0)
+        if self.push.force_max < 0 or self.push.torque_max < 0:
+            raise ConfigError("randomization.push.force_max and torque_max must be >= 0")
+
+
+# --- env ---------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class EnvConfig:
+    num_envs: int = 256
+    threads: int = 2
+    device: str = "cpu"
+
+    def check(self) -> None:
+        if self.num_envs < 1:
+            raise ConfigError(f"env.num_envs must be >= 1, got {self.num_envs}")
+        if self.threads < 1:
+            raise ConfigError(f"env.threads must be >= 1, got {self.threads}")
+        if self.device != "cpu":
+            raise ConfigError(f"env.device must be 'cpu' (MuJoCo runs on the CPU), got {self.device!r}")
+
+
+@dataclasses.dataclass
+class EnvSettings:
+    """The four parsed groups ``make_env`` reads."""
+
+    env: EnvConfig
+    task: TaskConfig
+    reference: ReferenceConfig
+    randomization: RandomizationConfig
+
+
+# --- helpers -----------------------------------------------------------------------------------
+def _one_of(key: str, value: str, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        raise ConfigError(f"{key} is {value!r}; allowed: {', '.join(allowed)}")
+
+
+def _positive(key: str, value: float) -> None:
+    if not value > 0:
+        raise ConfigError(f"{key} must be > 0, got {value}")
+
+
+def _range(key: str, value: tuple[float, float], low_bound: float) -> None:
+    if len(value) != 2:
+        raise ConfigError(f"{key} must be [low, high], got {list(value)}")
+    low, high = value
+    if low > high:
+        raise ConfigError(f"{key}: low {low} > high {high}; need low <= high")
+    if low < low_bound:
+        raise ConfigError(f"{key}: low {low} must be >= {low_bound}")
+
+
+def _allowed_keys(schema: type, path: str) -> str:
+    node = schema
+    for part in path.split(".")[:-1]:
+        fields = {f.name: f for f in dataclasses.fields(node)}
+        if part not in fields or not dataclasses.is_dataclass(fields[part].default_factory):  # type: ignore[arg-type]
+            return ""
+        node = fields[part].default_factory  # type: ignore[assignment]
+    return ", ".join(f.name for f in dataclasses.fields(node))
+
+
+def parse(node: DictConfig | dict | None, schema: type[T], group: str) -> T:
+    """Merge a Hydra node into ``schema`` (a dataclass) and return a checked instance.
+
+    Raises ConfigError naming ``group.key`` for an unknown key, a wrong type or a bad value.
+    """
+    base = OmegaConf.structured(schema)
+    try:
+        merged = OmegaConf.merge(base, node if node is not None else {})
+        value = OmegaConf.to_object(merged)
+    except ConfigKeyError as exc:
+        key = exc.full_key or exc.key
+        allowed = _allowed_keys(schema, str(key))
+        raise ConfigError(f"{group}.{key}: unknown key; allowed keys: {allowed}") from None
+    except (ValidationError, OmegaConfBaseException) as exc:
+        key = getattr(exc, "full_key", None) or "?"
+        raise ConfigError(f"{group}.{key}: {str(exc).splitlines()[0]}") from None
+    value = _freeze_lists(value)
+    if hasattr(value, "check"):
+        value.check()
+    return value
+
+
+def _freeze_lists(value: Any) -> Any:
+    """OmegaConf turns tuple fields into lists; give the dataclasses their tuples back."""
+    if not dataclasses.is_dataclass(value):
+        return value
+    changes = {}
+    for f in dataclasses.fields(value):
+        item = getattr(value, f.name)
+        if isinstance(item, list):
+            changes[f.name] = tuple(item)
+        elif dataclasses.is_dataclass(item):
+            changes[f.name] = _freeze_lists(item)
+    return dataclasses.replace(value, **changes)
+
+
+def parse_env_settings(cfg: DictConfig) -> EnvSettings:
+    """Parse and check cfg.env, cfg.task, cfg.reference and cfg.randomization (missing groups: defaults)."""
+    get = lambda key: cfg.get(key) if cfg is not None else None  # noqa: E731
+    return EnvSettings(
+        env=parse(get("env"), EnvConfig, "env"),
+        task=parse(get("task"), TaskConfig, "task"),
+        reference=parse(get("reference"), ReferenceConfig, "reference"),
+        randomization=parse(get("randomization"), RandomizationConfig, "randomization"),
+    )

@@ -1,0 +1,71 @@
+"""Build the environment from the Hydra config: ``make_env`` (TorchRL) and ``make_dm_control_env``.
+
+``make_env`` reads cfg.env (num_envs, threads, device), cfg.task, cfg.robot, cfg.reference and
+cfg.randomization, checks them (envs/config.py: an unknown key or a bad value names the key),
+and returns ``TransformedEnv(ImitationEnv, Compose(ReferenceWindow, [ObservationNoise]))``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from omegaconf import DictConfig
+from torchrl.envs import Compose, TransformedEnv
+
+from envs.batched_env import ImitationEnv
+from envs.config import ConfigError, EnvSettings, NoiseConfig, parse_env_settings
+from envs.physics import BatchedPhysics
+from envs.reference import build_clip_bank
+from envs.tasks import make_task
+from envs.transforms import ObservationNoise, ReferenceWindow
+from platform.motion.clip import Clip
+
+
+def _has_noise(noise: NoiseConfig) -> bool:
+    return any(v > 0 for v in (noise.joint_pos, noise.joint_vel, noise.posture, noise.angular_velocity))
+
+
+def build_task(settings: EnvSettings, clips: Sequence[Clip], clip_weights: Sequence[float] | None):  # noqa: ANN201
+    """The registered task of ``settings.task.name`` over a clip bank of ``clips``."""
+    bank = build_clip_bank(clips)
+    weights = None if clip_weights is None else np.asarray(clip_weights, dtype=np.float64)
+    return make_task(
+        settings.task.name,
+        task=settings.task,
+        reference=settings.reference,
+        randomization=settings.randomization,
+        bank=bank,
+        clip_weights=weights,
+    )
+
+
+def make_env(
+    cfg: DictConfig,
+    clips: Sequence[Clip],
+    clip_weights: Sequence[float] | None = None,
+    *,
+    num_envs: int | None = None,
+    seed: int | None = None,
+) -> TransformedEnv:
+    """The batched imitation env (TorchRL, batch_size [B]) with its transforms.
+
+    Args:
+        cfg: the composed root config (conf/config.yaml); groups env, task, robot, reference, randomization.
+        clips: reference clips (platform.motion.clip.Clip), any fps (resampled to 100 Hz).
+        clip_weights: per-clip sampling weights (C,) for the reset distribution; None: uniform.
+        num_envs: B, overriding cfg.env.num_envs.
+        seed: seed of the env's generators, overriding cfg.seed.
+    """
+    settings = parse_env_settings(cfg)
+    b = settings.env.num_envs if num_envs is None else num_envs
+    if b < 1:
+        raise ConfigError(f"num_envs must be >= 1, got {b}")
+    seed = cfg.get("seed") if seed is None else seed
+    task = build_task(settings, clips, clip_weights)
+    physics = BatchedPhysics(cfg.get("robot"), b, settings.env.threads)
+    base = ImitationEnv(physics, task, seed=seed)
+    transforms = [ReferenceWindow(settings.reference.horizon, settings.reference.pad_to)]
+    if _has_noise(settings.randomization.noise):
+        transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator))
+    return TransformedEnv(base, Compose(*transforms))

@@ -1,0 +1,320 @@
+"""The imitation task (paper section 3.5), batched over B environments, dm_control's task protocol.
+
+One implementation serves both doors: the batched TorchRL env (envs/batched_env.py) and the
+single dm_control ``control.Environment`` (envs/dm_control_env.py, B = 1). All math is numpy,
+vectorized over B; no per-environment Python loop.
+
+Protocol (as dm_control's ``base.Task``, with explicit env ids and random generator for batching):
+``initialize_episode(physics, env_ids, rng)``, ``before_step(action, physics, rng) -> (q_des, wrench)``,
+``after_step(physics, diverged)``, ``get_observation(physics)``, ``get_reward(physics)``,
+``get_termination(physics)``.
+
+Timing: an episode starts at clip frame t0 (reference state initialization). The observation
+at clip time t holds the robot state and the reference frames t+1 .. t+N; the action moves
+the robot for 0.01 s, the clip time becomes t+1 and the reward compares the robot with x_ref[t+1]
+(keys.REFERENCE).
+
+``physics`` is anything with the BatchedPhysics surface used here: ``num_envs``, ``index``
+(envs.go1.robot.RobotIndex), ``qpos`` (B, nq), ``qvel`` (B, nv), ``sensordata`` (B, nsensordata),
+``set_state``, ``scale_body_masses``, ``scale_geom_sizes``, ``set_floor_friction``,
+``foot_contact()``, ``trunk_contact()``, ``nominal_floor_friction``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from envs.config import RandomizationConfig, ReferenceConfig, TaskConfig
+from envs.go1 import constants as go1
+from envs.reference import POLICY_FPS, ClipBank, normalize_weights
+from envs.tasks import register
+from envs.tasks.randomization import Pushes, sample_domain
+from envs.tasks.rewards import TERMS, ReferenceTarget, RobotMeasurement, compute_reward
+from platform.motion.clip import H_HAT, QJ_HAT, RG_HAT, X_REF_DIM
+
+ROBOT_STATE_DIM = 30
+#: Robot state layout (keys.ROBOT_STATE): slices into the 30 numbers.
+Q_J = slice(0, 12)
+DQ_J = slice(12, 24)
+OMEGA = slice(24, 27)
+R_G = slice(27, 30)
+#: Privileged state layout (keys.PRIVILEGED): slices into the 10 numbers.
+PRIVILEGED_LAYOUT: dict[str, slice] = {
+    "lin_vel_trunk": slice(0, 3),  # m/s, trunk frame
+    "height": slice(3, 4),  # m
+    "friction": slice(4, 5),  # floor sliding friction of this episode
+    "trunk_mass_scale": slice(5, 6),  # sampled mass scale of the trunk body
+    "foot_contact": slice(6, 10),  # 0/1, FR FL RR RL
+}
+PRIVILEGED_DIM = 10
+
+
+# --- batched rotation helpers (w x y z), (B, 4) -------------------------------------------------
+def gravity_in_trunk(quat: np.ndarray) -> np.ndarray:
+    """r_g (B, 3): R^T (0, 0, -1), minus the third row of the rotation matrix."""
+    w, x, y, z = quat.T
+    return -np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+
+
+def world_to_trunk(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R(q)^T v for (B, 4), (B, 3) -> (B, 3)."""
+    u = -quat[:, 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + quat[:, :1] * t + np.cross(u, t)
+
+
+def velocity_in_yaw_frame(quat: np.ndarray, lin_vel_world: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """x_ref's v representation (B, 3): forward and lateral velocity in the yaw frame, yaw rate.
+
+    The yaw rate is the world-z component of the angular velocity, (R omega)_z = -r_g . omega.
+    """
+    w, x, y, z = quat.T
+    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    c, s = np.cos(yaw), np.sin(yaw)
+    vx, vy = lin_vel_world[:, 0], lin_vel_world[:, 1]
+    yaw_rate = -np.einsum("bi,bi->b", gravity_in_trunk(quat), omega)
+    return np.stack([c * vx + s * vy, -s * vx + c * vy, yaw_rate], axis=-1)
+
+
+@dataclasses.dataclass
+class EpisodeState:
+    """Per-environment task state (B,): which clip, where on it, how long, and the sampled domain."""
+
+    clip_index: np.ndarray  # (B,) int64
+    clip_time: np.ndarray  # (B,) int64, frame on the clip (100 Hz)
+    step_count: np.ndarray  # (B,) int64, policy steps since the episode began
+    prev_tau: np.ndarray  # (B, 12) N m, torques of the previous step (NaN right after a reset)
+    friction: np.ndarray  # (B,) floor friction of the episode
+    trunk_mass_scale: np.ndarray  # (B,)
+
+    @classmethod
+    def zeros(cls, num_envs: int, friction: float) -> EpisodeState:
+        z = np.zeros(num_envs, dtype=np.int64)
+        return cls(z.copy(), z.copy(), z.copy(), np.full((num_envs, 12), np.nan), np.full(num_envs, friction), np.ones(num_envs))
+
+
+class Imitation:
+    """Track reference clips: RSI, the eq. (1)-(6) reward, falls/drift termination, time limits."""
+
+    def __init__(
+        self,
+        *,
+        task: TaskConfig,
+        reference: ReferenceConfig,
+        randomization: RandomizationConfig,
+        bank: ClipBank,
+        clip_weights: np.ndarray | None = None,
+    ) -> None:
+        self.cfg = task
+        self.horizon = reference.horizon
+        self.randomization = randomization
+        self.bank = bank
+        self.clip_probs = normalize_weights(clip_weights, bank.num_clips)
+        self.episode_steps = int(round(task.episode_seconds * POLICY_FPS))
+        self.diverged_count = 0
+        self._state: EpisodeState | None = None
+        self._m: RobotMeasurement | None = None
+        self._diverged: np.ndarray | None = None
+
+    # --- shapes (the env builds its specs from these) -------------------------------------------
+    def observation_shapes(self) -> dict[str, tuple[tuple[int, ...], type]]:
+        """Per-env shape and numpy dtype of every entry of :meth:`get_observation`."""
+        return {
+            "robot_state": ((ROBOT_STATE_DIM,), np.float32),
+            "reference_window": ((self.horizon, X_REF_DIM), np.float32),
+            "privileged": ((PRIVILEGED_DIM,), np.float32),
+            "reference": ((X_REF_DIM,), np.float32),
+            "base_velocity": ((3,), np.float32),
+            "foot_contact": ((4,), np.bool_),
+            "clip_index": ((), np.int64),
+            "clip_time": ((), np.int64),
+            "skill_index": ((), np.int64),
+            "step_count": ((1,), np.int64),
+            "diverged": ((1,), np.bool_),
+        }
+
+    reward_terms: tuple[str, ...] = tuple(TERMS)
+
+    def set_clip_weights(self, clip_weights: np.ndarray | None) -> None:
+        """Change the per-clip sampling weights (C,) used by later resets."""
+        self.clip_probs = normalize_weights(clip_weights, self.bank.num_clips)
+
+    # --- episode start --------------------------------------------------------------------------
+    def bind(self, physics) -> None:  # noqa: ANN001 (BatchedPhysics-like)
+        """Allocate the per-env state for ``physics.num_envs`` environments."""
+        self._state = EpisodeState.zeros(physics.num_envs, physics.nominal_floor_friction)
+        self._pushes = Pushes(self.randomization.push, physics.num_envs, 1.0 / POLICY_FPS)
+        index = physics.index
+        self._fixed_bodies = np.arange(index.nbody) == 0  # the world body
+        self._fixed_geoms = np.arange(index.ngeom) == index.floor_geom
+        self._diverged = np.zeros(physics.num_envs, dtype=bool)
+
+    def initialize_episode(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
+        """Reset env_ids (k,): sample the domain, a clip and a start frame, and set the robot there."""
+        s = self._state
+        self._randomize_domain(physics, env_ids, rng)
+        clips = rng.choice(self.bank.num_clips, size=env_ids.shape[0], p=self.clip_probs)
+        s.clip_index[env_ids] = clips
+        s.clip_time[env_ids] = self.bank.sample_start(clips, rng, random_time=self.cfg.init == "random")
+        s.step_count[env_ids] = 0
+        s.prev_tau[env_ids] = np.nan
+        self._set_reference_state(physics, env_ids)
+        if self.randomization.push.enabled:
+            self._pushes.reset(env_ids, rng)
+        self._diverged[env_ids] = False
+        self._m = self._measure(physics)
+
+    def _randomize_domain(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
+        cfg = self.randomization
+        sample = sample_domain(cfg, env_ids.shape[0], self._fixed_bodies, self._fixed_geoms, rng)
+        if cfg.mass_std > 0:
+            physics.scale_body_masses(env_ids, sample.mass_scale)
+            self._state.trunk_mass_scale[env_ids] = sample.mass_scale[:, physics.index.trunk_body]
+        if cfg.size_std > 0:
+            physics.scale_geom_sizes(env_ids, sample.size_scale)
+        if sample.friction is not None:
+            physics.set_floor_friction(env_ids, sample.friction)
+            self._state.friction[env_ids] = sample.friction
+
+    def reference_state(self, clip_index: np.ndarray, clip_time: np.ndarray, nq: int, nv: int, index) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+        """Simulator state (qpos (k, nq), qvel (k, nv)) of the reference at (clip_index, clip_time) (k,).
+
+        Base position (x, y set to 0: every env has its own world), quaternion, joint positions;
+        base linear velocity (world), angular velocity (trunk frame), joint velocities.
+        """
+        g = self.bank.frame_index(clip_index, clip_time)
+        qpos = np.zeros((g.shape[0], nq))
+        qvel = np.zeros((g.shape[0], nv))
+        qpos[:, index.root_qpos[:3]] = self.bank.base_pos[g] * np.array([0.0, 0.0, 1.0])
+        qpos[:, index.root_qpos[3:]] = self.bank.base_quat[g]
+        qpos[:, index.joint_qpos] = self.bank.joint_pos[g]
+        qvel[:, index.root_qvel[:3]] = self.bank.base_lin_vel[g]
+        qvel[:, index.root_qvel[3:]] = self.bank.base_ang_vel[g]
+        qvel[:, index.joint_qvel] = self.bank.joint_vel[g]
+        return qpos, qvel
+
+    def _set_reference_state(self, physics, env_ids: np.ndarray) -> None:  # noqa: ANN001
+        s, index = self._state, physics.index
+        qpos, qvel = self.reference_state(s.clip_index[env_ids], s.clip_time[env_ids], index.nq, index.nv, index)
+        physics.set_state(env_ids, qpos, qvel)
+
+    # --- stepping -----------------------------------------------------------------------------------
+    def next_reference_joints(self) -> np.ndarray:
+        """qj_hat at clip time t+1 (B, 12): the residual action's base."""
+        s = self._state
+        return self.bank.x_ref[self.bank.frame_index(s.clip_index, s.clip_time + 1), QJ_HAT].astype(np.float64)
+
+    def before_step(self, action: np.ndarray, physics, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:  # noqa: ANN001
+        """Map the action (B, 12) to q_des (B, 12) rad, clipped to the joint ranges, and the push wrench (B, 6) or None.
+
+        absolute: q_des = nominal pose + action_scale * a; residual: q_des = qj_hat[t+1] + action_scale * a.
+        """
+        base = go1.STAND_JOINTS if self.cfg.action_mode == "absolute" else self.next_reference_joints()
+        q_des = np.clip(base + self.cfg.action_scale * action, go1.JOINT_LOWER, go1.JOINT_UPPER)
+        wrench = self._pushes.step(rng) if self.randomization.push.enabled else None
+        return q_des, wrench
+
+    def after_step(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
+        """Advance the clip time; put diverged envs (B,) back on their reference (counted), then measure."""
+        s = self._state
+        if self._m is not None:
+            s.prev_tau[:] = self._m.tau
+        s.clip_time += 1
+        s.step_count += 1
+        self._diverged = diverged
+        bad = np.flatnonzero(diverged)
+        if bad.size:
+            self.diverged_count += int(bad.size)
+            self._set_reference_state(physics, bad)
+        self._m = self._measure(physics)
+
+    def _measure(self, physics) -> RobotMeasurement:  # noqa: ANN001
+        index, s = physics.index, self._state
+        qpos, qvel, sensors = physics.qpos, physics.qvel, physics.sensordata
+        quat = qpos[:, index.root_qpos[3:]]
+        lin_vel = qvel[:, index.root_qvel[:3]]
+        omega = qvel[:, index.root_qvel[3:]]
+        tau = sensors[:, index.torque]
+        return RobotMeasurement(
+            q_j=qpos[:, index.joint_qpos],
+            dq_j=qvel[:, index.joint_qvel],
+            omega=omega,
+            r_g=gravity_in_trunk(quat),
+            height=qpos[:, index.root_qpos[2]],
+            v=velocity_in_yaw_frame(quat, lin_vel, omega),
+            lin_vel_trunk=world_to_trunk(quat, lin_vel),
+            tau=tau,
+            dtau=np.where(np.isnan(s.prev_tau), 0.0, tau - s.prev_tau),
+            foot_contact=physics.foot_contact(),
+            trunk_contact=physics.trunk_contact(),
+        )
+
+    # --- outputs ----------------------------------------------------------------------------------------
+    def target(self) -> ReferenceTarget:
+        """The reference at the current clip time: x_ref (B, 19) and dq_j_hat (B, 12)."""
+        s = self._state
+        g = self.bank.frame_index(s.clip_index, s.clip_time)
+        return ReferenceTarget(self.bank.x_ref[g].astype(np.float64), self.bank.joint_vel[g])
+
+    def get_observation(self, physics) -> dict[str, np.ndarray]:  # noqa: ANN001, ARG002
+        """All per-step outputs (see :meth:`observation_shapes`), numpy, batch first."""
+        m, s = self._m, self._state
+        robot_state = np.concatenate([m.q_j, m.dq_j, m.omega, m.r_g], axis=1)
+        privileged = np.concatenate(
+            [m.lin_vel_trunk, m.height[:, None], s.friction[:, None], s.trunk_mass_scale[:, None], m.foot_contact], axis=1
+        )
+        return {
+            "robot_state": robot_state.astype(np.float32),
+            "reference_window": self.bank.window(s.clip_index, s.clip_time, self.horizon),
+            "privileged": privileged.astype(np.float32),
+            "reference": self.bank.x_ref[self.bank.frame_index(s.clip_index, s.clip_time)],
+            "base_velocity": m.v.astype(np.float32),
+            "foot_contact": m.foot_contact,
+            "clip_index": s.clip_index.copy(),
+            "clip_time": s.clip_time.copy(),
+            "skill_index": self.bank.skill_index[s.clip_index],
+            "step_count": s.step_count[:, None].copy(),
+            "diverged": self._diverged[:, None].copy(),
+        }
+
+    def get_reward(self, physics) -> tuple[np.ndarray, dict[str, np.ndarray]]:  # noqa: ANN001, ARG002
+        """Eq. (1) total (B,) and each term (B,); 0 for envs that diverged this step."""
+        total, terms = compute_reward(self._m, self.target(), self.cfg.reward)
+        if self._diverged.any():
+            keep = ~self._diverged
+            total = total * keep
+            terms = {k: v * keep for k, v in terms.items()}
+        return total, terms
+
+    def get_termination(self, physics) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001, ARG002
+        """(terminated (B,), truncated (B,)) bool: falls, drift or divergence; time limit or clip end."""
+        c, m, s = self.cfg.termination, self._m, self._state
+        x_ref = self.target().x_ref
+        fall = (m.height < c.min_height) | (-m.r_g[:, 2] < np.cos(c.max_tilt))
+        if c.trunk_contact:
+            fall |= m.trunk_contact
+        joint_rms = np.sqrt(np.mean((m.q_j - x_ref[:, QJ_HAT]) ** 2, axis=1))
+        drift = (
+            (np.abs(m.height - x_ref[:, H_HAT.start]) > c.max_height_error)
+            | (np.linalg.norm(m.r_g - x_ref[:, RG_HAT], axis=1) > c.max_posture_error)
+            | (joint_rms > c.max_joint_error)
+        )
+        terminated = fall | drift | self._diverged
+        clip_end = ~self.bank.loop[s.clip_index] & (s.clip_time >= self.bank.last_frame(s.clip_index))
+        truncated = (s.step_count >= self.episode_steps) | clip_end
+        return terminated, truncated
+
+
+@register("imitation")
+def imitation(
+    *,
+    task: TaskConfig,
+    reference: ReferenceConfig,
+    randomization: RandomizationConfig,
+    bank: ClipBank,
+    clip_weights: np.ndarray | None = None,
+) -> Imitation:
+    """The paper's imitation task (its variants: task.init, task.action_mode, ...)."""
+    return Imitation(task=task, reference=reference, randomization=randomization, bank=bank, clip_weights=clip_weights)

@@ -1,0 +1,125 @@
+"""TorchRL transforms of the imitation env, composed from the Hydra groups ``reference/`` and ``randomization/``.
+
+- :class:`ReferenceWindow` (group ``reference``: horizon N, pad_to): zero-pads the env's window
+  of frames t+1 .. t+N (B, N, 19) to (B, pad_to, 19) and assembles keys.OBSERVATION =
+  [robot state (30), window flattened (19 * pad_to)]; the padded frames are exactly zero.
+- :class:`ObservationNoise` (group ``randomization``: the four sensor noises of Table 2): adds
+  zero-mean Gaussian noise to the robot-state part of keys.OBSERVATION (the policy's input);
+  keys.ROBOT_STATE keeps the true state for metrics. The model parameters of Table 2 (masses,
+  sizes, friction) and the pushes live in the task (envs/tasks/randomization.py), sampled on reset
+  for exactly the reset envs, because they change the simulator rather than a tensor.
+
+Both functions are pure tensor maps (:func:`assemble_observation`, :func:`add_observation_noise`),
+shared by the dm_control door.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs.transforms import Transform
+
+from envs.config import NoiseConfig
+from envs.tasks.imitation import DQ_J, OMEGA, Q_J, R_G, ROBOT_STATE_DIM
+from platform import keys
+from platform.motion.clip import X_REF_DIM
+
+
+def assemble_observation(robot_state: torch.Tensor, window: torch.Tensor, pad_to: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Zero-pad window (B, N, 19) to (B, pad_to, 19) and build the observation (B, 30 + 19 * pad_to)."""
+    b, n, _ = window.shape
+    observation = robot_state.new_zeros((b, ROBOT_STATE_DIM + X_REF_DIM * pad_to))
+    observation[:, :ROBOT_STATE_DIM] = robot_state
+    observation[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * n] = window.reshape(b, n * X_REF_DIM)
+    padded = observation[:, ROBOT_STATE_DIM:].reshape(b, pad_to, X_REF_DIM).clone()
+    return padded, observation
+
+
+def _rotate(v: torch.Tensor, rotvec: torch.Tensor) -> torch.Tensor:
+    """Rotate vectors v (B, 3) by rotation vectors (B, 3) (Rodrigues)."""
+    angle = torch.linalg.vector_norm(rotvec, dim=1, keepdim=True)
+    axis = rotvec / angle.clamp_min(1e-12)
+    cos, sin = torch.cos(angle), torch.sin(angle)
+    dot = (axis * v).sum(dim=1, keepdim=True)
+    return v * cos + torch.cross(axis, v, dim=1) * sin + axis * dot * (1.0 - cos)
+
+
+def add_observation_noise(observation: torch.Tensor, noise: NoiseConfig, generator: torch.Generator) -> torch.Tensor:
+    """A noisy copy of observation (B, D >= 30): Table 2's sensor noises on the robot state.
+
+    q_j += N(0, joint_pos^2), dq_j += N(0, joint_vel^2), trunk angular velocity += N(0, angular_velocity^2);
+    r_g is rotated by a rotation vector with i.i.d. N(0, posture^2) components (trunk frame) and
+    renormalized, so it stays a unit vector and its angle error is the posture noise.
+    """
+    out = observation.clone()
+    b = out.shape[0]
+    for part, std in ((Q_J, noise.joint_pos), (DQ_J, noise.joint_vel), (OMEGA, noise.angular_velocity)):
+        if std > 0:
+            width = part.stop - part.start
+            out[:, part] += std * torch.randn((b, width), generator=generator, dtype=out.dtype)
+    if noise.posture > 0:
+        rotvec = noise.posture * torch.randn((b, 3), generator=generator, dtype=out.dtype)
+        r_g = _rotate(out[:, R_G], rotvec)
+        out[:, R_G] = r_g / torch.linalg.vector_norm(r_g, dim=1, keepdim=True).clamp_min(1e-12)
+    return out
+
+
+class ReferenceWindow(Transform):
+    """Pad the reference window to ``pad_to`` frames and assemble keys.OBSERVATION.
+
+    in_keys: [ROBOT_STATE (B, 30), REFERENCE_WINDOW (B, horizon, 19)];
+    out_keys: [REFERENCE_WINDOW (B, pad_to, 19), OBSERVATION (B, 30 + 19 * pad_to)].
+    """
+
+    def __init__(self, horizon: int, pad_to: int) -> None:
+        if not 1 <= horizon <= pad_to:
+            raise ValueError(f"reference.horizon must be in [1, reference.pad_to={pad_to}], got {horizon}")
+        super().__init__(
+            in_keys=[keys.ROBOT_STATE, keys.REFERENCE_WINDOW], out_keys=[keys.REFERENCE_WINDOW, keys.OBSERVATION]
+        )
+        self.horizon = horizon
+        self.pad_to = pad_to
+
+    @property
+    def obs_dim(self) -> int:
+        return ROBOT_STATE_DIM + X_REF_DIM * self.pad_to
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        window = next_tensordict.get(keys.REFERENCE_WINDOW)
+        if window.shape[-2] != self.horizon:
+            raise ValueError(f"ReferenceWindow: the env gives {window.shape[-2]} frames, expected horizon {self.horizon}")
+        padded, observation = assemble_observation(next_tensordict.get(keys.ROBOT_STATE), window, self.pad_to)
+        next_tensordict.set(keys.REFERENCE_WINDOW, padded)
+        next_tensordict.set(keys.OBSERVATION, observation)
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        batch = observation_spec.shape
+        observation_spec[keys.REFERENCE_WINDOW] = Unbounded(shape=(*batch, self.pad_to, X_REF_DIM))
+        observation_spec[keys.OBSERVATION] = Unbounded(shape=(*batch, self.obs_dim))
+        return observation_spec
+
+
+class ObservationNoise(Transform):
+    """Table 2's observation noise on the robot-state part of keys.OBSERVATION (in place of the key).
+
+    ``generator`` is the env's ``torch_generator`` (reseeded by ``env.set_seed``).
+    """
+
+    def __init__(self, noise: NoiseConfig, generator: torch.Generator) -> None:
+        super().__init__(in_keys=[keys.OBSERVATION], out_keys=[keys.OBSERVATION])
+        self.noise = noise
+        self.generator = generator
+
+    def _apply_transform(self, observation: torch.Tensor) -> torch.Tensor:
+        return add_observation_noise(observation, self.noise, self.generator)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        return observation_spec  # same key, same shape
