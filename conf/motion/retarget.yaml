@@ -22,9 +22,9 @@ retarget:
 
 segmentation:
   stand_speed_mps: 0.12  # |forward speed| below: stand
-  fast_speed_mps: 0.75  # forward speed above: fast (between: slow)
-  turn_rate_radps: 0.35  # |yaw rate| above: left (positive) or right (negative)
-  hysteresis: 0.15  # fraction of each threshold by which a label must cross it to switch
+  fast_speed_mps: 0.95  # forward speed above: fast (between: slow); the dog paces at 0.9, trots at 1-1.5
+  turn_rate_radps: 0.3  # |yaw rate| above: left (positive) or right (negative)
+  hysteresis: 0.1  # a label switches once past a threshold by this fraction of it
   smoothing_s: 0.3  # Gaussian smoothing of speed and yaw rate before labelling
   min_segment_s: 0.6  # shorter runs of one label are merged into their neighbours
   max_pitch_deg: 25.0  # frames with more trunk pitch/roll (sitting, rearing) are "other"
