@@ -111,6 +111,9 @@ class BatchedPhysics:
         self.qvel.flags.writeable = False
         self.sensordata = b.bind("sensordata")  # read-only output, refreshed by every call
         self._pushing = False
+        # warning count of each env when its last step ended; set_state zeroes it, so that a
+        # warning raised by set_state's forward pass (a bad state) flags the next step too
+        self._warnings_seen = np.zeros(self.num_envs, dtype=np.int64)
         act = self.index.actuators
         self._act = slice(None) if np.array_equal(act, np.arange(self.index.nu)) else act
 
@@ -152,13 +155,14 @@ class BatchedPhysics:
         elif self._pushing:
             self._xfrc[:, self.index.trunk_body] = 0.0
             self._pushing = False
-        warnings_before = b.warning[:, :, _WARNING_NUMBER].sum(axis=1)
         failed = np.zeros(self.num_envs, dtype=bool)
         try:
             b.step(None, self.substeps, _STAGE_VEL)
         except batch.SimulationError as error:  # those envs kept their previous state
             failed[error.ids] = True
-        diverged = b.warning[:, :, _WARNING_NUMBER].sum(axis=1) > warnings_before
+        warnings = b.warning[:, :, _WARNING_NUMBER].sum(axis=1)
+        diverged = warnings > self._warnings_seen
+        self._warnings_seen = warnings
         diverged |= failed
         diverged |= ~np.isfinite(self._qpos).all(axis=1)
         diverged |= ~np.isfinite(self._qvel).all(axis=1)
@@ -169,6 +173,8 @@ class BatchedPhysics:
 
         The reset clears each env's warnings, controls, pushes and solver warm start (as
         ``mj_resetData``); after it, ``qpos``, ``qvel`` and ``sensordata`` describe the new state.
+        A state MuJoCo finds bad (NaN, huge values) is replaced by MuJoCo's default state and the
+        env is flagged ``diverged`` by the next ``step``.
         """
         ids, order = _env_ids(env_ids, self.num_envs)
         k = ids.size
@@ -180,6 +186,7 @@ class BatchedPhysics:
         self._qpos[ids] = qpos
         self._qvel[ids] = qvel
         self._ctrl[ids[:, None], self.index.actuators] = qpos[:, self.index.joint_qpos]
+        self._warnings_seen[ids] = 0
         try:
             self._batch.forward(ids)
         except batch.SimulationError as error:
