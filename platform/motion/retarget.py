@@ -23,7 +23,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -60,9 +60,25 @@ def load_section(section: str, path: str | Path | None = None) -> dict[str, Any]
     return dict(cfg[section])
 
 
+class SectionConfig:
+    """Mixin of a frozen config dataclass read from one section of conf/motion/retarget.yaml."""
+
+    SECTION: ClassVar[str]
+
+    @classmethod
+    def from_mapping(cls: type[T], mapping: Mapping[str, Any] | None) -> T:
+        return config_from_mapping(cls, mapping, cls.SECTION)  # type: ignore[attr-defined]
+
+    @classmethod
+    def load(cls: type[T], path: str | Path | None = None) -> T:
+        return cls.from_mapping(load_section(cls.SECTION, path))  # type: ignore[attr-defined]
+
+
 @dataclasses.dataclass(frozen=True)
-class RetargetConfig:
+class RetargetConfig(SectionConfig):
     """Retargeting parameters (conf/motion/retarget.yaml, section ``retarget``)."""
+
+    SECTION: ClassVar[str] = "retarget"
 
     axes: str = "unity_left_handed"
     capture_fps: float = 60.0
@@ -89,14 +105,6 @@ class RetargetConfig:
                 raise ValueError(f"retarget.{key}: must be > 0, got {getattr(self, key)}")
         if not 0.0 <= self.ground_percentile <= 50.0:
             raise ValueError(f"retarget.ground_percentile: must be in [0, 50], got {self.ground_percentile}")
-
-    @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any] | None) -> "RetargetConfig":
-        return config_from_mapping(cls, mapping, "retarget")
-
-    @classmethod
-    def load(cls, path: str | Path | None = None) -> "RetargetConfig":
-        return cls.from_mapping(load_section("retarget", path))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -21,14 +21,13 @@ from __future__ import annotations
 import dataclasses
 import itertools
 from collections.abc import Mapping, Sequence
-from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from platform.motion.clip import Clip, ClipFeatures, derive
-from platform.motion.retarget import config_from_mapping, load_section
+from platform.motion.retarget import SectionConfig
 from platform.motion.rotations import quat_to_euler
 
 SPEEDS = ("stand", "slow", "fast")
@@ -46,8 +45,10 @@ PAIRS: tuple[tuple[str, str], ...] = tuple((a, b) for a in STATES for b in STATE
 
 
 @dataclasses.dataclass(frozen=True)
-class SegmentationConfig:
+class SegmentationConfig(SectionConfig):
     """Thresholds (conf/motion/retarget.yaml, section ``segmentation``); speeds m/s, rates rad/s."""
+
+    SECTION: ClassVar[str] = "segmentation"
 
     stand_speed_mps: float = 0.12
     fast_speed_mps: float = 0.95
@@ -70,14 +71,6 @@ class SegmentationConfig:
             raise ValueError(f"segmentation: need 0 < loop_min_s <= loop_max_s, got {self.loop_min_s}, {self.loop_max_s}")
         if not 0 <= self.hysteresis < 1:
             raise ValueError(f"segmentation.hysteresis: must be in [0, 1), got {self.hysteresis}")
-
-    @classmethod
-    def from_mapping(cls, mapping: Mapping[str, Any] | None) -> "SegmentationConfig":
-        return config_from_mapping(cls, mapping, "segmentation")
-
-    @classmethod
-    def load(cls, path: str | Path | None = None) -> "SegmentationConfig":
-        return cls.from_mapping(load_section("segmentation", path))
 
 
 @dataclasses.dataclass(frozen=True)
