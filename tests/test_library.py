@@ -26,6 +26,7 @@ def test_default_build_has_every_state_and_transition(built) -> None:
     out, report = built
     assert report["states"] == 9 and report["transitions"] == 72  # 9 * 8 ordered pairs
     assert report["transitions_from_data"] == 0 and report["states_from_data"] == 0
+    assert "kick" in report["skills"]
     for name, file in report["clips"].items():
         assert (out / file).is_file(), name
     graph = json.loads((out / "graph.json").read_text())

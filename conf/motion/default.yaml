@@ -24,3 +24,16 @@ gaits:
     stand: {forward_mps: 0.0, yaw_rate_radps: 0.6, gait: trot, step_hz: 2.0, step_height_m: 0.06}
     slow: {forward_mps: 0.4, yaw_rate_radps: 0.5, gait: pace, step_hz: 2.0, step_height_m: 0.07}
     fast: {forward_mps: 1.0, yaw_rate_radps: 0.6, gait: trot, step_hz: 2.5, step_height_m: 0.08}
+
+# the high-kick sketch (paper 5.3): platform/motion/kick.py
+kick:
+  leg: FR  # FR or FL
+  pitch_deg: 40.0  # trunk pitch, nose up
+  foot_height_m: 0.50  # kicking foot's sphere bottom above the ground at the top
+  foot_forward_m: 0.15  # kicking foot ahead of its hip (world x) at the top
+  trunk_height_m: 0.26  # trunk height at the top (front support leg must still reach the ground)
+  trunk_back_m: 0.03  # trunk shifts back over the hind legs
+  stand_s: 0.5
+  rise_s: 1.0
+  hold_s: 0.5
+  return_s: 1.0

@@ -1,0 +1,110 @@
+"""The high-kick sketch (paper, sections 3.3 and 5.3): kinematics only, no dynamics.
+
+From stand, the trunk pitches nose up to ``pitch_deg`` (40 deg) while one foreleg (FR or FL)
+reaches its foot to ``foot_height_m`` (0.50 m, sphere bottom above the ground), holds, and
+returns to stand. Built from smooth trunk and foot trajectories (a quintic smoothstep w(t) on
+the way up, 1 during the hold, back down symmetrically) and the analytic leg IK:
+
+    pitch(t) = -pitch_deg * w(t)                 (nose up is negative pitch about +y)
+    trunk(t) = stand + w(t) * (-trunk_back_m, 0, trunk_height_m - stand height)
+    kick foot(t) = (1 - w) * stand foothold + w * (hip_x(top) + foot_forward_m, foothold y, foot_height_m + r)
+
+The other three feet stay on their stand footholds (zero slip). The clip starts and ends at the
+stand pose of the gait generator, so the state machine can enter and leave it from "stand".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from envs.go1 import constants as go1
+from platform.motion.clip import Clip
+from platform.motion.gaits import GaitSettings, nominal_feet, smoothstep
+from platform.motion.kinematics import feet_ik, feet_in_world, feet_world_to_trunk
+from platform.motion.rotations import quat_from_euler, quat_to_euler
+
+KICK_LEGS = ("FR", "FL")
+
+
+class KickConfigError(ValueError):
+    """A kick configuration value that cannot work: the message names the key."""
+
+
+@dataclasses.dataclass(frozen=True)
+class KickConfig:
+    leg: str = "FR"
+    pitch_deg: float = 40.0
+    foot_height_m: float = 0.50  # sphere bottom above the ground at the top
+    foot_forward_m: float = 0.15  # kicking foot ahead of its hip (world x) at the top
+    trunk_height_m: float = 0.26  # trunk height at the top
+    trunk_back_m: float = 0.03  # trunk moves back over the hind legs by this much
+    stand_s: float = 0.5  # still stand before and after
+    rise_s: float = 1.0
+    hold_s: float = 0.5
+    return_s: float = 1.0
+
+    @staticmethod
+    def from_mapping(cfg: Mapping[str, Any]) -> "KickConfig":
+        allowed = {f.name for f in dataclasses.fields(KickConfig)}
+        unknown = sorted(set(cfg) - allowed)
+        if unknown:
+            raise KickConfigError(f"motion config: unknown key(s) kick.{', kick.'.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
+        kc = KickConfig(**{k: (str(v) if k == "leg" else float(v)) for k, v in cfg.items()})
+        if kc.leg not in KICK_LEGS:
+            raise KickConfigError(f"motion config: 'kick.leg' is {kc.leg!r}; allowed: {', '.join(KICK_LEGS)}")
+        return kc
+
+
+def kick_weight(cfg: KickConfig, fps: float) -> np.ndarray:
+    """w(t) (T,): 0 in stand, quintic up to 1, held, quintic back to 0."""
+    n = lambda s: int(round(s * fps))  # noqa: E731
+    up = smoothstep(np.arange(n(cfg.rise_s) + 1) / n(cfg.rise_s))
+    down = smoothstep(1.0 - np.arange(1, n(cfg.return_s) + 1) / n(cfg.return_s))
+    still = np.zeros(n(cfg.stand_s))
+    return np.concatenate([still, up, np.ones(n(cfg.hold_s)), down, still])
+
+
+def sketch_kick(cfg: Mapping[str, Any], settings: GaitSettings) -> Clip:
+    """The kick clip (source "sketch", skill "kick") at settings.fps, from and to the stand pose."""
+    kc = KickConfig.from_mapping(cfg)
+    w = kick_weight(kc, settings.fps)
+    stand_h = settings.states["stand"].trunk_height_m
+    pitch = -np.radians(kc.pitch_deg) * w
+    base_pos = np.stack([-kc.trunk_back_m * w, np.zeros_like(w), stand_h + (kc.trunk_height_m - stand_h) * w], axis=-1)
+    base_quat = quat_from_euler(np.zeros_like(w), pitch, np.zeros_like(w))
+    feet = np.zeros((len(w), 4, 3))
+    feet[..., :2] = nominal_feet(settings)
+    feet[..., 2] = go1.FOOT_RADIUS
+    leg = go1.LEGS.index(kc.leg)
+    top = int(np.argmax(w))
+    hip_top = base_pos[top] + _rotate_pitch(go1.HIP_OFFSETS[leg], pitch[top])
+    target = np.array([hip_top[0] + kc.foot_forward_m, feet[0, leg, 1], kc.foot_height_m + go1.FOOT_RADIUS])
+    feet[:, leg] = (1.0 - w)[:, None] * feet[0, leg] + w[:, None] * target
+    ik = feet_ik(feet_world_to_trunk(base_pos, base_quat, feet))
+    if not np.all(ik.reachable):
+        frame, bad = (int(i) for i in np.argwhere(~ik.reachable)[0])
+        raise KickConfigError(
+            f"kick: foot {go1.LEGS[bad]} out of reach at frame {frame} ({ik.error[frame, bad]:.3f} m); "
+            "adjust kick.trunk_height_m, kick.trunk_back_m or kick.foot_forward_m"
+        )
+    return Clip("kick", "sketch", settings.fps, False, base_pos, base_quat, ik.joints, skill="kick").validate("kick")
+
+
+def _rotate_pitch(v: np.ndarray, pitch: float) -> np.ndarray:
+    c, s = np.cos(pitch), np.sin(pitch)
+    return np.array([c * v[0] + s * v[2], v[1], -s * v[0] + c * v[2]])
+
+
+def kick_metrics(clip: Clip, leg: str = "FR") -> dict[str, float]:
+    """max_pitch_deg (nose up positive) and the kicking foot's max height (sphere bottom, m)."""
+    pitch_up = -np.degrees(quat_to_euler(clip.base_quat)[:, 1])
+    feet = feet_in_world(clip.base_pos, clip.base_quat, clip.joint_pos)
+    return {
+        "max_pitch_deg": float(pitch_up.max()),
+        "kick_foot_max_height_m": float((feet[:, go1.LEGS.index(leg), 2] - go1.FOOT_RADIUS).max()),
+        "duration_s": float(clip.duration),
+    }
