@@ -8,6 +8,7 @@ defaults:
   - model: lstm
   - algo: ppo
   - logger: wandb
+  - trainer: default
   - _self_
 
 seed: 0

@@ -41,3 +41,10 @@ POLICY_CELL = ("recurrent_state", "policy_c")
 CRITIC_HIDDEN = ("recurrent_state", "critic_h")
 CRITIC_CELL = ("recurrent_state", "critic_c")
 NEXT = "next"
+
+# --- learning (platform/learning): intermediate policy/critic entries -----------------------------
+OBSERVATION_NORM = "observation_norm"  # (B, obs_dim): OBSERVATION after the running normalizer
+PRIVILEGED_NORM = "privileged_norm"  # (B, P): PRIVILEGED after its running normalizer
+CRITIC_INPUT = "critic_input"  # (B, obs_dim [+ P]): what the value network reads
+POLICY_FEATURES = "policy_features"  # (B, hidden): last LSTM layer output of the actor
+CRITIC_FEATURES = "critic_features"  # (B, hidden): last LSTM layer output of the critic

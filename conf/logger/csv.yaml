@@ -1,0 +1,2 @@
+# metrics.jsonl plus <run_dir>/metrics.csv; no W&B.
+backend: csv

@@ -1,0 +1,2 @@
+# Only <run_dir>/metrics.jsonl (always written).
+backend: none

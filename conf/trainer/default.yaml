@@ -1,0 +1,12 @@
+# The training loop's budget and bookkeeping (platform/learning/trainer.py).
+total_frames: 20000000  # env frames (B x policy steps)
+max_minutes: null  # wall-time budget; training stops at whichever comes first
+rollout_steps: 24  # T: policy steps per env per iteration
+checkpoint_every: 50  # iterations; every env restarts from a seeded full reset after each
+keep_checkpoints: 3
+eval_every: 0  # iterations between evaluation episodes (0: never)
+eval_envs: 16
+eval_steps: 500
+torch_threads: 0  # 0: env.threads
+progress_bar: true
+skill_weights: {}  # {locomotion: w, kick: w, jump: w}; empty: equal shares

@@ -1,0 +1,179 @@
+"""Checkpoints (written whole: temp file + os.replace) and loading a trained run.
+
+A checkpoint <run_dir>/checkpoints/ckpt_<iteration:06d>.pt holds: the resolved config, the
+model (actor + critic, with the observation normalizer and the std schedule's ceiling as
+buffers), the optimizer and lr, iteration, frames, wall seconds so far, the torch / numpy /
+python RNG states and the trainer's minibatch generator. The env restarts from a full reset
+seeded by (seed, iteration) after every checkpoint in every run, so a resumed run and an
+uninterrupted one see the same env from there on (see README: exact resume).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import random
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict.nn import TensorDictModule
+from torchrl.envs import InitTracker, TransformedEnv
+
+from platform.learning.config import typed_group
+from platform.learning.policy import ActorCritic, build_actor_critic
+from platform.motion.clip import Clip
+
+log = logging.getLogger(__name__)
+
+CKPT_RE = re.compile(r"ckpt_(\d{6})\.pt$")
+REPO = Path(__file__).resolve().parents[2]
+
+
+class CheckpointError(RuntimeError):
+    """No readable checkpoint where one was asked for; the message names the file."""
+
+
+def checkpoint_dir(run_dir: Path) -> Path:
+    return Path(run_dir) / "checkpoints"
+
+
+def list_checkpoints(run_dir: Path) -> list[Path]:
+    """Checkpoint files of a run, oldest first."""
+    d = checkpoint_dir(run_dir)
+    return sorted(p for p in d.glob("ckpt_*.pt") if CKPT_RE.search(p.name)) if d.is_dir() else []
+
+
+def save_checkpoint(run_dir: Path, state: dict[str, Any], iteration: int, keep: int) -> Path:
+    """Writes state whole (temp + os.replace), then prunes to the newest ``keep`` files."""
+    d = checkpoint_dir(run_dir)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"ckpt_{iteration:06d}.pt"
+    tmp = path.with_suffix(".pt.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+    for old in list_checkpoints(run_dir)[:-keep]:
+        old.unlink(missing_ok=True)
+    return path
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as err:  # torch raises several types for a truncated/corrupt zip
+        raise CheckpointError(f"checkpoint {path} is unreadable ({type(err).__name__}: {err})") from err
+    if not isinstance(state, dict) or "model" not in state:
+        raise CheckpointError(f"checkpoint {path} is not a training checkpoint (no 'model' entry)")
+    return state
+
+
+def load_checkpoint(run_dir: Path, which: str = "last") -> tuple[dict[str, Any], Path]:
+    """The newest readable checkpoint ('last'), or ckpt of iteration ``which`` (an integer string).
+
+    A corrupt newest file falls back to the previous good one with a loud warning.
+    """
+    files = list_checkpoints(run_dir)
+    if not files:
+        raise CheckpointError(f"no checkpoint under {checkpoint_dir(run_dir)} (expected ckpt_<iteration>.pt files)")
+    if which != "last":
+        if not which.isdigit():
+            raise CheckpointError(f"which={which!r}: use 'last' or an iteration number")
+        path = checkpoint_dir(run_dir) / f"ckpt_{int(which):06d}.pt"
+        if not path.is_file():
+            raise CheckpointError(f"{path} does not exist; available: {[p.name for p in files]}")
+        return _read(path), path
+    errors = []
+    for path in reversed(files):
+        try:
+            state = _read(path)
+        except CheckpointError as err:
+            errors.append(str(err))
+            log.error("%s; FALLING BACK to the previous checkpoint", err)
+            continue
+        if errors:
+            print(f"WARNING: {len(errors)} corrupt checkpoint(s) skipped, resuming from {path.name}", flush=True)
+        return state, path
+    raise CheckpointError("every checkpoint is unreadable: " + "; ".join(errors))
+
+
+def rng_state() -> dict[str, Any]:
+    return {"torch": torch.get_rng_state(), "numpy": np.random.get_state(), "python": random.getstate()}
+
+
+def set_rng_state(state: dict[str, Any]) -> None:
+    torch.set_rng_state(state["torch"])
+    np.random.set_state(state["numpy"])
+    random.setstate(state["python"])
+
+
+@dataclass
+class LoadedRun:
+    """A trained run, ready to act: see load_run."""
+
+    cfg: DictConfig  # the run's resolved config
+    actor: TensorDictModule  # OBSERVATION (+ is_init, recurrent state) -> ACTION
+    ac: ActorCritic
+    frames: int
+    iteration: int
+    path: Path  # the checkpoint file it came from
+
+
+def load_run(run_dir: Path, which: str = "last") -> LoadedRun:
+    """The policy of a run: actor in eval mode, deterministic under ExplorationType.DETERMINISTIC."""
+    state, path = load_checkpoint(Path(run_dir), which)
+    cfg = OmegaConf.create(state["cfg"])
+    ac = build_actor_critic(typed_group(cfg, "model"), **state["dims"])
+    ac.modules().load_state_dict(state["model"])
+    ac.modules().eval()
+    return LoadedRun(cfg=cfg, actor=ac.actor, ac=ac, frames=int(state["frames"]), iteration=int(state["iteration"]), path=path)
+
+
+def _with_overrides(cfg: DictConfig, init: str, randomization: str | None) -> DictConfig:
+    cfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    if init not in ("start", "random"):
+        raise ValueError(f"init={init!r}: use 'start' (frame 0 of each clip) or 'random' (reference state initialization)")
+    if "task" in cfg and cfg.task is not None:
+        cfg.task.init = init
+    if randomization is not None:
+        preset = REPO / "conf" / "randomization" / f"{randomization}.yaml"
+        if not preset.is_file():
+            allowed = sorted(p.stem for p in preset.parent.glob("*.yaml"))
+            raise ValueError(f"randomization={randomization!r} is no preset; allowed: {allowed}")
+        cfg.randomization = OmegaConf.load(preset)
+    return cfg
+
+
+def policy_transforms(env: TransformedEnv, ac: ActorCritic) -> TransformedEnv:
+    """Adds what the policy reads and the env may lack: InitTracker (is_init) and the primer."""
+    names = {type(t).__name__ for t in env.transform} if hasattr(env.transform, "__iter__") else {type(env.transform).__name__}
+    if "InitTracker" not in names:
+        env.append_transform(InitTracker(init_key="is_init"))
+    primer = ac.primer()
+    if primer is not None:
+        env.append_transform(primer)
+    return env
+
+
+def make_policy_env(
+    run: LoadedRun,
+    clips: Sequence[Clip],
+    *,
+    num_envs: int,
+    seed: int,
+    init: str = "start",
+    randomization: str | None = None,
+) -> TransformedEnv:
+    """The env the policy was trained in (config, InitTracker, recurrent-state primer).
+
+    Observation normalization lives inside the actor (its RunningNorm), so it travels with it.
+    init: "start" (frame 0 of each clip) or "random"; randomization: a preset name or None.
+    """
+    from envs.factory import make_env
+
+    cfg = _with_overrides(run.cfg, init, randomization)
+    env = make_env(cfg, list(clips), None, num_envs=num_envs, seed=seed)
+    return policy_transforms(env, run.ac)

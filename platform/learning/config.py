@@ -1,0 +1,150 @@
+"""Typed schemas of the learning config groups (model/, algo/, logger/, trainer/).
+
+Each Hydra node is merged into its dataclass schema, so an unknown key or a value of the wrong
+type is an error naming the key (OmegaConf's message), and impossible values are checked here
+with a message naming the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+
+class ConfigError(ValueError):
+    """A learning config value is unknown or impossible; the message names the key."""
+
+
+@dataclass
+class ModelConfig:
+    """conf/model/*.yaml: policy and value network."""
+
+    name: str = "lstm"  # lstm | mlp
+    hidden_size: int = 64  # paper 5.1: two layers of 64 units
+    num_layers: int = 2
+    critic: str = "lstm"  # lstm | mlp: value network architecture
+    privileged_critic: bool = False  # the critic also reads keys.PRIVILEGED
+    std_init: float = 1.0  # paper 5.1: action std starts at 1.0 ...
+    std_final: float = 0.1  # ... and ends at 0.1
+    std_schedule: str = "exponential"  # exponential | linear: ceiling on the std over training progress
+    normalize_observations: bool = True  # running mean/var normalizer, saved with the policy
+    recurrent_backend: str = "pad"  # TorchRL LSTMModule backend in recurrent (training) mode
+
+
+@dataclass
+class AlgoConfig:
+    """conf/algo/ppo.yaml: PPO with TorchRL's ClipPPOLoss and GAE."""
+
+    name: str = "ppo"
+    gamma: float = 0.99
+    lmbda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 0.0
+    critic_coeff: float = 1.0
+    loss_critic_type: str = "l2"
+    normalize_advantage: bool = True
+    epochs: int = 5
+    minibatches: int = 4  # minibatches over environments (whole env trajectories)
+    lr: float = 1.0e-3
+    lr_schedule: str = "adaptive"  # adaptive (on KL, as rsl_rl) | linear | constant
+    desired_kl: float = 0.01
+    lr_min: float = 1.0e-5
+    lr_max: float = 1.0e-2
+    max_grad_norm: float = 1.0
+
+
+@dataclass
+class LoggerConfig:
+    """conf/logger/*.yaml: where metrics go besides <run_dir>/metrics.jsonl."""
+
+    backend: str = "wandb"  # wandb | csv | none
+    project: str = "go1-motor-skills"
+    entity: str | None = None
+    mode: str | None = None  # wandb mode; null: offline unless the user is logged in
+    group: str | None = None  # null: the sweep directory name inside a multirun, else none
+    video_every: int = 0  # evaluation video every K iterations (0: never)
+    video_steps: int = 300  # policy steps per video (100 Hz)
+    video_width: int = 320
+    video_height: int = 240
+
+
+@dataclass
+class TrainerConfig:
+    """conf/trainer/default.yaml: the loop's budget and bookkeeping."""
+
+    total_frames: int = 20_000_000  # stop after this many env frames ...
+    max_minutes: float | None = None  # ... or after this much wall time, whichever comes first
+    rollout_steps: int = 24  # policy steps per env per iteration (100 Hz)
+    checkpoint_every: int = 20  # iterations between checkpoints (and one at the end)
+    keep_checkpoints: int = 3
+    eval_every: int = 0  # iterations between evaluation episodes (0: never)
+    eval_envs: int = 16
+    eval_steps: int = 500
+    torch_threads: int = 0  # 0: same as env.threads
+    progress_bar: bool = True
+    skill_weights: dict[str, float] = field(default_factory=dict)  # per-skill clip weights; empty: equal
+
+
+SCHEMAS: dict[str, type] = {
+    "model": ModelConfig,
+    "algo": AlgoConfig,
+    "logger": LoggerConfig,
+    "trainer": TrainerConfig,
+}
+
+_CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
+    ("model", "name"): ("lstm", "mlp"),
+    ("model", "critic"): ("lstm", "mlp"),
+    ("model", "std_schedule"): ("exponential", "linear"),
+    ("model", "recurrent_backend"): ("pad", "scan"),
+    ("algo", "name"): ("ppo",),
+    ("algo", "lr_schedule"): ("adaptive", "linear", "constant"),
+    ("algo", "loss_critic_type"): ("l2", "l1", "smooth_l1"),
+    ("logger", "backend"): ("wandb", "csv", "none"),
+}
+
+_POSITIVE: dict[str, tuple[str, ...]] = {
+    "model": ("hidden_size", "num_layers", "std_init", "std_final"),
+    "algo": ("epochs", "minibatches", "lr", "desired_kl", "max_grad_norm"),
+    "trainer": ("total_frames", "rollout_steps", "checkpoint_every", "keep_checkpoints", "eval_envs", "eval_steps"),
+}
+
+
+def _merge(group: str, node: Any) -> Any:
+    schema = OmegaConf.structured(SCHEMAS[group])
+    try:
+        return OmegaConf.merge(schema, node if node is not None else {})
+    except OmegaConfBaseException as err:
+        raise ConfigError(f"config group '{group}': {err}".split("\n    full_key")[0]) from err
+
+
+def _check_values(group: str, typed: Any) -> None:
+    for (g, key), allowed in _CHOICES.items():
+        if g == group and typed[key] not in allowed:
+            raise ConfigError(f"{group}.{key}={typed[key]!r} is not allowed; choose one of {list(allowed)}")
+    for key in _POSITIVE.get(group, ()):
+        if not typed[key] > 0:
+            raise ConfigError(f"{group}.{key}={typed[key]!r} must be > 0")
+    if group == "model" and typed.std_final > typed.std_init:
+        raise ConfigError(f"model.std_final={typed.std_final} must be <= model.std_init={typed.std_init}")
+    if group == "trainer" and typed.max_minutes is not None and not typed.max_minutes > 0:
+        raise ConfigError(f"trainer.max_minutes={typed.max_minutes} must be > 0 (or null)")
+
+
+def typed_group(cfg: DictConfig, group: str) -> Any:
+    """cfg[group] merged into its schema and value-checked; raises ConfigError naming the key."""
+    typed = _merge(group, cfg.get(group))
+    _check_values(group, typed)
+    return typed
+
+
+def validate_learning_config(cfg: DictConfig) -> dict[str, Any]:
+    """All learning groups typed and checked, plus the root keys the trainer reads."""
+    typed = {group: typed_group(cfg, group) for group in SCHEMAS}
+    seed = cfg.get("seed", 0)
+    if not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"seed={seed!r} must be an integer >= 0")
+    return typed

@@ -1,0 +1,92 @@
+"""Periodic evaluation during training: deterministic tracking episodes and policy videos.
+
+Every trainer.eval_every iterations: trainer.eval_envs episodes of trainer.eval_steps policy
+steps from reference state initialization, the policy's mean action, measured with
+evals.rollout.run_tracking + evals.metrics.tracking_metrics (logged as eval/<metric>).
+Every logger.video_every iterations: env 0 of the eval env rendered (MUJOCO_GL=egl) for
+logger.video_steps steps into <run_dir>/videos/iter_<iteration>.mp4, logged to W&B.
+The eval env has its own seed and the global RNG is forked, so training is not perturbed.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import torch
+from torchrl.envs import EnvBase
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from platform.learning.config import LoggerConfig, TrainerConfig
+
+if TYPE_CHECKING:
+    from platform.learning.trainer import Trainer
+
+EVAL_SEED_OFFSET = 7_777_777
+
+
+def render_frame(env: EnvBase, width: int, height: int) -> np.ndarray:
+    """(H, W, 3) uint8 image of env 0 from the batched physics' renderer."""
+    base = env.base_env if hasattr(env, "base_env") else env
+    physics = getattr(base, "physics", None)
+    if physics is None or not hasattr(physics, "render"):
+        raise RuntimeError(f"{type(base).__name__} has no physics.render(env_index, width, height): cannot record a video")
+    return physics.render(env_index=0, width=width, height=height)
+
+
+def write_video(frames: list[np.ndarray], path: Path, fps: int = 50) -> Path:
+    """Writes frames whole to path (temp file + os.replace)."""
+    import imageio.v2 as imageio
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".tmp.mp4")
+    imageio.mimwrite(tmp, frames, fps=fps, macro_block_size=1)
+    os.replace(tmp, path)
+    return path
+
+
+class Evaluator:
+    """Owns the eval env (built on first use) and runs evaluations and videos when due."""
+
+    def __init__(self, trainer: "Trainer", tr: TrainerConfig, lg: LoggerConfig) -> None:
+        self.trainer, self.tr, self.lg = trainer, tr, lg
+        self.env: EnvBase | None = None
+
+    def _env(self) -> EnvBase:
+        if self.env is None:
+            from platform.learning.checkpoint import _with_overrides, policy_transforms
+
+            t = self.trainer
+            cfg = _with_overrides(t.cfg, "random", None)
+            self.env = t.env_factory(cfg, t.clips, t.clip_weights, num_envs=self.tr.eval_envs, seed=t.seed + EVAL_SEED_OFFSET)
+            policy_transforms(self.env, t.ac)
+        return self.env
+
+    def evaluate(self) -> dict[str, float]:
+        from evals.metrics import tracking_metrics
+        from evals.rollout import run_tracking
+
+        log = run_tracking(self._env(), self.trainer.ac.actor, self.tr.eval_steps, progress=False)
+        return {f"eval/{k}": float(v) for k, v in tracking_metrics(log).items()}
+
+    def video(self, iteration: int) -> Path:
+        env, actor = self._env(), self.trainer.ac.actor
+        frames = []
+        with torch.inference_mode(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            td = env.reset()
+            for _ in range(self.lg.video_steps):
+                actor(td)
+                _, td = env.step_and_maybe_reset(td)
+                frames.append(render_frame(env, self.lg.video_width, self.lg.video_height))
+        return write_video(frames, self.trainer.run_dir / "videos" / f"iter_{iteration:06d}.mp4")
+
+    def maybe_run(self, iteration: int, logger: Any) -> dict[str, float]:
+        out: dict[str, float] = {}
+        with torch.random.fork_rng():
+            if self.tr.eval_every > 0 and iteration % self.tr.eval_every == 0:
+                out.update(self.evaluate())
+            if self.lg.video_every > 0 and iteration % self.lg.video_every == 0:
+                logger.log_video(self.video(iteration), iteration)
+        return out

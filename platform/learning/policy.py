@@ -1,0 +1,207 @@
+"""The LSTM policy and value network (paper section 5.1), as TorchRL modules.
+
+actor:  OBSERVATION -> running normalizer -> LSTMModule(2 x 64) -> Linear -> loc (B, 12)
+        + a state-independent trainable std (B, 12) -> IndependentNormal -> ACTION, SAMPLE_LOG_PROB
+critic: OBSERVATION (+ PRIVILEGED) -> the same normalizer -> LSTMModule(2 x 64) -> Linear -> STATE_VALUE
+
+The std: ``std = clamp(exp(log_std), std_final, ceiling(progress))`` where ``log_std`` is a
+trainable parameter starting at log(std_init) and ``ceiling`` falls from std_init (progress 0)
+to std_final (progress 1) over the run (exponentially by default). So the std starts at 1.0, may
+shrink faster if the gradient says so, and is exactly 0.1 at the end (paper 5.1: "trainable,
+initialized at 1.0 but ended at 0.1").
+
+Recurrent states live under ("recurrent_state", ...) keys; ``is_init`` from TorchRL's
+InitTracker zeroes them for exactly the envs whose episode began (LSTMModule, sequential mode),
+and training runs the LSTMs in recurrent mode over whole env trajectories.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from tensordict.nn import (
+    InteractionType,
+    ProbabilisticTensorDictModule,
+    ProbabilisticTensorDictSequential,
+    TensorDictModule,
+    TensorDictSequential,
+)
+from torch import nn
+from torchrl.envs import Compose, Transform
+from torchrl.modules import MLP, IndependentNormal, LSTMModule
+
+from platform import keys
+from platform.learning.config import ModelConfig
+
+
+class RunningNorm(nn.Module):
+    """Running mean/variance normalizer (Chan et al. parallel update), saved in the state dict.
+
+    forward: x (..., D) -> clamp((x - mean) / sqrt(var + eps), -clip, clip). Constant inputs
+    (e.g. zero-padded reference frames) have var 0 and map to (x - mean) / sqrt(eps) = 0.
+    """
+
+    def __init__(self, dim: int, eps: float = 1e-4, clip: float = 10.0) -> None:
+        super().__init__()
+        self.eps, self.clip = eps, clip
+        self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("var", torch.ones(dim))
+        self.register_buffer("count", torch.tensor(0.0, dtype=torch.float64))
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor) -> None:
+        """Fold a batch x (N, D) into the statistics."""
+        x = x.reshape(-1, self.mean.shape[0]).to(self.mean.dtype)
+        n = float(x.shape[0])
+        batch_mean, batch_var = x.mean(0), x.var(0, unbiased=False)
+        total = self.count + n
+        delta = batch_mean - self.mean
+        w = (n / total).to(self.mean.dtype)
+        new_mean = self.mean + delta * w
+        m2 = self.var * (1.0 - w) + batch_var * w + delta.square() * w * (1.0 - w)
+        self.mean.copy_(new_mean)
+        self.var.copy_(m2)
+        self.count.copy_(total)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return ((x - self.mean) / torch.sqrt(self.var + self.eps)).clamp(-self.clip, self.clip)
+
+
+def std_ceiling(progress: float, std_init: float, std_final: float, schedule: str) -> float:
+    """Upper bound of the action std at training progress in [0, 1].
+
+    exponential: std_init * (std_final / std_init) ** progress (1.0, 0.316, 0.1 at 0, 0.5, 1);
+    linear: std_init + (std_final - std_init) * progress (1.0, 0.55, 0.1).
+    """
+    p = min(max(progress, 0.0), 1.0)
+    if schedule == "linear":
+        return std_init + (std_final - std_init) * p
+    return std_init * (std_final / std_init) ** p
+
+
+class GaussianStd(nn.Module):
+    """State-independent std head: loc (B, A) -> (loc, std (B, A)) with the scheduled clamp."""
+
+    def __init__(self, action_dim: int, std_init: float, std_final: float) -> None:
+        super().__init__()
+        self.log_std = nn.Parameter(torch.full((action_dim,), math.log(std_init)))
+        self.std_final = std_final
+        self.register_buffer("ceiling", torch.tensor(float(std_init)))
+
+    def set_ceiling(self, value: float) -> None:
+        self.ceiling.fill_(max(value, self.std_final))
+
+    def std(self) -> torch.Tensor:
+        """The current std (A,)."""
+        return torch.minimum(self.log_std.exp().clamp_min(self.std_final), self.ceiling)
+
+    def forward(self, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return loc, self.std().expand_as(loc)
+
+
+@dataclass
+class ActorCritic:
+    """What the trainer and checkpoint need: the two TorchRL modules and their parts."""
+
+    actor: ProbabilisticTensorDictSequential
+    critic: TensorDictSequential
+    obs_norm: RunningNorm
+    priv_norm: RunningNorm | None
+    std_head: GaussianStd
+    recurrent: bool
+
+    def modules(self) -> nn.ModuleDict:
+        """Everything with parameters or buffers, for state dicts and optimizers."""
+        return nn.ModuleDict({"actor": self.actor, "critic": self.critic})
+
+    def primer(self) -> Transform | None:
+        """TensorDictPrimer(s) adding zero recurrent states to the env (None for an MLP)."""
+        primers = [m.make_tensordict_primer() for m in _lstms(self.actor) + _lstms(self.critic)]
+        return Compose(*primers) if primers else None
+
+    @torch.no_grad()
+    def update_normalizers(self, td) -> None:
+        """Fold one step's observations (B, obs_dim) (and privileged state) into the statistics."""
+        self.obs_norm.update(td.get(keys.OBSERVATION))
+        if self.priv_norm is not None:
+            self.priv_norm.update(td.get(keys.PRIVILEGED))
+
+
+def _lstms(module: nn.Module) -> list[LSTMModule]:
+    seen: list[LSTMModule] = []
+    for m in module.modules():
+        if isinstance(m, LSTMModule) and all(m is not s for s in seen):
+            seen.append(m)
+    return seen
+
+
+def _trunk(kind: str, cfg: ModelConfig, in_key: str, out_key: str, hidden: tuple, in_dim: int) -> TensorDictModule:
+    """LSTMModule (num_layers x hidden_size) or an MLP of the same widths, in_key -> out_key."""
+    if kind == "lstm":
+        return LSTMModule(
+            input_size=in_dim,
+            hidden_size=cfg.hidden_size,
+            num_layers=cfg.num_layers,
+            in_keys=[in_key, hidden[0], hidden[1], keys.IS_INIT],
+            out_keys=[out_key, (keys.NEXT, *hidden[0]), (keys.NEXT, *hidden[1])],
+            recurrent_backend=cfg.recurrent_backend,
+        )
+    mlp = MLP(
+        in_features=in_dim,
+        out_features=cfg.hidden_size,
+        num_cells=[cfg.hidden_size] * (cfg.num_layers - 1),
+        activation_class=nn.ELU,
+        activate_last_layer=True,
+    )
+    return TensorDictModule(mlp, in_keys=[in_key], out_keys=[out_key])
+
+
+def _linear(in_dim: int, out_dim: int, gain: float) -> nn.Linear:
+    layer = nn.Linear(in_dim, out_dim)
+    nn.init.orthogonal_(layer.weight, gain=gain)
+    nn.init.zeros_(layer.bias)
+    return layer
+
+
+def _critic_input(obs_norm_td: torch.Tensor, priv_norm_td: torch.Tensor) -> torch.Tensor:
+    return torch.cat([obs_norm_td, priv_norm_td], dim=-1)
+
+
+def build_actor_critic(cfg: ModelConfig, obs_dim: int, action_dim: int, privileged_dim: int = 0) -> ActorCritic:
+    """The policy and value network for observations (B, obs_dim) and actions (B, action_dim)."""
+    obs_norm = RunningNorm(obs_dim)
+    norm = TensorDictModule(obs_norm, in_keys=[keys.OBSERVATION], out_keys=[keys.OBSERVATION_NORM])
+    std_head = GaussianStd(action_dim, cfg.std_init, cfg.std_final)
+    actor = ProbabilisticTensorDictSequential(
+        norm,
+        _trunk(cfg.name, cfg, keys.OBSERVATION_NORM, keys.POLICY_FEATURES, (keys.POLICY_HIDDEN, keys.POLICY_CELL), obs_dim),
+        TensorDictModule(_linear(cfg.hidden_size, action_dim, 0.01), in_keys=[keys.POLICY_FEATURES], out_keys=[keys.LOC]),
+        TensorDictModule(std_head, in_keys=[keys.LOC], out_keys=[keys.LOC, keys.SCALE]),
+        ProbabilisticTensorDictModule(
+            in_keys=[keys.LOC, keys.SCALE],
+            out_keys=[keys.ACTION],
+            distribution_class=IndependentNormal,
+            return_log_prob=True,
+            log_prob_key=keys.SAMPLE_LOG_PROB,
+            default_interaction_type=InteractionType.RANDOM,
+        ),
+    )
+    priv_norm = RunningNorm(privileged_dim) if cfg.privileged_critic else None
+    critic_parts: list[TensorDictModule] = [norm]
+    critic_in, critic_dim = keys.OBSERVATION_NORM, obs_dim
+    if priv_norm is not None:
+        critic_parts += [
+            TensorDictModule(priv_norm, in_keys=[keys.PRIVILEGED], out_keys=[keys.PRIVILEGED_NORM]),
+            TensorDictModule(_critic_input, in_keys=[keys.OBSERVATION_NORM, keys.PRIVILEGED_NORM], out_keys=[keys.CRITIC_INPUT]),
+        ]
+        critic_in, critic_dim = keys.CRITIC_INPUT, obs_dim + privileged_dim
+    critic_parts += [
+        _trunk(cfg.critic if cfg.name == "lstm" else "mlp", cfg, critic_in, keys.CRITIC_FEATURES,
+               (keys.CRITIC_HIDDEN, keys.CRITIC_CELL), critic_dim),
+        TensorDictModule(_linear(cfg.hidden_size, 1, 1.0), in_keys=[keys.CRITIC_FEATURES], out_keys=[keys.STATE_VALUE]),
+    ]
+    critic = TensorDictSequential(*critic_parts)
+    recurrent = bool(_lstms(actor) or _lstms(critic))
+    return ActorCritic(actor, critic, obs_norm, priv_norm, std_head, recurrent)

@@ -1,0 +1,126 @@
+"""PPO on TorchRL: ClipPPOLoss + GAE, minibatches over whole env trajectories, recurrent mode.
+
+Small steps, as rsl_rl's PPO: ``compute_advantages(batch)`` then ``update(batch)``; the trainer
+owns the loop. A batch is a TensorDict of shape (B, T): B envs, T policy steps, holding what the
+rollout recorded (observation, recurrent states at every step, is_init, action, sample_log_prob,
+state_value, and under "next": reward, done, terminated, truncated, state_value).
+
+Values: the critic's value of s_t and of s_{t+1} are recorded during the rollout (the same
+parameters GAE would use), so GAE runs with ``value_network=None`` on recorded values;
+("next", state_value) at a truncated step is V(final observation) (the env's true last state,
+before the auto-reset), so a time-limit truncation bootstraps and only ``terminated`` cuts the
+return (TorchRL's GAE: ``done`` stops the lambda-trace, ``terminated`` zeroes the bootstrap).
+The loss re-evaluates actor and critic on (b, T) trajectories in recurrent mode (LSTMModule
+splits rows at is_init and starts each from the recorded hidden state).
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.modules import set_recurrent_mode
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from platform import keys
+from platform.learning.config import AlgoConfig
+from platform.learning.policy import ActorCritic
+
+LOSS_KEYS = ("loss_objective", "loss_critic", "loss_entropy")
+
+
+class PPO:
+    """The algorithm: a ClipPPOLoss, a GAE estimator, an Adam optimizer and the lr schedule."""
+
+    def __init__(self, cfg: AlgoConfig, ac: ActorCritic) -> None:
+        self.cfg, self.ac = cfg, ac
+        self.loss = ClipPPOLoss(
+            ac.actor,
+            ac.critic,
+            clip_epsilon=cfg.clip_epsilon,
+            entropy_bonus=cfg.entropy_coeff > 0,
+            entropy_coeff=cfg.entropy_coeff if cfg.entropy_coeff > 0 else None,
+            critic_coeff=cfg.critic_coeff,
+            loss_critic_type=cfg.loss_critic_type,
+            normalize_advantage=cfg.normalize_advantage,
+            functional=False,
+        )
+        self.loss.set_keys(
+            action=keys.ACTION,
+            sample_log_prob=keys.SAMPLE_LOG_PROB,
+            value=keys.STATE_VALUE,
+            advantage=keys.ADVANTAGE,
+            value_target=keys.VALUE_TARGET,
+            reward=keys.REWARD,
+            done=keys.DONE,
+            terminated=keys.TERMINATED,
+        )
+        self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None, vectorized=False)
+        self.gae.set_keys(
+            value=keys.STATE_VALUE,
+            advantage=keys.ADVANTAGE,
+            value_target=keys.VALUE_TARGET,
+            reward=keys.REWARD,
+            done=keys.DONE,
+            terminated=keys.TERMINATED,
+        )
+        self.optimizer = torch.optim.Adam(ac.modules().parameters(), lr=cfg.lr)
+        self.lr = cfg.lr
+
+    @torch.no_grad()
+    def compute_advantages(self, batch: TensorDictBase) -> TensorDictBase:
+        """Writes ADVANTAGE and VALUE_TARGET (B, T, 1) into batch (B, T) from recorded values."""
+        return self.gae(batch)
+
+    def set_lr(self, lr: float) -> None:
+        self.lr = lr
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+
+    def _adapt_lr(self, kl: float) -> None:
+        """rsl_rl's rule: lr / 1.5 if KL > 2 desired, lr * 1.5 if KL < desired / 2 (clamped)."""
+        if kl > 2.0 * self.cfg.desired_kl:
+            self.set_lr(max(self.cfg.lr_min, self.lr / 1.5))
+        elif kl < 0.5 * self.cfg.desired_kl:
+            self.set_lr(min(self.cfg.lr_max, self.lr * 1.5))
+
+    def _minibatch_step(self, mb: TensorDictBase) -> dict[str, torch.Tensor]:
+        with set_recurrent_mode(self.ac.recurrent):
+            out = self.loss(mb)
+        total = sum(out[k] for k in LOSS_KEYS if k in out.keys())
+        self.optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        grad_norm = torch.nn.utils.clip_grad_norm_(self.ac.modules().parameters(), self.cfg.max_grad_norm)
+        self.optimizer.step()
+        stats = {k: out[k].detach().mean() for k in (*LOSS_KEYS, "kl_approx", "clip_fraction", "explained_variance") if k in out.keys()}
+        stats["grad_norm"] = grad_norm.detach()
+        return stats
+
+    def update(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> dict[str, float]:
+        """cfg.epochs passes over batch (B, T), each in cfg.minibatches random groups of envs.
+
+        Returns the mean of each loss statistic, the final lr and the number of gradient steps.
+        """
+        num_envs = batch.shape[0]
+        mb_envs = max(1, num_envs // self.cfg.minibatches)
+        sums: dict[str, torch.Tensor] = {}
+        steps = 0
+        for _ in range(self.cfg.epochs):
+            perm = torch.randperm(num_envs, generator=generator)
+            for start in range(0, num_envs - mb_envs + 1, mb_envs):
+                stats = self._minibatch_step(batch[perm[start : start + mb_envs]])
+                if self.cfg.lr_schedule == "adaptive":
+                    self._adapt_lr(float(stats["kl_approx"]))
+                for k, v in stats.items():
+                    sums[k] = sums.get(k, 0.0) + v
+                steps += 1
+        result = {k: float(v) / steps for k, v in sums.items()}
+        result.update(lr=self.lr, gradient_steps=steps)
+        return result
+
+    def state_dict(self) -> dict:
+        return {"optimizer": self.optimizer.state_dict(), "lr": self.lr}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.set_lr(state["lr"])

@@ -1,0 +1,69 @@
+"""Which clips the trainer imitates and how often: per-skill weights over the motion library.
+
+The paper trains on fixed clips (reference state initialization on a random clip and frame), not
+on the state machine. ``trainer.skill_weights`` maps a skill ("locomotion", "kick", "jump") to
+its share of episodes; a skill's share is split equally among its clips (a locomotion state and
+each transition count as one clip each). Skills with weight 0 are left out of the env.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+from omegaconf import DictConfig
+
+from platform.learning.config import ConfigError
+from platform.motion.clip import Clip
+
+log = logging.getLogger(__name__)
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def skill_weighted_clips(clips: Sequence[Clip], skill_weights: Mapping[str, float]) -> tuple[list[Clip], list[float]]:
+    """The clips with weight > 0 and their sampling weights (summing to 1).
+
+    skill_weights empty: every skill present gets the same share. Otherwise a skill absent from
+    the mapping gets weight 0; a name that is no skill of the clips is an error naming it.
+    """
+    skills = sorted({c.skill for c in clips})
+    unknown = sorted(set(skill_weights) - set(skills))
+    if unknown:
+        raise ConfigError(f"trainer.skill_weights has unknown skill(s) {unknown}; the clips have skills {skills}")
+    weights = {s: float(skill_weights.get(s, 0.0)) if skill_weights else 1.0 for s in skills}
+    if any(w < 0 for w in weights.values()) or sum(weights.values()) <= 0:
+        raise ConfigError(f"trainer.skill_weights={dict(skill_weights)} must be >= 0 with a positive sum")
+    per_skill = {s: sum(c.skill == s for c in clips) for s in skills}
+    chosen = [c for c in clips if weights[c.skill] > 0]
+    raw = [weights[c.skill] / per_skill[c.skill] for c in chosen]
+    total = sum(raw)
+    return chosen, [w / total for w in raw]
+
+
+def load_training_clips(cfg: DictConfig) -> list[Clip]:
+    """The motion library's clips (built into its cache on first use), or the env's demo clips.
+
+    cfg.motion.library: a library folder to read as is; else the default library is built (once)
+    into cfg.motion.cache_dir by platform.motion.library.ensure_default_library. cfg.motion.demo
+    = true (or no library module in this checkout) falls back to envs.demo_clips, said loudly.
+    """
+    motion = cfg.get("motion") or {}
+    if not motion.get("demo", False):
+        try:
+            from platform.motion import library
+        except ImportError:
+            log.warning("platform.motion.library is not available: training on envs.demo_clips instead")
+        else:
+            path = motion.get("library", None)
+            if path is None:
+                cache = Path(motion.get("cache_dir", None) or REPO / ".cache" / "motion")
+                path = library.ensure_default_library(cache, motion)
+            clips = list(library.load_library(Path(path)).clips.values())
+            if not clips:
+                raise ConfigError(f"motion library {path} holds no clips")
+            return clips
+    from envs.demo_clips import demo_clips
+
+    return list(demo_clips())

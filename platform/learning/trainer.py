@@ -1,0 +1,255 @@
+"""The training loop: collect (B, T) -> GAE -> PPO epochs -> log -> checkpoint, until the budget.
+
+``train(cfg)`` is what ``python -m platform.train`` calls (and tests call directly). The trainer
+owns the loop, logs and checkpoints; the algorithm (ppo.PPO) exposes small steps.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.envs import EnvBase
+from tqdm import tqdm
+
+from platform import keys
+from platform.learning import checkpoint as ckpt
+from platform.learning.config import ConfigError, validate_learning_config
+from platform.learning.evaluation import Evaluator
+from platform.learning.logging import MetricsLogger
+from platform.learning.policy import build_actor_critic, std_ceiling
+from platform.learning.ppo import PPO
+from platform.learning.rollout import EpisodeStats, Rollout
+from platform.learning.sampler import load_training_clips, skill_weighted_clips
+from platform.motion.clip import Clip
+
+EnvFactory = Callable[..., EnvBase]  # (cfg, clips, clip_weights, *, num_envs, seed) -> env
+SEED_STRIDE = 1_000_003  # env seed after checkpoint k: seed + SEED_STRIDE * k
+
+
+def default_env_factory(cfg: DictConfig, clips: Sequence[Clip], clip_weights: Sequence[float] | None, *, num_envs: int | None = None, seed: int | None = None) -> EnvBase:
+    from envs.factory import make_env
+
+    return make_env(cfg, clips, clip_weights, num_envs=num_envs, seed=seed)
+
+
+def skill_names(env: EnvBase, clips: Sequence[Clip]) -> tuple[str, ...]:
+    """Names for SKILL_INDEX values: the env's clip bank vocabulary (envs.reference)."""
+    from envs.reference import build_clip_bank
+
+    return tuple(build_clip_bank(clips).skills)
+
+
+class Trainer:
+    """Holds env, actor-critic, PPO, logger; ``run()`` trains until the frame or time budget."""
+
+    def __init__(self, cfg: DictConfig, run_dir: Path, env_factory: EnvFactory | None = None,
+                 clips: Sequence[Clip] | None = None) -> None:
+        self.typed = validate_learning_config(cfg)
+        self.cfg, self.run_dir = cfg, Path(run_dir)
+        self.tr, self.mcfg, self.acfg = self.typed["trainer"], self.typed["model"], self.typed["algo"]
+        self.seed = int(cfg.seed)
+        self.env_factory = env_factory or default_env_factory
+        torch.set_num_threads(int(self.tr.torch_threads or cfg.env.get("threads", 1) or 1))
+        self._seed_all(self.seed)
+        all_clips = list(clips) if clips is not None else load_training_clips(cfg)
+        self.clips, self.clip_weights = skill_weighted_clips(all_clips, self.tr.skill_weights)
+        self.env = self.env_factory(cfg, self.clips, self.clip_weights, num_envs=int(cfg.env.num_envs), seed=self.seed)
+        self.num_envs = int(self.env.batch_size[0])
+        self.dims = self._dims(self.env)
+        self.ac = build_actor_critic(self.mcfg, **self.dims)
+        ckpt.policy_transforms(self.env, self.ac)
+        self.ppo = PPO(self.acfg, self.ac)
+        self.skills = skill_names(self.env, self.clips) if env_factory is None else tuple(f"skill{i}" for i in range(8))
+        self.stats = EpisodeStats(self.num_envs, len(self.skills))
+        self.rollout = Rollout(self.env, self.ac, self.tr.rollout_steps, self.stats)
+        self.generator = torch.Generator().manual_seed(self.seed)
+        self.iteration, self.frames, self.wall_s = 0, 0, 0.0
+        self.evaluator = Evaluator(self, self.tr, self.typed["logger"]) if self.tr.eval_every > 0 or self.typed["logger"].video_every > 0 else None
+
+    @staticmethod
+    def _seed_all(seed: int) -> None:
+        torch.manual_seed(seed)
+        np.random.seed(seed % 2**32)
+        random.seed(seed)
+
+    @staticmethod
+    def _dims(env: EnvBase) -> dict[str, int]:
+        spec = env.observation_spec
+        priv = spec[keys.PRIVILEGED].shape[-1] if keys.PRIVILEGED in spec.keys() else 0
+        return {"obs_dim": spec[keys.OBSERVATION].shape[-1], "action_dim": env.action_spec.shape[-1], "privileged_dim": priv}
+
+    # --- budget and schedules -------------------------------------------------------------------
+    def progress(self) -> float:
+        """Training progress in [0, 1]: the larger of the frame and the wall-time fractions."""
+        p = self.frames / self.tr.total_frames
+        if self.tr.max_minutes:
+            p = max(p, self.wall_s / (60.0 * self.tr.max_minutes))
+        return min(p, 1.0)
+
+    def _apply_schedules(self) -> None:
+        p = self.progress()
+        self.ac.std_head.set_ceiling(std_ceiling(p, self.mcfg.std_init, self.mcfg.std_final, self.mcfg.std_schedule))
+        if self.acfg.lr_schedule == "linear":
+            self.ppo.set_lr(max(self.acfg.lr_min, self.acfg.lr * (1.0 - p)))
+
+    # --- checkpoints ------------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "cfg": OmegaConf.to_container(self.cfg, resolve=True),
+            "dims": self.dims,
+            "model": self.ac.modules().state_dict(),
+            "ppo": self.ppo.state_dict(),
+            "iteration": self.iteration,
+            "frames": self.frames,
+            "wall_s": self.wall_s,
+            "rng": ckpt.rng_state(),
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.ac.modules().load_state_dict(state["model"])
+        self.ppo.load_state_dict(state["ppo"])
+        self.iteration, self.frames, self.wall_s = int(state["iteration"]), int(state["frames"]), float(state["wall_s"])
+        ckpt.set_rng_state(state["rng"])
+        self.generator.set_state(state["generator"])
+
+    def _restart_env(self) -> None:
+        """Reseed by (seed, iteration) and reset every env: identical in resumed and fresh runs."""
+        self.env.set_seed(self.seed + SEED_STRIDE * self.iteration)
+        self.rollout.reset()
+
+    def resume(self) -> None:
+        state, path = ckpt.load_checkpoint(self.run_dir)
+        self.load_state_dict(state)
+        print(f"resumed {self.run_dir} from {path.name}: iteration {self.iteration}, {self.frames} frames", flush=True)
+
+    # --- one iteration ----------------------------------------------------------------------------
+    def _iteration(self) -> dict[str, float]:
+        self._apply_schedules()
+        t0 = time.perf_counter()
+        batch = self.rollout.collect()
+        t1 = time.perf_counter()
+        self.ppo.compute_advantages(batch)
+        losses = self.ppo.update(batch, generator=self.generator)
+        t2 = time.perf_counter()
+        frames = batch.numel()
+        self.iteration += 1
+        self.frames += frames
+        self.wall_s += t2 - t0
+        metrics = {"iteration": self.iteration, "frames": self.frames, "wall_s": round(self.wall_s, 3),
+                   "frames_per_s": frames / (t2 - t0), "collect_s": t1 - t0, "update_s": t2 - t1}
+        metrics.update(self._batch_metrics(batch))
+        metrics.update({f"loss/{k}": v for k, v in losses.items()})
+        metrics.update({"action_std": float(self.ac.std_head.std().mean()), "std_ceiling": float(self.ac.std_head.ceiling)})
+        return metrics
+
+    def _batch_metrics(self, batch: TensorDictBase) -> dict[str, float]:
+        nxt = batch.get(keys.NEXT)
+        out = {"reward": float(nxt.get(keys.REWARD).mean()), "done_rate": float(nxt.get(keys.DONE).float().mean()),
+               "terminated_rate": float(nxt.get(keys.TERMINATED).float().mean())}
+        skill = nxt.get(keys.SKILL_INDEX, None)
+        skill = skill.reshape(-1).long() if skill is not None else torch.zeros(batch.numel(), dtype=torch.int64)
+        counts = torch.bincount(skill, minlength=len(self.skills)).clamp_min(1).double()
+        terms = nxt.get(keys.REWARD_TERMS, None)
+        for name in terms.keys() if terms is not None else ():
+            value = terms.get(name).reshape(-1).double()
+            out[f"reward/{name}"] = float(value.mean())
+            by_skill = torch.bincount(skill, weights=value, minlength=len(self.skills)) / counts
+            for i in torch.unique(skill).tolist():
+                out[f"{self.skills[i]}/reward/{name}"] = float(by_skill[i])
+        st = self.stats
+        for i in torch.nonzero(st.count).flatten().tolist():
+            out[f"{self.skills[i]}/episode_return"] = float(st.ret_sum[i] / st.count[i])
+            out[f"{self.skills[i]}/episode_length"] = float(st.len_sum[i] / st.count[i])
+            out[f"{self.skills[i]}/episodes"] = float(st.count[i])
+        if st.count.sum() > 0:
+            out["episode_return"] = float(st.ret_sum.sum() / st.count.sum())
+            out["episode_length"] = float(st.len_sum.sum() / st.count.sum())
+        st.clear()
+        return out
+
+    def _done(self) -> bool:
+        return self.frames >= self.tr.total_frames or (bool(self.tr.max_minutes) and self.wall_s >= 60.0 * self.tr.max_minutes)
+
+    def run(self, resume: bool = False) -> Path:
+        """Trains until the budget; returns the run directory."""
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if resume:
+            self.resume()
+        (self.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(self.cfg, resolve=True))
+        logger = MetricsLogger(self.run_dir, self.typed["logger"], self.cfg, resume=resume)
+        self._restart_env()
+        bar = tqdm(total=self.tr.total_frames, initial=self.frames, unit="frame", unit_scale=True,
+                   disable=not self.tr.progress_bar, dynamic_ncols=True)
+        try:
+            while not self._done():
+                metrics = self._iteration()
+                if self.evaluator is not None:
+                    metrics.update(self.evaluator.maybe_run(self.iteration, logger))
+                logger.log(metrics)
+                bar.update(metrics["frames"] - bar.n)
+                bar.set_postfix(fps=f"{metrics['frames_per_s']:.0f}", reward=f"{metrics['reward']:.3f}",
+                                std=f"{metrics['action_std']:.2f}")
+                if self.iteration % self.tr.checkpoint_every == 0 or self._done():
+                    ckpt.save_checkpoint(self.run_dir, self.state_dict(), self.iteration, self.tr.keep_checkpoints)
+                    self._restart_env()
+        finally:
+            bar.close()
+            logger.close()
+        return self.run_dir
+
+
+def _resume_config(cfg: DictConfig, resume_dir: Path) -> DictConfig:
+    """The resumed run's own config, with this command's trainer overrides (budget) on top."""
+    saved = resume_dir / "config.yaml"
+    if not saved.is_file():
+        raise ConfigError(f"resume={resume_dir}: no config.yaml there (is it a run directory of platform.train?)")
+    base = OmegaConf.load(saved)
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        overrides = [o.lstrip("+") for o in HydraConfig.get().overrides.task
+                     if o.lstrip("+").startswith(("trainer.", "logger.", "env.threads"))]
+    except (ImportError, ValueError):
+        overrides = []
+    merged = OmegaConf.merge(base, OmegaConf.from_dotlist(overrides))
+    merged.resume = str(resume_dir)
+    return merged
+
+
+def hydra_run_dir() -> Path:
+    """Hydra's run (or multirun job) directory; ./runs/manual outside Hydra."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except (ImportError, ValueError):
+        return Path("runs") / "manual"
+
+
+def train(cfg: DictConfig, *, run_dir: Path | None = None, env_factory: EnvFactory | None = None,
+          clips: Sequence[Clip] | None = None) -> Path:
+    """Trains a policy as cfg says; resume=<run_dir> continues that run. Returns the run dir.
+
+    env_factory and clips replace envs.factory.make_env and the motion library (tests).
+    """
+    if cfg.get("resume"):
+        resume_dir = Path(cfg.resume)
+        cfg = _resume_config(cfg, resume_dir)
+        return Trainer(cfg, resume_dir, env_factory, clips).run(resume=True)
+    run_dir = Path(run_dir) if run_dir is not None else hydra_run_dir()
+    return Trainer(cfg, run_dir, env_factory, clips).run()
+
+
+def read_metrics(run_dir: Path) -> list[dict[str, float]]:
+    """The run's metrics.jsonl as a list of dicts (one per iteration)."""
+    return [json.loads(line) for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines() if line.strip()]

@@ -1,0 +1,21 @@
+"""`python -m platform.train [+exp=NAME] [overrides]`: train one policy (Hydra entry point).
+
+A few lines on purpose: everything happens in platform.learning.trainer.train(cfg), which tests
+call directly.
+"""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig
+
+from platform.learning.trainer import train
+
+
+@hydra.main(version_base=None, config_path="../conf", config_name="config")
+def main(cfg: DictConfig) -> None:
+    train(cfg)
+
+
+if __name__ == "__main__":
+    main()
