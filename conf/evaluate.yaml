@@ -1,0 +1,22 @@
+# `python -m platform.evaluate runs='[RUN_DIR,...]' out=DIR`: the evaluation report (evals/README.md).
+defaults:
+  - predictability: default
+  - _self_
+
+runs: []  # training run folders (hydra.run.dir of platform.train); empty: predictability only
+out: reports/latest
+which: last  # checkpoint of each run
+scenarios: [stand_trot_pace, locomotion_turns, kick, jump]  # conf/scenario/<name>.yaml
+num_envs: 16  # parallel episodes per (policy, scenario, seed)
+seeds: [0, 1]  # evaluation seeds
+randomization: paper  # preset for evaluation (paper | none); null keeps each run's own
+library: null  # a motion library folder; null: the first run's (or the default) library
+cache_dir: .cache/predictability  # fitted predictability models, keyed by their inputs
+scenario_seed: 0  # state machine seed of the scenario references
+fig7_scenario: stand_trot_pace
+fig5_scenario: stand_trot_pace
+fig9_scenario: kick
+fig9_horizons: [2, 16]  # "short" and "long" (the nearest horizons evaluated)
+wandb: false  # log the tables and images to W&B (offline unless logged in)
+wandb_project: go1-motor-skills
+progress: true

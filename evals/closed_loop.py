@@ -1,0 +1,119 @@
+"""Closed-loop evaluation: trained policies track scenario references in the batched env.
+
+For each policy and scenario reference, ``num_envs`` episodes run in parallel from the reference's
+frame 0 (``init=start``), once per evaluation seed, with the randomization preset of the caller
+("paper": the training randomization, so the episodes of one seed differ; "none": every episode
+of a seed is the same, so use ``num_envs=1``). Every step records velocity, joint and posture
+tracking errors, foot contacts and falls (evals.rollout.TrackingLog).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from evals.rollout import TrackingLog, run_tracking
+from platform.motion.clip import Clip
+
+
+@dataclasses.dataclass
+class PolicyRun:
+    """A trained run to evaluate: its folder, reference horizon N, training seed and the loaded policy."""
+
+    name: str
+    path: Path
+    horizon: int
+    seed: int
+    loaded: Any  # platform.learning.checkpoint.LoadedRun
+
+    @classmethod
+    def load(cls, run_dir: Path | str, which: str = "last") -> "PolicyRun":
+        from platform.learning.checkpoint import load_run
+
+        run_dir = Path(run_dir)
+        if not run_dir.is_dir():
+            raise FileNotFoundError(f"runs: {run_dir} is not a run folder (a training run's hydra.run.dir)")
+        loaded = load_run(run_dir, which)
+        return cls(
+            name=run_dir.name,
+            path=run_dir,
+            horizon=int(loaded.cfg.reference.horizon),
+            seed=int(loaded.cfg.get("seed", 0)),
+            loaded=loaded,
+        )
+
+
+@dataclasses.dataclass
+class ScenarioEval:
+    """One policy on one scenario: a TrackingLog per evaluation seed and the reference's
+    per-frame predictability error (F,) (NaN where not computed)."""
+
+    policy: str
+    horizon: int
+    scenario: str
+    study: bool
+    seeds: list[int]
+    logs: list[TrackingLog]
+    frame_error: np.ndarray
+    reference: Clip
+
+    def step_pred_error(self, log: TrackingLog) -> np.ndarray:
+        """(B, T) predictability error of the reference frame each step tracked (by clip_time)."""
+        frames = self.frame_error.shape[0]
+        t = log.clip_time
+        fallback = np.broadcast_to(np.arange(1, log.num_steps + 1)[None, :], t.shape)
+        idx = np.clip(np.where(t >= 0, t, fallback), 0, frames - 1)
+        return self.frame_error[idx]
+
+
+def track_reference(
+    run: PolicyRun,
+    reference: Clip,
+    *,
+    num_envs: int,
+    seed: int,
+    randomization: str | None,
+    progress: bool = True,
+) -> TrackingLog:
+    """``num_envs`` episodes of ``run``'s policy tracking ``reference`` from its frame 0."""
+    from platform.learning.checkpoint import make_policy_env
+
+    env = make_policy_env(
+        run.loaded, [reference], num_envs=num_envs, seed=seed, init="start", randomization=randomization
+    )
+    try:
+        return run_tracking(env, run.loaded.actor, reference.num_frames, progress=progress)
+    finally:
+        env.close()
+
+
+def evaluate_scenarios(
+    runs: Sequence[PolicyRun],
+    references: dict[str, tuple[Clip, np.ndarray, bool]],
+    *,
+    num_envs: int,
+    seeds: Sequence[int],
+    randomization: str | None,
+    progress: bool = True,
+) -> list[ScenarioEval]:
+    """Every run on every scenario reference, for every evaluation seed.
+
+    Args:
+        runs: the policies.
+        references: scenario name -> (reference clip, per-frame predictability error (F,), study flag).
+        num_envs: parallel episodes per (run, scenario, seed).
+        seeds: evaluation seeds (env seeds: randomization draws, observation noise, pushes).
+        randomization: preset name ("none", "paper") or None for the run's own.
+    """
+    out = []
+    for run in runs:
+        for name, (clip, frame_error, study) in references.items():
+            logs = [
+                track_reference(run, clip, num_envs=num_envs, seed=s, randomization=randomization, progress=progress)
+                for s in seeds
+            ]
+            out.append(ScenarioEval(run.name, run.horizon, name, study, list(seeds), logs, frame_error, clip))
+    return out

@@ -1,0 +1,63 @@
+"""Evaluation scenarios: command scripts for the animation state machine (conf/scenario/*.yaml).
+
+A scenario names a command script (``stand:5,fast:5,slow:5``: state:seconds, a skill runs once)
+that the state machine turns into a reference. The machine is deterministic for a script and
+a seed, and a scripted command arrives at a known time, so running it ahead of the rollout gives
+exactly the frames (and the window t+1 .. t+N at every step) that it would feed online; the
+rollout tracks that reference as one non-looping clip from its frame 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Sequence
+
+from omegaconf import OmegaConf
+
+from platform.motion.clip import Clip
+
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "conf" / "scenario"
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A named command script; ``study`` marks the locomotion scenarios of the horizon study."""
+
+    name: str
+    commands: str
+    description: str = ""
+    study: bool = True
+
+
+def available(scenario_dir: Path = SCENARIO_DIR) -> list[str]:
+    """Names of the scenario files."""
+    return sorted(p.stem for p in Path(scenario_dir).glob("*.yaml"))
+
+
+def load_scenario(name: str, scenario_dir: Path = SCENARIO_DIR) -> Scenario:
+    """Read conf/scenario/<name>.yaml; an unknown name or key is an error naming it."""
+    path = Path(scenario_dir) / f"{name}.yaml"
+    if not path.is_file():
+        raise ValueError(f"scenario {name!r}: no {path}; available: {available(scenario_dir)}")
+    node: dict[str, Any] = OmegaConf.to_container(OmegaConf.load(path), resolve=True)  # type: ignore[assignment]
+    allowed = {f.name for f in dataclasses.fields(Scenario)}
+    unknown = sorted(set(node) - allowed)
+    if unknown:
+        raise ValueError(f"scenario file {path}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+    if "commands" not in node:
+        raise ValueError(f"scenario file {path}: missing key 'commands' (a script like 'stand:2,slow:3,kick')")
+    node.setdefault("name", name)
+    return Scenario(**node)
+
+
+def load_scenarios(names: Sequence[str], scenario_dir: Path = SCENARIO_DIR) -> list[Scenario]:
+    return [load_scenario(n, scenario_dir) for n in names]
+
+
+def synthesize_reference(library: Any, scenario: Scenario, seed: int = 0) -> Clip:
+    """The scenario's reference: the state machine run on its script, as one non-looping clip."""
+    from platform.motion.state_machine import synthesize
+
+    clip = synthesize(library, scenario.commands, seed)
+    return dataclasses.replace(clip, name=f"scenario:{scenario.name}", loop=False)
