@@ -30,8 +30,10 @@ from envs.go1.robot import RobotConfig, RobotIndex, load_model
 #: MuJoCo warnings counted as a divergence (every kind: bad qacc/qpos/qvel/ctrl, full buffers, ...).
 _WARNING_NUMBER = 1  # column of mjWarningStat.number in Batch.warning (nsim, mjNWARNING, 2)
 _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
-_STAGE_NONE = mujoco.mjtStage.mjSTAGE_NONE.value
 _AABB_HALF = slice(3, 6)  # geom_aabb rows: centre (3), half sizes (3)
+#: Reset-time batch calls on at most this many envs run one env per call, on the calling thread:
+#: waking the pool costs about 0.1-0.3 ms on a busy 2-core machine, one env's mj_forward 0.04 ms.
+_SMALL_CALL = 4
 
 
 def _env_ids(env_ids: np.ndarray, num_envs: int) -> tuple[np.ndarray, np.ndarray]:
@@ -88,6 +90,7 @@ class BatchedPhysics:
         self._bind_views()
         self._expand_randomized_fields()
         self.stand_qpos = self.model.key_qpos[self.index.stand_key].copy()  # (nq,)
+        self._reset_row = self._integration_state_after_reset()  # (nstate,)
         self.set_state(
             np.arange(self.num_envs),
             np.tile(self.stand_qpos, (self.num_envs, 1)),
@@ -133,6 +136,23 @@ class BatchedPhysics:
         self.nominal_geom_aabb = m.geom_aabb.copy()
         self.nominal_floor_friction = float(m.geom_friction[self.index.floor_geom, 0])
 
+    def _integration_state_after_reset(self) -> np.ndarray:
+        """(nstate,) the batch's state row of a freshly ``mj_resetData``-ed env (time 0, qpos0, zeros)."""
+        data = mujoco.MjData(self.model)
+        mujoco.mj_resetData(self.model, data)
+        row = np.empty(self._batch.nstate)
+        mujoco.mj_getState(self.model, data, row, mujoco.mjtState.mjSTATE_INTEGRATION)
+        return row
+
+    def _call(self, method: str, ids: np.ndarray) -> None:
+        """Run batch call ``method`` (forward, set_const) on sorted ids; small calls env by env."""
+        call = getattr(self._batch, method)
+        if ids.size > _SMALL_CALL:
+            call(ids)
+            return
+        for i in range(ids.size):
+            call(ids[i : i + 1])
+
     # --- stepping --------------------------------------------------------------------------------
     def step(self, q_des: np.ndarray, xfrc_trunk: np.ndarray | None = None) -> np.ndarray:
         """Advance every env one policy step (``substeps`` physics steps) under PD control.
@@ -164,8 +184,8 @@ class BatchedPhysics:
         diverged = warnings > self._warnings_seen
         self._warnings_seen = warnings
         diverged |= failed
-        diverged |= ~np.isfinite(self._qpos).all(axis=1)
-        diverged |= ~np.isfinite(self._qvel).all(axis=1)
+        # NaN/inf anywhere in an env's state makes its sum non-finite (so does a sum past 1e308)
+        diverged |= ~np.isfinite(self._qpos.sum(axis=1) + self._qvel.sum(axis=1))
         return diverged
 
     def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
@@ -182,15 +202,18 @@ class BatchedPhysics:
         qvel = _check_shape("qvel", qvel, (k, self.index.nv))[order]
         if k == 0:
             return
-        self._batch.reset(ids, -1, _STAGE_NONE)
+        # the reset, written into the state rows directly (a batch reset call would cost a
+        # thread-pool round trip): exactly mj_resetData's state, warnings cleared
+        self._batch.state[ids] = self._reset_row
+        self._batch.warning[ids] = 0
         self._qpos[ids] = qpos
         self._qvel[ids] = qvel
         self._ctrl[ids[:, None], self.index.actuators] = qpos[:, self.index.joint_qpos]
         self._warnings_seen[ids] = 0
         try:
-            self._batch.forward(ids)
+            self._call("forward", ids)
         except batch.SimulationError as error:
-            raise ValueError(f"set_state: MuJoCo rejected the state of envs {ids[error.ids].tolist()}") from error
+            raise ValueError(f"set_state: MuJoCo rejected the state of envs {error.ids.tolist()}") from error
 
     # --- randomization ---------------------------------------------------------------------------
     def scale_body_masses(self, env_ids: np.ndarray, scale: np.ndarray) -> None:
@@ -201,7 +224,7 @@ class BatchedPhysics:
             return
         self._body_mass[ids] = self.nominal_body_mass * scale
         self._body_inertia[ids] = self.nominal_body_inertia * scale[..., None]
-        self._batch.set_const(ids)  # subtree masses, inverse weights, ... follow the new masses
+        self._call("set_const", ids)  # subtree masses, inverse weights, ... follow the new masses
 
     def scale_geom_sizes(self, env_ids: np.ndarray, scale: np.ndarray) -> None:
         """Set the size (and bounding radius, box) of every geom of envs (k,) to nominal x scale (k, ngeom)."""
@@ -222,6 +245,10 @@ class BatchedPhysics:
         if np.any(mu < 0):
             raise ValueError(f"floor friction must be >= 0, got {mu.tolist()}")
         self._geom_friction[ids, self.index.floor_geom, 0] = mu
+
+    def models(self) -> list[mujoco.MjModel]:
+        """B MjModel copies, model i carrying env i's randomized values (for mujoco.rollout, tools)."""
+        return [self._batch.get_model(i) for i in range(self.num_envs)]
 
     @property
     def body_mass(self) -> np.ndarray:

@@ -83,7 +83,7 @@ def test_large_position_error_gives_exactly_the_clipped_torque() -> None:
 
 @pytest.mark.parametrize("threads", [1, 2])
 def test_batched_stepping_equals_single_env_mj_step_bit_for_bit(threads: int) -> None:
-    num_envs, steps = 4, 60
+    num_envs, steps = 6, 60  # 6 > 4: the batched reset path (4 or fewer go env by env)
     physics = BatchedPhysics(None, num_envs=num_envs, threads=threads)
     q_des = _q_des_sequence(steps, num_envs, seed=1)
     xfrc = np.zeros((steps, num_envs, 6))

@@ -11,7 +11,9 @@
 <mujoco model="go1">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.0025" cone="pyramidal" integrator="Euler"/>
-  <size memory="2M"/>
+  <!-- arena per MjData: peak use is about 30 kB (trunk flat on the floor, 4 feet down); the
+       default would reserve 14 MB per env -->
+  <size memory="256K"/>
 
   <visual>
     <global offwidth="1280" offheight="960"/>

@@ -1,0 +1,187 @@
+"""`python -m platform.bench env`: the full batched env against raw MuJoCo stepping, in one run.
+
+(a) the FULL environment: ``envs.factory.make_env`` from conf/config.yaml (randomization
+``paper``, horizon 32), random actions, ``step_and_maybe_reset`` (resets included) under
+``torch.inference_mode``; (b) raw stepping: one ``mujoco.rollout.Rollout(nthread=T)`` stepping
+the same B models (the env's per-env randomized models) 4 physics steps per policy step under
+fixed controls, no observations, rewards or resets. The two alternate in rounds so that machine
+noise hits both alike. Progress goes to stderr; the last stdout line is one JSON object:
+env_steps_per_s, raw_steps_per_s, ratio, num_envs, threads, obs_dim (env steps = B x policy steps).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+from tqdm import tqdm
+
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
+WARMUP_STEPS = 20
+ACTION_BANK = 64  # random actions drawn before timing and cycled through
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="python -m platform.bench env", description=__doc__.splitlines()[0])
+    parser.add_argument("--num-envs", type=int, default=256, help="B, environments stepped together")
+    parser.add_argument("--threads", type=int, default=2, help="T, MuJoCo stepping threads")
+    parser.add_argument("--seconds", type=float, default=20.0, help="total timed seconds, both sides together")
+    parser.add_argument("--rounds", type=int, default=10, help="alternations of (a) env and (b) raw")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    for key in ("num_envs", "threads", "rounds"):
+        if getattr(args, key) < 1:
+            parser.error(f"--{key.replace('_', '-')} must be >= 1, got {getattr(args, key)}")
+    if args.seconds <= 0:
+        parser.error(f"--seconds must be > 0, got {args.seconds}")
+    return args
+
+
+def compose_config(num_envs: int, threads: int):  # noqa: ANN201 (omegaconf.DictConfig)
+    """conf/config.yaml through Hydra's compose API, with the bench's overrides."""
+    from hydra import compose, initialize_config_dir
+
+    overrides = [
+        f"env.num_envs={num_envs}",
+        f"env.threads={threads}",
+        "randomization=paper",
+        "reference.horizon=32",
+    ]
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base=None):
+        return compose(config_name="config", overrides=overrides)
+
+
+class EnvSide:
+    """(a): the full TorchRL env, random actions, step_and_maybe_reset; one call = B env steps."""
+
+    def __init__(self, cfg, seed: int) -> None:  # noqa: ANN001 (omegaconf.DictConfig)
+        import torch
+
+        from envs.demo_clips import demo_clips
+        from envs.factory import make_env
+        from platform import keys
+
+        self._torch = torch
+        self._action_key = keys.ACTION
+        self.env = make_env(cfg, demo_clips(), seed=seed)
+        self.physics = self.env.base_env.physics
+        self.obs_dim = int(self.env.observation_spec[keys.OBSERVATION].shape[-1])
+        torch.manual_seed(seed)
+        with torch.inference_mode():
+            self._actions = torch.stack([self.env.action_spec.rand() for _ in range(ACTION_BANK)])
+            self._td = self.env.reset()
+        self._i = 0
+        self.resets = 0
+
+    def step(self) -> None:
+        with self._torch.inference_mode():
+            self._td.set(self._action_key, self._actions[self._i % ACTION_BANK])
+            self._i += 1
+            out, self._td = self.env.step_and_maybe_reset(self._td)
+        self.resets += int(out["next", "done"].sum())  # bookkeeping outside the env's hot path
+
+    def close(self) -> None:
+        self.env.close()
+
+
+class RawSide:
+    """(b): mujoco.rollout on the same B models, 4 substeps per call, fixed controls."""
+
+    def __init__(self, physics) -> None:  # noqa: ANN001 (envs.physics.BatchedPhysics)
+        self.models = physics.models()
+        b, substeps = len(self.models), physics.substeps
+        model = self.models[0]
+        self.datas = [mujoco.MjData(model) for _ in range(physics.threads)]
+        self.rollout = rollout.Rollout(nthread=physics.threads)
+        spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, physics.index.stand_key)
+        nstate = mujoco.mj_stateSize(model, spec)
+        state = np.empty(nstate)
+        mujoco.mj_getState(model, data, state, spec)
+        self.state0 = np.tile(state, (b, 1))
+        self.control = np.tile(model.key_ctrl[physics.index.stand_key], (b, substeps, 1))
+        self.states = np.empty((b, substeps, nstate))
+        self.sensordata = np.empty((b, substeps, model.nsensordata))
+        self.substeps = substeps
+
+    def step(self) -> None:
+        self.rollout.rollout(
+            self.models,
+            self.datas,
+            self.state0,
+            self.control,
+            skip_checks=True,
+            nstep=self.substeps,
+            state=self.states,
+            sensordata=self.sensordata,
+        )
+        self.state0[:] = self.states[:, -1]  # continue from the final state next call
+
+    def close(self) -> None:
+        self.rollout.close()
+
+
+def timed(step: Callable[[], None], seconds: float) -> tuple[int, float]:
+    """Call ``step`` for about ``seconds`` wall time; return (calls, elapsed seconds)."""
+    calls, start = 0, time.perf_counter()
+    while True:
+        step()
+        calls += 1
+        elapsed = time.perf_counter() - start
+        if elapsed >= seconds:
+            return calls, elapsed
+
+
+def run(args: argparse.Namespace) -> dict:
+    """Build both sides, alternate them in rounds, return the figures (steps = B x policy steps)."""
+    cfg = compose_config(args.num_envs, args.threads)
+    env = EnvSide(cfg, args.seed)
+    raw = RawSide(env.physics)
+    for _ in range(WARMUP_STEPS):
+        env.step()
+        raw.step()
+    env.resets = 0
+    per_side = args.seconds / (2 * args.rounds)
+    totals = {"env": [0, 0.0], "raw": [0, 0.0]}
+    progress = tqdm(range(args.rounds), desc="bench env", file=sys.stderr, unit="round")
+    for _ in progress:
+        for name, side in (("env", env), ("raw", raw)):
+            calls, elapsed = timed(side.step, per_side)
+            totals[name][0] += calls
+            totals[name][1] += elapsed
+        rates = {k: args.num_envs * c / max(t, 1e-9) for k, (c, t) in totals.items()}
+        progress.set_postfix(env=f"{rates['env']:.0f}/s", raw=f"{rates['raw']:.0f}/s")
+    env_rate = args.num_envs * totals["env"][0] / totals["env"][1]
+    raw_rate = args.num_envs * totals["raw"][0] / totals["raw"][1]
+    result = {
+        "env_steps_per_s": round(env_rate, 1),
+        "raw_steps_per_s": round(raw_rate, 1),
+        "ratio": round(env_rate / raw_rate, 4),
+        "num_envs": args.num_envs,
+        "threads": args.threads,
+        "obs_dim": env.obs_dim,
+        "seconds": args.seconds,
+        "rounds": args.rounds,
+        "resets_per_s": round(env.resets / totals["env"][1], 1),
+        "substeps": env.physics.substeps,
+    }
+    env.close()
+    raw.close()
+    return result
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    print(json.dumps(run(args)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
