@@ -46,5 +46,5 @@ def test_kick_starts_and_ends_in_the_stand_pose() -> None:
 def test_bad_kick_leg_names_the_key() -> None:
     with pytest.raises(kick.KickConfigError, match="kick.leg"):
         kick.sketch_kick(OmegaConf.merge(CFG.kick, {"leg": "RR"}), SETTINGS)
-    with pytest.raises(kick.KickConfigError, match="out of reach"):
+    with pytest.raises(kick.KickConfigError, match="out of the leg's reach"):
         kick.sketch_kick(OmegaConf.merge(CFG.kick, {"foot_height_m": 0.9}), SETTINGS)

@@ -26,7 +26,9 @@ def test_default_build_has_every_state_and_transition(built) -> None:
     out, report = built
     assert report["states"] == 9 and report["transitions"] == 72  # 9 * 8 ordered pairs
     assert report["transitions_from_data"] == 0 and report["states_from_data"] == 0
-    assert "kick" in report["skills"]
+    assert report["skills"] == ["jump", "kick"]
+    jump = report["solver"]["jump"]
+    assert jump["status"] == "Solve_Succeeded" and jump["dynamics_residual"] < 1e-4
     for name, file in report["clips"].items():
         assert (out / file).is_file(), name
     graph = json.loads((out / "graph.json").read_text())

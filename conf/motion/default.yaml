@@ -37,3 +37,23 @@ kick:
   rise_s: 1.0
   hold_s: 0.5
   return_s: 1.0
+
+# the forward jump by trajectory optimization (paper 5.3): platform/motion/jump.py
+jump:
+  distance_m: 0.45
+  stance_s: 0.35  # push-off, four feet on the stand footholds
+  flight_s: 0.25  # no contact
+  landing_s: 0.45  # four feet on the footholds moved distance_m forward
+  rest_s: 0.3  # still stand before and after
+  mass_kg: 12.7434  # Go1 total (go1.md)
+  mu: 0.6  # linearized friction pyramid, below the foot friction 0.8 for margin
+  max_force_n: 250.0  # per foot, normal
+  reach_box_m: [0.12, 0.06]  # foot within +-x, +-y of its stand placement (trunk frame)
+  reach_z_m: [-0.34, -0.16]  # ground point below the trunk origin (trunk frame): leg length range
+  min_height_m: 0.15
+  tuck_m: 0.06  # feet pulled up in flight (trunk frame)
+  effort_weight: 1.0e-4
+  smooth_weight: 1.0e-3
+  rate_weight: 1.0
+  max_iter: 1000
+  cache_dir: null  # default: <cache_dir>/jump

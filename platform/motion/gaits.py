@@ -330,14 +330,30 @@ def motion_from_profile(
     zero = np.zeros_like(yaw)
     base_quat = quat_from_euler(zero, zero, yaw)
     feet, stance = foot_trajectories(profile, phi, settings)
-    ik = feet_ik(feet_world_to_trunk(base_pos, base_quat, feet))
-    if not np.all(ik.reachable[keep]):
-        frame, leg = (int(i) for i in np.argwhere(~ik.reachable[keep])[0])
-        raise GaitConfigError(
-            f"gait {name}: foot {go1.LEGS[leg]} out of the leg's reach at frame {frame} "
-            f"({ik.error[frame, leg]:.3f} m); lower the speed or yaw rate, or raise the step frequency"
-        )
-    return {"base_pos": base_pos, "base_quat": base_quat, "joint_pos": ik.joints, "stance": stance}
+    joints = joints_by_ik(
+        base_pos, base_quat, feet, f"gait {name}", "lower the speed or yaw rate, or raise the step frequency", GaitConfigError, keep
+    )
+    return {"base_pos": base_pos, "base_quat": base_quat, "joint_pos": joints, "stance": stance}
+
+
+def joints_by_ik(
+    base_pos: np.ndarray,
+    base_quat: np.ndarray,
+    feet_world: np.ndarray,
+    what: str,
+    hint: str,
+    error: type[ValueError],
+    keep: slice = slice(None),
+) -> np.ndarray:
+    """Joint positions (T, 12) putting the foot centres at feet_world (T, 4, 3) for the trunk pose
+    (base_pos (T, 3), base_quat (T, 4)); a foot out of reach in frames ``keep`` raises ``error``
+    naming ``what``, the foot, the frame and ``hint``."""
+    ik = feet_ik(feet_world_to_trunk(base_pos, base_quat, feet_world))
+    reachable, miss = ik.reachable[keep], ik.error[keep]
+    if not np.all(reachable):
+        frame, leg = (int(i) for i in np.argwhere(~reachable)[0])
+        raise error(f"{what}: foot {go1.LEGS[leg]} out of the leg's reach at frame {frame} ({miss[frame, leg]:.3f} m); {hint}")
+    return ik.joints
 
 
 def _anchor(motion: dict[str, np.ndarray], start: int, end: int, yaw: np.ndarray) -> dict[str, np.ndarray]:

@@ -23,8 +23,9 @@ import numpy as np
 
 from envs.go1 import constants as go1
 from platform.motion.clip import Clip
-from platform.motion.gaits import GaitSettings, nominal_feet, smoothstep
-from platform.motion.kinematics import feet_ik, feet_in_world, feet_world_to_trunk
+from platform.motion.gaits import GaitSettings, joints_by_ik, nominal_feet, smoothstep
+from platform.motion.kinematics import feet_in_world
+from platform.motion.retarget import config_from_mapping
 from platform.motion.rotations import quat_from_euler, quat_to_euler
 
 KICK_LEGS = ("FR", "FL")
@@ -49,14 +50,19 @@ class KickConfig:
 
     @staticmethod
     def from_mapping(cfg: Mapping[str, Any]) -> "KickConfig":
-        allowed = {f.name for f in dataclasses.fields(KickConfig)}
-        unknown = sorted(set(cfg) - allowed)
-        if unknown:
-            raise KickConfigError(f"motion config: unknown key(s) kick.{', kick.'.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
-        kc = KickConfig(**{k: (str(v) if k == "leg" else float(v)) for k, v in cfg.items()})
+        """From the `kick` config section; an unknown key or leg is an error naming it."""
+        kc = config_from_mapping(KickConfig, plain_mapping(cfg), "kick")
         if kc.leg not in KICK_LEGS:
             raise KickConfigError(f"motion config: 'kick.leg' is {kc.leg!r}; allowed: {', '.join(KICK_LEGS)}")
         return kc
+
+
+def plain_mapping(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """A config section as a plain dict (OmegaConf containers resolved, lists as tuples)."""
+    from omegaconf import DictConfig, OmegaConf
+
+    items = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    return {str(k): tuple(v) if isinstance(v, list) else v for k, v in items.items()}  # type: ignore[union-attr]
 
 
 def kick_weight(cfg: KickConfig, fps: float) -> np.ndarray:
@@ -84,14 +90,9 @@ def sketch_kick(cfg: Mapping[str, Any], settings: GaitSettings) -> Clip:
     hip_top = base_pos[top] + _rotate_pitch(go1.HIP_OFFSETS[leg], pitch[top])
     target = np.array([hip_top[0] + kc.foot_forward_m, feet[0, leg, 1], kc.foot_height_m + go1.FOOT_RADIUS])
     feet[:, leg] = (1.0 - w)[:, None] * feet[0, leg] + w[:, None] * target
-    ik = feet_ik(feet_world_to_trunk(base_pos, base_quat, feet))
-    if not np.all(ik.reachable):
-        frame, bad = (int(i) for i in np.argwhere(~ik.reachable)[0])
-        raise KickConfigError(
-            f"kick: foot {go1.LEGS[bad]} out of reach at frame {frame} ({ik.error[frame, bad]:.3f} m); "
-            "adjust kick.trunk_height_m, kick.trunk_back_m or kick.foot_forward_m"
-        )
-    return Clip("kick", "sketch", settings.fps, False, base_pos, base_quat, ik.joints, skill="kick").validate("kick")
+    hint = "adjust kick.trunk_height_m, kick.trunk_back_m or kick.foot_forward_m"
+    joints = joints_by_ik(base_pos, base_quat, feet, "kick", hint, KickConfigError)
+    return Clip("kick", "sketch", settings.fps, False, base_pos, base_quat, joints, skill="kick").validate("kick")
 
 
 def _rotate_pitch(v: np.ndarray, pitch: float) -> np.ndarray:

@@ -120,8 +120,9 @@ def _clip_file(kind: str, name: str) -> str:
     return f"{kind}/{name.replace('->', '__to__')}.npz"
 
 
-def _build_skills(cfg: DictConfig, progress: bool) -> dict[str, Clip]:
-    """The kick sketch and the optimized jump (whichever the config has a section for)."""
+def _build_skills(cfg: DictConfig, progress: bool, reports: dict[str, Any]) -> dict[str, Clip]:
+    """The kick sketch and the optimized jump (whichever the config has a section for); the
+    solver's report lands in ``reports``."""
     skills: dict[str, Clip] = {}
     if "kick" in cfg:
         from platform.motion import kick
@@ -131,7 +132,14 @@ def _build_skills(cfg: DictConfig, progress: bool) -> dict[str, Clip]:
         from platform.motion import jump
 
         cache = _resolve_dir(cfg.jump.get("cache_dir"), _resolve_dir(cfg.get("cache_dir"), REPO_ROOT / ".cache/motion") / "jump")
-        skills["jump"] = jump.jump_clip(cfg.jump, cache_dir=cache, trunk_height_m=float(cfg.gaits.trunk_height_m), progress=progress).clip
+        if progress:
+            print("jump: trajectory optimization (cached after the first solve) ...", flush=True)
+        settings = gaits.gait_settings(cfg.gaits, float(cfg.fps))
+        result = jump.jump_clip(
+            cfg.jump, cache, gaits.nominal_feet(settings), settings.states["stand"].trunk_height_m, float(cfg.fps)
+        )
+        skills["jump"] = result.clip
+        reports["jump"] = result.report
     return skills
 
 
@@ -213,6 +221,7 @@ def coverage_report(graph: dict[str, Any]) -> dict[str, Any]:
             "transitions": len(graph["transitions"]) - len(data_transitions),
         },
         "skills": sorted(graph["skills"]),
+        "solver": graph.get("solver", {}),
         "clips": {name: entry["file"] for name, entry in clips.items()},
     }
 
@@ -245,8 +254,10 @@ def build_library(out: Path, cfg: Mapping[str, Any] | None = None, mocap_dir: Pa
     if mocap_dir is None and cfg.get("mocap_dir"):
         mocap_dir = _resolve_dir(cfg.mocap_dir, REPO_ROOT)
     states, transitions, from_data = _locomotion(cfg, mocap_dir, progress)
-    skills = _build_skills(cfg, progress)
+    solver_reports: dict[str, Any] = {}
+    skills = _build_skills(cfg, progress, solver_reports)
     graph = _graph(states, transitions, skills, from_data, float(cfg.fps))
+    graph["solver"] = solver_reports
     graph["report"] = {k: v for k, v in coverage_report(graph).items() if k != "clips"}
     clips = {c.name: c for group in (states, transitions, skills) for c in group.values()}
     _write_folder(Path(out), clips, graph)
