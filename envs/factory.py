@@ -15,14 +15,18 @@ from torchrl.envs import Compose, TransformedEnv
 
 from envs.batched_env import ImitationEnv
 from envs.config import ConfigError, EnvSettings, NoiseConfig, parse_env_settings
+from envs.dm_control_env import make_dm_control_env
 from envs.physics import BatchedPhysics
 from envs.reference import build_clip_bank
 from envs.tasks import make_task
 from envs.transforms import ObservationNoise, ReferenceWindow
 from platform.motion.clip import Clip
 
+__all__ = ["make_env", "make_dm_control_env", "build_task"]
 
-def _has_noise(noise: NoiseConfig) -> bool:
+
+def has_noise(noise: NoiseConfig) -> bool:
+    """Whether any observation noise is switched on."""
     return any(v > 0 for v in (noise.joint_pos, noise.joint_vel, noise.posture, noise.angular_velocity))
 
 
@@ -66,6 +70,6 @@ def make_env(
     physics = BatchedPhysics(cfg.get("robot"), b, settings.env.threads)
     base = ImitationEnv(physics, task, seed=seed)
     transforms = [ReferenceWindow(settings.reference.horizon, settings.reference.pad_to)]
-    if _has_noise(settings.randomization.noise):
+    if has_noise(settings.randomization.noise):
         transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator))
     return TransformedEnv(base, Compose(*transforms))

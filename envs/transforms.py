@@ -15,6 +15,7 @@ shared by the dm_control door.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Composite, Unbounded
@@ -27,13 +28,19 @@ from platform.motion.clip import X_REF_DIM
 
 
 def assemble_observation(robot_state: torch.Tensor, window: torch.Tensor, pad_to: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Zero-pad window (B, N, 19) to (B, pad_to, 19) and build the observation (B, 30 + 19 * pad_to)."""
+    """Zero-pad window (B, N, 19) to (B, pad_to, 19) and build the observation (B, 30 + 19 * pad_to).
+
+    CPU tensors. The big buffer is made with numpy (single-threaded): torch would split a
+    (256, 638) fill over its OpenMP threads, which compete with MuJoCo's stepping threads
+    (measured: 10 ms instead of 20 us on a loaded 2-core machine). The returned window is a
+    view into the observation's last 19 * pad_to numbers (no copy).
+    """
     b, n, _ = window.shape
-    observation = robot_state.new_zeros((b, ROBOT_STATE_DIM + X_REF_DIM * pad_to))
-    observation[:, :ROBOT_STATE_DIM] = robot_state
-    observation[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * n] = window.reshape(b, n * X_REF_DIM)
-    padded = observation[:, ROBOT_STATE_DIM:].reshape(b, pad_to, X_REF_DIM).clone()
-    return padded, observation
+    observation = np.zeros((b, ROBOT_STATE_DIM + X_REF_DIM * pad_to), dtype=np.float32)
+    observation[:, :ROBOT_STATE_DIM] = robot_state.numpy()
+    observation[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * n] = window.numpy().reshape(b, n * X_REF_DIM)
+    observation = torch.from_numpy(observation)
+    return observation[:, ROBOT_STATE_DIM:].view(b, pad_to, X_REF_DIM), observation
 
 
 def _rotate(v: torch.Tensor, rotvec: torch.Tensor) -> torch.Tensor:
@@ -52,7 +59,7 @@ def add_observation_noise(observation: torch.Tensor, noise: NoiseConfig, generat
     r_g is rotated by a rotation vector with i.i.d. N(0, posture^2) components (trunk frame) and
     renormalized, so it stays a unit vector and its angle error is the posture noise.
     """
-    out = observation.clone()
+    out = torch.from_numpy(observation.numpy().copy())  # numpy copy: see assemble_observation
     b = out.shape[0]
     for part, std in ((Q_J, noise.joint_pos), (DQ_J, noise.joint_vel), (OMEGA, noise.angular_velocity)):
         if std > 0:
