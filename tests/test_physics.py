@@ -192,3 +192,15 @@ def test_render_gives_an_image_of_the_robot() -> None:
     image = physics.render(1, width=160, height=120)
     assert image.shape == (120, 160, 3) and image.dtype == np.uint8
     assert image.std() > 10  # not a blank frame
+
+
+def test_bench_env_prints_the_figures_as_its_last_line(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from platform.bench.env import main
+
+    main(["--num-envs", "4", "--threads", "1", "--seconds", "0.4", "--rounds", "2"])
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["obs_dim"] == 638 and result["num_envs"] == 4 and result["threads"] == 1
+    assert result["env_steps_per_s"] > 0 and result["raw_steps_per_s"] > 0
+    assert result["ratio"] == pytest.approx(result["env_steps_per_s"] / result["raw_steps_per_s"], rel=1e-3)

@@ -35,8 +35,20 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--seconds", type=float, default=20.0, help="total timed seconds, both sides together")
     parser.add_argument("--rounds", type=int, default=10, help="alternations of (a) env and (b) raw")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--torch-threads",
+        type=int,
+        default=1,
+        help="torch intra-op threads (1: MuJoCo's T threads own the cores; torch's pool would compete)",
+    )
+    parser.add_argument(
+        "--subject",
+        choices=("env", "physics"),
+        default="env",
+        help="env: the full TorchRL env (the acceptance figure); physics: BatchedPhysics.step alone",
+    )
     args = parser.parse_args(argv)
-    for key in ("num_envs", "threads", "rounds"):
+    for key in ("num_envs", "threads", "rounds", "torch_threads"):
         if getattr(args, key) < 1:
             parser.error(f"--{key.replace('_', '-')} must be >= 1, got {getattr(args, key)}")
     if args.seconds <= 0:
@@ -91,6 +103,28 @@ class EnvSide:
         self.env.close()
 
 
+class PhysicsSide:
+    """BatchedPhysics.step alone under random q_des (no task, no torch): the wrapper's own cost."""
+
+    def __init__(self, cfg, seed: int) -> None:  # noqa: ANN001 (omegaconf.DictConfig)
+        from envs.physics import BatchedPhysics
+
+        self.physics = BatchedPhysics(cfg.robot, int(cfg.env.num_envs), int(cfg.env.threads))
+        rng = np.random.default_rng(seed)
+        stand = self.physics.stand_qpos[self.physics.index.joint_qpos]
+        self._q_des = stand + 0.2 * rng.standard_normal((ACTION_BANK, self.physics.num_envs, len(stand)))
+        self._i = 0
+        self.obs_dim = 0
+        self.resets = 0
+
+    def step(self) -> None:
+        self.physics.step(self._q_des[self._i % ACTION_BANK])
+        self._i += 1
+
+    def close(self) -> None:
+        self.physics.close()
+
+
 class RawSide:
     """(b): mujoco.rollout on the same B models, 4 substeps per call, fixed controls."""
 
@@ -142,8 +176,11 @@ def timed(step: Callable[[], None], seconds: float) -> tuple[int, float]:
 
 def run(args: argparse.Namespace) -> dict:
     """Build both sides, alternate them in rounds, return the figures (steps = B x policy steps)."""
+    import torch
+
+    torch.set_num_threads(args.torch_threads)
     cfg = compose_config(args.num_envs, args.threads)
-    env = EnvSide(cfg, args.seed)
+    env = EnvSide(cfg, args.seed) if args.subject == "env" else PhysicsSide(cfg, args.seed)
     raw = RawSide(env.physics)
     for _ in range(WARMUP_STEPS):
         env.step()
@@ -172,6 +209,8 @@ def run(args: argparse.Namespace) -> dict:
         "rounds": args.rounds,
         "resets_per_s": round(env.resets / totals["env"][1], 1),
         "substeps": env.physics.substeps,
+        "subject": args.subject,
+        "torch_threads": args.torch_threads,
     }
     env.close()
     raw.close()
