@@ -7,9 +7,10 @@ runs: []  # training run folders (hydra.run.dir of platform.train); empty: predi
 out: reports/latest
 which: last  # checkpoint of each run
 scenarios: [stand_trot_pace, locomotion_turns, kick, jump]  # conf/scenario/<name>.yaml
+scenario_dir: null  # folder of scenario files; null: conf/scenario
 num_envs: 16  # parallel episodes per (policy, scenario, seed)
 seeds: [0, 1]  # evaluation seeds
-randomization: paper  # preset for evaluation (paper | none); null keeps each run's own
+randomization_preset: paper  # conf/randomization preset for evaluation (paper | none); null keeps each run's own
 library: null  # a motion library folder; null: the first run's (or the default) library
 cache_dir: .cache/predictability  # fitted predictability models, keyed by their inputs
 scenario_seed: 0  # state machine seed of the scenario references

@@ -15,6 +15,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from envs.go1 import constants as go1
 from evals.rollout import TrackingLog, run_tracking
 from platform.motion.clip import Clip
 
@@ -59,6 +60,14 @@ class ScenarioEval:
     logs: list[TrackingLog]
     frame_error: np.ndarray
     reference: Clip
+    action_mode: str = "absolute"
+    action_scale: float = 0.5
+
+    def joint_targets(self, log: TrackingLog) -> np.ndarray:
+        """(B, T, 12) q_des (rad) the env derived from the action, as envs/tasks/imitation.py does:
+        absolute: nominal pose + scale * a; residual: qj_hat[t+1] + scale * a; clipped to the joint ranges."""
+        base = go1.STAND_JOINTS if self.action_mode == "absolute" else log.joint_ref
+        return np.clip(base + self.action_scale * log.action, go1.JOINT_LOWER, go1.JOINT_UPPER)
 
     def step_pred_error(self, log: TrackingLog) -> np.ndarray:
         """(B, T) predictability error of the reference frame each step tracked (by clip_time)."""
@@ -115,5 +124,11 @@ def evaluate_scenarios(
                 track_reference(run, clip, num_envs=num_envs, seed=s, randomization=randomization, progress=progress)
                 for s in seeds
             ]
-            out.append(ScenarioEval(run.name, run.horizon, name, study, list(seeds), logs, frame_error, clip))
+            task = run.loaded.cfg.get("task") or {}
+            out.append(
+                ScenarioEval(
+                    run.name, run.horizon, name, study, list(seeds), logs, frame_error, clip,
+                    action_mode=str(task.get("action_mode", "absolute")), action_scale=float(task.get("action_scale", 0.5)),
+                )
+            )
     return out

@@ -130,8 +130,9 @@ def fig9_kick(short: ScenarioEval, long: ScenarioEval, path: Path) -> Path:
         t = np.arange(log.num_steps)[alive] * log.dt
         label = f"N = {ev.horizon}"
         axes[0].plot(t, np.degrees(pitch_up_rad(log.r_g[0, alive])), style, label=label)
+        targets = ev.joint_targets(log)[0, alive]
         for j, joint in enumerate(FR_JOINTS):
-            axes[j + 1].plot(t, log.action[0, alive, joint], style, label=f"{label} target")
+            axes[j + 1].plot(t, targets[:, joint], style, label=f"{label} target q_des")
     t_ref = np.arange(ref_log.num_steps)[ref_log.alive[0]] * ref_log.dt
     ref = ref_log.reference[0, ref_log.alive[0]]
     axes[0].plot(t_ref, np.degrees(pitch_up_rad(ref[:, 3:6])), "k:", label="reference")

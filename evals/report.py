@@ -27,7 +27,7 @@ from evals.closed_loop import PolicyRun, ScenarioEval, evaluate_scenarios
 from evals.horizon_study import horizon_tables, reference_fractions, scenario_summary
 from evals.metrics import METRICS
 from evals.predictability import PredictabilityConfig, PredictabilityModel, ReferenceSequence, load_or_fit, per_step_error
-from evals.scenarios import Scenario, load_scenarios, synthesize_reference
+from evals.scenarios import SCENARIO_DIR, Scenario, load_scenarios, synthesize_reference
 from platform.motion.clip import Clip, derive
 
 log = logging.getLogger(__name__)
@@ -42,9 +42,10 @@ class EvaluateConfig:
     out: str = "reports/latest"
     which: str = "last"  # checkpoint of each run
     scenarios: tuple[str, ...] = ("stand_trot_pace", "locomotion_turns", "kick", "jump")
+    scenario_dir: str | None = None  # folder of scenario files; None: conf/scenario
     num_envs: int = 16
     seeds: tuple[int, ...] = (0, 1)
-    randomization: str | None = "paper"
+    randomization_preset: str | None = "paper"  # conf/randomization preset, None: each run's own
     library: str | None = None  # a library folder; None: the runs' (or the default) motion library
     cache_dir: str = ".cache/predictability"
     scenario_seed: int = 0
@@ -141,10 +142,11 @@ def build_report(cfg: DictConfig) -> dict[str, Any]:
     runs = [PolicyRun.load(Path(r), ecfg.which) for r in ecfg.runs]
     lib = load_motion_library(ecfg, runs)
     model, fit_summary = load_or_fit(library_sequences(lib), pcfg, Path(ecfg.cache_dir), progress=ecfg.progress)
-    refs = scenario_references(lib, load_scenarios(ecfg.scenarios), model, ecfg.scenario_seed)
+    scenario_dir = Path(ecfg.scenario_dir) if ecfg.scenario_dir else SCENARIO_DIR
+    refs = scenario_references(lib, load_scenarios(ecfg.scenarios, scenario_dir), model, ecfg.scenario_seed)
     study_refs = {s.name: (refs.clips[s.name], refs.frame_error[s.name], s.study) for s in refs.scenarios}
     evals = evaluate_scenarios(
-        runs, study_refs, num_envs=ecfg.num_envs, seeds=ecfg.seeds, randomization=ecfg.randomization, progress=ecfg.progress
+        runs, study_refs, num_envs=ecfg.num_envs, seeds=ecfg.seeds, randomization=ecfg.randomization_preset, progress=ecfg.progress
     )
     report = assemble(ecfg, pcfg, fit_summary, refs, runs, evals)
     images = make_figures(ecfg, pcfg, model, refs, runs, evals, out)
@@ -181,7 +183,7 @@ def assemble(
         "study_scenarios": study,
         "scenarios": {
             s.name: {
-                "commands": s.commands,
+                "commands": s.commands if s.commands is not None else f"clip {s.clip}",
                 "study": s.study,
                 "steps": int(refs.clips[s.name].num_frames),
                 "mean_prediction_error": float(np.mean(refs.frame_error[s.name])),
@@ -194,7 +196,7 @@ def assemble(
         "evaluation": {
             "num_envs": ecfg.num_envs,
             "seeds": list(ecfg.seeds),
-            "randomization": ecfg.randomization,
+            "randomization": ecfg.randomization_preset,
             "checkpoint": ecfg.which,
         },
     }

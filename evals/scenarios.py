@@ -5,6 +5,9 @@ that the state machine turns into a reference. The machine is deterministic for 
 a seed, and a scripted command arrives at a known time, so running it ahead of the rollout gives
 exactly the frames (and the window t+1 .. t+N at every step) that it would feed online; the
 rollout tracks that reference as one non-looping clip from its frame 0.
+
+A scenario may instead name a ready reference file (``clip: PATH.npz``, e.g. one written by
+``python -m platform.motion synth``, or any clip), used as is (as non-looping).
 """
 
 from __future__ import annotations
@@ -15,9 +18,10 @@ from typing import Any, Sequence
 
 from omegaconf import OmegaConf
 
-from platform.motion.clip import Clip
+from platform.motion.clip import Clip, load
 
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "conf" / "scenario"
+REPO = Path(__file__).resolve().parents[1]
+SCENARIO_DIR = REPO / "conf" / "scenario"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -25,7 +29,8 @@ class Scenario:
     """A named command script; ``study`` marks the locomotion scenarios of the horizon study."""
 
     name: str
-    commands: str
+    commands: str | None = None
+    clip: str | None = None  # a reference .npz instead of a command script (relative: to the repo)
     description: str = ""
     study: bool = True
 
@@ -45,8 +50,11 @@ def load_scenario(name: str, scenario_dir: Path = SCENARIO_DIR) -> Scenario:
     unknown = sorted(set(node) - allowed)
     if unknown:
         raise ValueError(f"scenario file {path}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
-    if "commands" not in node:
-        raise ValueError(f"scenario file {path}: missing key 'commands' (a script like 'stand:2,slow:3,kick')")
+    if (node.get("commands") is None) == (node.get("clip") is None):
+        raise ValueError(
+            f"scenario file {path}: give exactly one of 'commands' (a script like 'stand:2,slow:3,kick') "
+            "and 'clip' (a reference .npz)"
+        )
     node.setdefault("name", name)
     return Scenario(**node)
 
@@ -56,8 +64,13 @@ def load_scenarios(names: Sequence[str], scenario_dir: Path = SCENARIO_DIR) -> l
 
 
 def synthesize_reference(library: Any, scenario: Scenario, seed: int = 0) -> Clip:
-    """The scenario's reference: the state machine run on its script, as one non-looping clip."""
-    from platform.motion.state_machine import synthesize
+    """The scenario's reference: the state machine run on its script (or the scenario's clip
+    file), as one non-looping clip."""
+    if scenario.clip is not None:
+        path = Path(scenario.clip)
+        clip = load(path if path.is_absolute() else REPO / path)
+    else:
+        from platform.motion.state_machine import synthesize
 
-    clip = synthesize(library, scenario.commands, seed)
+        clip = synthesize(library, scenario.commands, seed)
     return dataclasses.replace(clip, name=f"scenario:{scenario.name}", loop=False)

@@ -50,7 +50,7 @@ def predictability(argv: Sequence[str]) -> dict[str, Any]:
     parser.add_argument("--out", type=Path, default=None, help="folder for the errors CSV and the plot (default: next to REF)")
     parser.add_argument("--loop", action="store_true", help="treat the reference as looping (default: the clip's flag)")
     parser.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. predictability.hidden=256")
-    args = parser.parse_args(list(argv))
+    args = parser.parse_intermixed_args(list(argv))
     from evals.predictability_cli import reference_predictability
 
     cfg = compose(args.overrides)
