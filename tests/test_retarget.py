@@ -8,9 +8,17 @@ import numpy as np
 import pytest
 
 from envs.go1 import constants as go1
+from platform.motion.cli_inspect import clip_stats
 from platform.motion.clip import derive
 from platform.motion.mocap import Keypoints, MocapError, convert_axes, load_keypoints, read_keypoint_file
-from platform.motion.retarget import RetargetConfig, kabsch, retarget, retarget_file, threshold_foot_height
+from platform.motion.retarget import (
+    RetargetConfig,
+    kabsch,
+    retarget,
+    retarget_file,
+    stance_mask,
+    threshold_foot,
+)
 from platform.motion.rotations import quat_from_euler, quat_to_matrix
 
 TARGETS = {"foot_rmse_m": 0.01, "unreachable_fraction": 0.02}
@@ -71,18 +79,40 @@ def test_kabsch_is_least_squares_with_noise() -> None:
     assert residual <= np.sum((go1.HIP_OFFSETS[None] - points) ** 2)
 
 
-def test_threshold_foot_height_by_hand() -> None:
-    # threshold 0.02, band 0.03: 0.035 is half way, s(0.5) = 3/4 - 2/8 = 0.5 -> 0.0175
-    h = np.array([-0.01, 0.0, 0.01, 0.02, 0.035, 0.05, 0.1])
-    np.testing.assert_allclose(
-        threshold_foot_height(h, 0.02, 0.03), [0.0, 0.0, 0.0, 0.0, 0.0175, 0.05, 0.1], atol=1e-12
-    )
-    # continuous, monotone and C1 across both ends of the band
-    fine = np.linspace(0.0, 0.1, 100001)
-    out = threshold_foot_height(fine, 0.02, 0.03)
-    slope = np.diff(out) / np.diff(fine)
-    assert np.all(slope >= -1e-9)
-    assert np.max(np.abs(np.diff(slope))) < 1e-2
+def _step_sequence() -> tuple[np.ndarray, np.ndarray]:
+    """Stance for frames 0-9 at x = 0 (+-1 mm noise), then a swing: h = 0.01 (t - 9), x = 0.02 (t - 9)."""
+    t = np.arange(20)
+    height = np.where(t < 10, 0.0, 0.01 * (t - 9))
+    x = np.where(t < 10, 0.001 * (-1.0) ** t, 0.02 * (t - 9))
+    return height, np.stack([x, np.zeros(20)], axis=-1)
+
+
+def test_stance_mask_by_hand() -> None:
+    height, xy = _step_sequence()
+    speed = np.where(np.arange(20) < 10, 0.2, 2.0)  # m/s: 2 mm per frame noise in stance, 2 m/s in swing
+    stance = stance_mask(height, speed, threshold=0.02, stance_speed=0.4, min_len=3)
+    # frame 10 is low (0.01 < 0.02) but moves at 2 m/s: swing
+    np.testing.assert_array_equal(stance, np.arange(20) < 10)
+    blip = stance.copy()
+    blip[15] = True  # a one-frame "stance" inside the swing is merged away
+    np.testing.assert_array_equal(stance_mask(np.where(blip, 0.0, 0.05), np.where(blip, 0.0, 2.0), 0.02, 0.4, 3), stance)
+
+
+def test_thresholding_by_hand() -> None:
+    # rise 4 frames, free band 0.02 m, clearance 0.03 m; w = smoothstep(d / 4), d = frames to stance
+    height, xy = _step_sequence()
+    h, out = threshold_foot(height, xy, np.arange(20) < 10, rise_frames=4, free_band=0.02, clearance=0.03)
+    np.testing.assert_allclose(h[:10], 0.0)  # stance: on the ground ...
+    np.testing.assert_allclose(out[:10], 0.0, atol=1e-12)  # ... and held at the median x = 0
+    # frame 10: d = 1, w = 3/16 - 2/64 = 0.15625, h' = w max(0.01, 0.03) = 0.0046875 < 0.01: still held
+    assert h[10] == pytest.approx(0.0046875) and out[10, 0] == pytest.approx(0.0)
+    # frame 11: w = 0.5, h' = 0.015; g = smoothstep((0.015 - 0.01) / 0.02) = 0.15625, x' = g 0.04
+    assert h[11] == pytest.approx(0.015) and out[11, 0] == pytest.approx(0.00625)
+    # frame 12: w = smoothstep(0.75) = 0.84375, h' = 0.0253125; g = smoothstep(0.765625) = 0.860954
+    assert h[12] == pytest.approx(0.0253125) and out[12, 0] == pytest.approx(0.860954 * 0.06, rel=1e-5)
+    # from frame 13 on (d >= 4) the captured trajectory, at least the clearance high
+    np.testing.assert_allclose(h[14:], height[14:])
+    np.testing.assert_allclose(out[14:], xy[14:])
 
 
 def test_config_rejects_unknown_keys_and_bad_values() -> None:
@@ -119,6 +149,9 @@ def test_short_capture_meets_targets(mocap_dir: Path, name: str) -> None:
     clip = result.clip
     assert clip.fps == 100.0 and clip.source == "mocap"
     clip.validate()
+    stats = clip_stats(clip)
+    assert stats["stance_slip_m"] < 0.005  # stance feet are held: no sliding
+    assert all(0.25 < c < 0.8 for c in stats["contact_fraction"])
     # 0.64 s of capture at 60 fps -> 64 frames at 100 Hz; the clip starts at the origin heading +x
     np.testing.assert_allclose(clip.base_pos[0, :2], 0.0, atol=1e-9)
     assert 0.22 < np.median(clip.base_pos[:, 2]) < 0.34  # Go1 trunk height range (go1.md)
@@ -142,6 +175,7 @@ def test_unseen_transformed_capture_meets_targets(mocap_dir: Path) -> None:
     keypoints = Keypoints("walk03_part", keypoints.positions[400:700], keypoints.fps)
     result = retarget(_unseen_capture(keypoints))
     assert_meets_targets(result.metrics)
+    assert clip_stats(result.clip)["stance_slip_m"] < 0.005
     # the mirrored dog walks forward just the same
     assert np.mean(derive(result.clip).x_ref[:, 0]) > 0.3
 

@@ -17,8 +17,17 @@ retarget:
   animal_shoulder_width_m: 0.085
   smoothing_sigma_s: 0.01  # Gaussian smoothing of the keypoints before fitting (0: off)
   ground_percentile: 15.0  # per toe: the contact level is this percentile of its height
-  foot_height_threshold_m: 0.02  # thresholding (Kang et al. 2021), robot scale: below -> 0
-  foot_height_blend_m: 0.03  # ... then a smooth (C1) rise to the captured height over this band
+  # foot-height thresholding (Kang et al. 2021), robot scale: a toe lower than the threshold
+  # and slower than stance_speed_mps is in stance: height 0, held still; phases shorter than
+  # min_phase_s are merged away; off stance the foot rises smoothly (C1) back to the captured
+  # height within foot_rise_s, and leaves its held position only once it is above the contact
+  # height (0.01 m, clip.py), fully foot_free_band_m above it
+  foot_height_threshold_m: 0.02
+  stance_speed_mps: 0.4
+  min_phase_s: 0.03
+  foot_rise_s: 0.05
+  foot_free_band_m: 0.02
+  swing_clearance_m: 0.03  # a swinging foot is at least this high once it has risen
 
 segmentation:
   stand_speed_mps: 0.12  # |forward speed| below: stand

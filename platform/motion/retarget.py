@@ -10,9 +10,11 @@ Steps, per capture (all batched over frames):
 4. trunk position and orientation: least-squares rigid fit (Kabsch) of the Go1's four hip
    positions (HIP_OFFSETS) to the four scaled shoulder/hip keypoints;
 5. feet from the toes: horizontal position = scaled toe moved, in the trunk's yaw frame, from
-   the dog's nominal foot placement to the Go1's (under the thigh joint); height = the
-   thresholded toe height (below ``foot_height_threshold_m`` -> 0, then a C1 rise back to the
-   captured value over ``foot_height_blend_m``) + the foot radius;
+   the dog's nominal foot placement to the Go1's (under the thigh joint); then foot-height
+   thresholding: a toe lower than ``foot_height_threshold_m`` and slower than
+   ``stance_speed_mps`` is in stance, its height set to 0 and its position held; off stance
+   the height rises smoothly (C1) back to the captured one (:func:`threshold_foot`); the foot
+   centre is a foot radius higher;
 6. joint angles by analytic IK per foot (platform/motion/kinematics.py), within the joint
    limits, unreachable targets clamped and counted.
 The clip starts at the origin heading +x.
@@ -27,10 +29,10 @@ from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 from scipy.interpolate import CubicSpline
-from scipy.ndimage import gaussian_filter1d
+from scipy.ndimage import distance_transform_edt, gaussian_filter1d
 
 from envs.go1 import constants as go1
-from platform.motion.clip import Clip
+from platform.motion.clip import CONTACT_HEIGHT, Clip
 from platform.motion.kinematics import feet_ik, feet_in_world, feet_world_to_trunk
 from platform.motion.mocap import Keypoints, load_keypoints
 from platform.motion.rotations import matrix_to_quat, yaw_of
@@ -91,7 +93,11 @@ class RetargetConfig(SectionConfig):
     smoothing_sigma_s: float = 0.01
     ground_percentile: float = 15.0
     foot_height_threshold_m: float = 0.02
-    foot_height_blend_m: float = 0.03
+    stance_speed_mps: float = 0.4
+    min_phase_s: float = 0.03
+    foot_rise_s: float = 0.05
+    foot_free_band_m: float = 0.02
+    swing_clearance_m: float = 0.03
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "shoulder_ids", tuple(int(i) for i in self.shoulder_ids))
@@ -100,7 +106,7 @@ class RetargetConfig(SectionConfig):
             ids = getattr(self, key)
             if len(ids) != go1.NUM_LEGS or not all(0 <= i < 27 for i in ids):
                 raise ValueError(f"retarget.{key}: needs 4 joint ids in 0..26 (leg order FR FL RR RL), got {ids}")
-        for key in ("scale", "fps", "capture_fps", "foot_height_blend_m"):
+        for key in ("scale", "fps", "capture_fps", "stance_speed_mps", "foot_rise_s", "foot_free_band_m"):
             if not getattr(self, key) > 0:
                 raise ValueError(f"retarget.{key}: must be > 0, got {getattr(self, key)}")
         if not 0.0 <= self.ground_percentile <= 50.0:
@@ -117,15 +123,56 @@ class RetargetResult:
     metrics: dict[str, float | int]
 
 
-def threshold_foot_height(height: np.ndarray, threshold: float, blend: float) -> np.ndarray:
-    """Thresholded foot height (Kang et al. 2021), any shape, metres.
+def smoothstep(u: np.ndarray) -> np.ndarray:
+    """3u^2 - 2u^3 on [0, 1] (clipped): rises from 0 to 1 with zero slope at both ends."""
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
 
-    h' = 0 for h <= threshold; h' = h * s(u), u = (h - threshold) / blend, s(u) = 3u^2 - 2u^3
-    for threshold < h < threshold + blend; h' = h above. h' and dh'/dh are continuous: at the top
-    s = 1, and dh'/dh = s'(1) h / blend + s(1) = 1.
+
+def _drop_short_runs(mask: np.ndarray, min_len: int) -> np.ndarray:
+    """(T,) bool with runs of True, then of False, shorter than min_len flipped."""
+    out = mask.copy()
+    for value in (True, False):
+        padded = np.concatenate([[not value], out == value, [not value]]).astype(int)
+        edges = np.flatnonzero(np.diff(padded))
+        for a, b in zip(edges[0::2], edges[1::2]):
+            if b - a < min_len and 0 < a and b < len(out):  # keep runs that touch the clip ends
+                out[a:b] = not value
+    return out
+
+
+def stance_mask(height: np.ndarray, speed: np.ndarray, threshold: float, stance_speed: float, min_len: int) -> np.ndarray:
+    """(T,) bool: the foot is in stance where it is lower than ``threshold`` m and slower than
+    ``stance_speed`` m/s horizontally; phases shorter than min_len frames are merged away."""
+    return _drop_short_runs((height < threshold) & (speed < stance_speed), min_len)
+
+
+def threshold_foot(
+    height: np.ndarray, xy: np.ndarray, stance: np.ndarray, rise_frames: float, free_band: float, clearance: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Foot-height thresholding (Kang et al. 2021) with the stance foot held still, one foot.
+
+    height: (T,) captured height above ground (m); xy: (T, 2) horizontal position (m); stance:
+    (T,) bool (:func:`stance_mask`). In stance the height is 0 and xy is the stance phase's median.
+    Off stance the height rises back to the captured one, h' = w max(h, clearance) with
+    w = smoothstep(d / rise_frames), d = frames to the nearest stance frame (C1 in time; a
+    swinging foot is at least ``clearance`` m up once the rise is over); the foot leaves its
+    held position only once it is off the ground: xy' = lock + g (xy - lock),
+    g = smoothstep((h' - CONTACT_HEIGHT) / free_band), so a foot that counts as in contact
+    (h' < CONTACT_HEIGHT, clip.py) never slides. Returns (h' (T,), xy' (T, 2)).
     """
-    u = np.clip((height - threshold) / blend, 0.0, 1.0)
-    return np.where(height <= threshold, 0.0, height * u * u * (3.0 - 2.0 * u))
+    if not stance.any():
+        return np.maximum(height, 0.0), xy.copy()
+    dist, (nearest,) = distance_transform_edt(~stance, return_indices=True)
+    lock = xy.copy()
+    padded = np.concatenate([[0], stance.astype(int), [0]])
+    edges = np.flatnonzero(np.diff(padded))
+    for a, b in zip(edges[0::2], edges[1::2]):  # per stance phase, a few per second
+        lock[a:b] = np.median(xy[a:b], axis=0)
+    lock = lock[nearest]
+    h = smoothstep(dist / rise_frames) * np.maximum(height, clearance)
+    g = smoothstep((h - CONTACT_HEIGHT) / free_band)
+    return h, lock + g[:, None] * (xy - lock)
 
 
 def kabsch(template: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -194,16 +241,34 @@ def _prepare(keypoints: Keypoints, cfg: RetargetConfig) -> np.ndarray:
     return pos
 
 
+def foot_targets(toes: np.ndarray, rot: np.ndarray, cfg: RetargetConfig) -> np.ndarray:
+    """World foot-centre targets (T, 4, 3) from scaled toes (T, 4, 3) and trunk rotations (T, 3, 3).
+
+    The toes move from the dog's nominal placement to the Go1's (:func:`foot_offsets`, in the
+    trunk's yaw frame), then each foot is thresholded with its stance held (:func:`threshold_foot`).
+    """
+    xy = toes[..., :2] + np.einsum("tij,kj->tki", _heading_frame(rot), foot_offsets(cfg))
+    speed = np.linalg.norm(np.gradient(xy, axis=0), axis=-1) * cfg.fps  # (T, 4) m/s
+    out = np.empty_like(toes)
+    for leg in range(go1.NUM_LEGS):
+        stance = stance_mask(
+            toes[:, leg, 2], speed[:, leg], cfg.foot_height_threshold_m, cfg.stance_speed_mps,
+            max(1, int(round(cfg.min_phase_s * cfg.fps))),
+        )
+        height, out[:, leg, :2] = threshold_foot(
+            toes[:, leg, 2], xy[:, leg], stance, cfg.foot_rise_s * cfg.fps, cfg.foot_free_band_m, cfg.swing_clearance_m
+        )
+        out[:, leg, 2] = height + go1.FOOT_RADIUS
+    return out
+
+
 def retarget(keypoints: Keypoints, cfg: RetargetConfig | None = None, name: str | None = None) -> RetargetResult:
     """Retarget captured keypoints (T0, 27, 3) at keypoints.fps to a Go1 clip at cfg.fps."""
     cfg = cfg or RetargetConfig()
     pos = _prepare(keypoints, cfg)
     rot, base_pos = kabsch(go1.HIP_OFFSETS, pos[:, list(cfg.shoulder_ids)])
     base_quat = matrix_to_quat(rot)
-    toes = pos[:, list(cfg.toe_ids)]  # (T, 4, 3)
-    shift = np.einsum("tij,kj->tki", _heading_frame(rot), foot_offsets(cfg))
-    height = threshold_foot_height(np.maximum(toes[..., 2], 0.0), cfg.foot_height_threshold_m, cfg.foot_height_blend_m)
-    targets = np.concatenate([toes[..., :2] + shift, height[..., None] + go1.FOOT_RADIUS], axis=-1)
+    targets = foot_targets(pos[:, list(cfg.toe_ids)], rot, cfg)
     ik = feet_ik(feet_world_to_trunk(base_pos, base_quat, targets))
     clip = Clip(
         name=name or keypoints.name,
