@@ -134,6 +134,17 @@ def test_set_state_resets_only_the_given_envs_and_runs_forward() -> None:
     np.testing.assert_allclose(physics.sensor("orientation")[[0, 2]], [[1, 0, 0, 0]] * 2, atol=1e-12)
 
 
+def test_trunk_on_the_ground_is_a_trunk_contact() -> None:
+    physics = BatchedPhysics(None, num_envs=2, threads=1)
+    qpos = np.tile(physics.stand_qpos, (2, 1))
+    qpos[1, 2] = 0.055  # env 1: upside down (180 deg about x), box half height 0.057: on its back
+    qpos[1, 3:7] = [0.0, 1.0, 0.0, 0.0]
+    physics.set_state(np.arange(2), qpos, np.zeros((2, 18)))
+    physics.step(np.tile(STAND, (2, 1)))
+    np.testing.assert_array_equal(physics.trunk_contact(), [False, True])
+    np.testing.assert_array_equal(physics.foot_contact(), [[True] * 4, [False] * 4])
+
+
 def test_mass_size_friction_scaling_hits_the_models_and_does_not_compound() -> None:
     physics = BatchedPhysics(None, num_envs=3, threads=1)
     ids = np.array([0, 2])
