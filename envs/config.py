@@ -9,6 +9,8 @@ mutated: parsing builds new dataclass instances.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any, TypeVar
 
 from omegaconf import DictConfig, OmegaConf
@@ -252,3 +254,17 @@ def parse_env_settings(cfg: DictConfig) -> EnvSettings:
         reference=parse(get("reference"), ReferenceConfig, "reference"),
         randomization=parse(get("randomization"), RandomizationConfig, "randomization"),
     )
+
+
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "conf"
+
+
+def compose_config(overrides: Sequence[str] = ()) -> DictConfig:
+    """The root config conf/config.yaml composed with Hydra's compose API (outside ``@hydra.main``).
+
+    For tests, benchmarks and notebooks: ``compose_config(["randomization=none", "reference.horizon=8"])``.
+    """
+    from hydra import compose, initialize_config_dir  # noqa: PLC0415 (hydra is heavy; only here)
+
+    with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
+        return compose("config", overrides=list(overrides))
