@@ -88,16 +88,20 @@ def plot_feet(clip: Clip, features: ClipFeatures, path: Path) -> Path:
     return _save(fig, path)
 
 
-def _shade_labels(ax: plt.Axes, labels: Sequence[str], fps: float) -> None:
-    """Background bands, one colour per state label, named at their start."""
+def _shade_labels(ax: plt.Axes, labels: Sequence[str], fps: float, legend: bool) -> None:
+    """Background bands, one colour per state label ("other" grey); a legend names the colours."""
+    from matplotlib.patches import Patch
+
     labels = np.asarray(labels)
     names = sorted(set(labels.tolist()))
     cmap = plt.get_cmap("tab10")
+    colour = {n: "0.6" if n == "other" else cmap(i % 10) for i, n in enumerate(names)}
     change = np.concatenate([[0], np.flatnonzero(labels[1:] != labels[:-1]) + 1, [len(labels)]])
     for a, b in zip(change[:-1], change[1:]):
-        ax.axvspan(a / fps, b / fps, color=cmap(names.index(labels[a]) % 10), alpha=0.15, lw=0)
-        if b - a > 0.3 * fps:
-            ax.text(a / fps, 1.0, str(labels[a]), transform=ax.get_xaxis_transform(), fontsize=7, va="bottom")
+        ax.axvspan(a / fps, b / fps, color=colour[labels[a]], alpha=0.18, lw=0)
+    if legend:
+        handles = [Patch(color=colour[n], alpha=0.4, label=n) for n in names]
+        ax.legend(handles=handles, loc="lower left", bbox_to_anchor=(0.0, 1.0), ncol=min(len(names), 6), fontsize=7, frameon=False)
 
 
 def plot_velocity(
@@ -121,11 +125,12 @@ def plot_velocity(
         if command is not None and k in columns and columns[k] < command.shape[1]:
             ax.plot(t, command[:, columns[k]], "k--", label="command")
         if labels is not None:
-            _shade_labels(ax, labels, clip.fps)
+            _shade_labels(ax, labels, clip.fps, legend=k == 0)
         ax.set_ylabel(names[k])
-    axes[0].legend(loc="upper right", fontsize=8)
+    if command is not None or labels is None:
+        axes[1].legend(handles=axes[1].get_lines()[:2], loc="upper right", fontsize=8)
     axes[-1].set_xlabel("time (s)")
-    fig.suptitle(f"{clip.name}: trunk velocity" + (" vs command" if command is not None else ""))
+    fig.suptitle(f"{clip.name}: trunk velocity" + (" vs command" if command is not None else "") + (" (bands: state labels)" if labels is not None else ""))
     fig.tight_layout()
     return _save(fig, path)
 
