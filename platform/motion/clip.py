@@ -144,8 +144,12 @@ def derive(clip: Clip) -> ClipFeatures:
     return ClipFeatures(x_ref, base_lin_vel, base_ang_vel, joint_vel, foot_pos, foot_contact)
 
 
-def save(clip: Clip, path: str | os.PathLike) -> Path:
-    """Write a clip whole (temp file in the same folder, then rename)."""
+def save(clip: Clip, path: str | os.PathLike, extra: dict[str, np.ndarray] | None = None) -> Path:
+    """Write a clip whole (temp file in the same folder, then rename).
+
+    ``extra``: more named arrays to store beside the clip (e.g. a synthesized reference's
+    per-frame labels); :func:`load` ignores them.
+    """
     clip.validate(str(path))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -162,6 +166,7 @@ def save(clip: Clip, path: str | os.PathLike) -> Path:
                 base_pos=clip.base_pos.astype(np.float64),
                 base_quat=clip.base_quat.astype(np.float64),
                 joint_pos=clip.joint_pos.astype(np.float64),
+                **(extra or {}),
             )
         os.replace(tmp, path)
     except BaseException:

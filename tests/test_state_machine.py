@@ -1,0 +1,126 @@
+"""The animation state machine: routing, continuity, look-ahead window, determinism, the synth command."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from platform.motion import library, state_machine
+from platform.motion.clip import derive, load
+from platform.motion.gaits import TRANSITION_PAIRS
+
+REPO = Path(__file__).resolve().parents[1]
+SCRIPT = "stand:2,slow:3,fast:4,fast-left:3,stand:2,kick,jump"
+
+
+@pytest.fixture(scope="module")
+def lib() -> library.MotionLibrary:
+    # the default library (reused from .cache/motion when unchanged; the jump solve is cached too)
+    return library.load_library(library.ensure_default_library(library.REPO_ROOT / ".cache/motion", None, progress=False))
+
+
+def _clips_played(labels: np.ndarray) -> list[str]:
+    return [str(c) for i, c in enumerate(labels) if i == 0 or c != labels[i - 1]]
+
+
+def test_script_plays_the_route_with_kick_through_stand(lib) -> None:
+    ref = state_machine.synthesize(lib, SCRIPT, seed=0)
+    played = _clips_played(ref.labels["clip"])
+    assert played == [
+        "stand", "stand->slow", "slow", "slow->fast", "fast", "fast->fast-left", "fast-left",
+        "fast-left->stand", "stand", "kick", "stand", "jump", "stand",
+    ]
+    # 2 + 3 + 4 + 3 + 2 s of held commands, then the kick (3.51 s) and the jump, each back to stand
+    assert ref.duration > 14.0 and not ref.loop and ref.source == "synthetic"
+    assert set(ref.labels["source"]) == {"synthetic", "sketch", "trajopt"}
+
+
+def test_reference_is_as_smooth_as_its_clips(lib) -> None:
+    ref = state_machine.synthesize(lib, SCRIPT, seed=0)
+    clips = list(lib.clips.values())
+    own = lambda f, order: max(np.abs(np.diff(f(c), order, axis=0)).max() for c in clips)  # noqa: E731
+    for field in (lambda c: c.joint_pos, lambda c: c.base_pos):
+        # pose steps (order 1) and velocity steps (order 2) across clip boundaries stay within the clips' own
+        for order in (1, 2):
+            assert np.abs(np.diff(field(ref), order, axis=0)).max() <= own(field, order) + 1e-9
+    x_ref = derive(ref).x_ref
+    yaw_steps = np.abs(np.diff(x_ref[:, 2]))
+    assert yaw_steps.max() <= max(np.abs(np.diff(derive(c).x_ref[:, 2])).max() for c in clips) + 1e-9
+    fast_left = ref.labels["clip"] == "fast-left"
+    assert x_ref[fast_left, 2].mean() == pytest.approx(0.6, abs=0.01)  # left = positive yaw rate
+    assert np.allclose(ref.labels["command_velocity"][fast_left], [1.0, 0.0, 0.6], atol=0.01)
+
+
+def test_kick_while_trotting_goes_through_stand(lib) -> None:
+    sm = state_machine.StateMachine(lib, seed=0, start="fast")
+    sm.command("kick")
+    played = []
+    while not sm.skill_done:
+        sm.step()
+        if not played or played[-1] != sm.label()["clip"]:
+            played.append(sm.label()["clip"])
+    # (the seed may start the loop at a cycle boundary, where the machine leaves at once)
+    assert played[-4:] == ["fast->stand", "stand", "kick", "stand"] and set(played[:-4]) <= {"fast"}
+    assert sm.label()["command"] == "stand"  # a skill runs once
+
+
+def test_every_transition_is_reachable(lib) -> None:
+    for a, b in TRANSITION_PAIRS:
+        sm = state_machine.StateMachine(lib, seed=1, start=a)
+        sm.command(b)
+        seen = set()
+        for _ in range(600):
+            sm.step()
+            seen.add(sm.label()["clip"])
+            if sm.label()["clip"] == b:
+                break
+        assert f"{a}->{b}" in seen and sm.label()["clip"] == b, (a, b)
+
+
+def test_window_is_the_future_of_the_stream(lib) -> None:
+    sm = state_machine.StateMachine(lib, seed=0)
+    sm.command("slow")
+    for _ in range(37):
+        sm.step()
+    window = sm.window(16)  # x_ref of frames t+1 .. t+16, shape (16, 19)
+    frames = np.stack([sm.step() for _ in range(18)])
+    assert window.shape == (16, 19)
+    replay = state_machine.StateMachine(lib, seed=0)
+    replay.command("slow")
+    stream = np.stack([replay.step() for _ in range(37 + 18)])
+    x_ref = derive(state_machine._frames_clip(stream, 100.0)).x_ref
+    assert np.allclose(window, x_ref[37:53], atol=1e-9)
+    assert np.allclose(frames, stream[37:], atol=1e-12)
+
+
+def test_same_script_and_seed_give_the_same_reference(lib) -> None:
+    a = state_machine.synthesize(lib, "slow:1.5,stand-left:2,kick", seed=3)
+    b = state_machine.synthesize(lib, "slow:1.5,stand-left:2,kick", seed=3)
+    assert np.array_equal(a.joint_pos, b.joint_pos) and np.array_equal(a.base_pos, b.base_pos)
+    assert list(a.labels["clip"]) == list(b.labels["clip"])
+
+
+def test_bad_script_lists_the_allowed_commands(lib) -> None:
+    with pytest.raises(state_machine.CommandError, match="unknown command 'gallop'.*fast-left"):
+        state_machine.synthesize(lib, "stand:1,gallop:2", seed=0)
+    with pytest.raises(state_machine.CommandError, match="STATE:SECONDS"):
+        state_machine.synthesize(lib, "slow:abc", seed=0)
+
+
+def test_synth_command_writes_a_loadable_reference_with_labels(lib, tmp_path: Path) -> None:
+    out = tmp_path / "ref.npz"
+    run = subprocess.run(
+        [sys.executable, "-m", "platform.motion", "synth", str(lib.root), "--commands", SCRIPT, "--out", str(out)],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
+    )
+    assert run.returncode == 0, run.stderr
+    summary = json.loads(run.stdout.strip().splitlines()[-1])
+    assert summary["clips"][7:10] == ["fast-left->stand", "stand", "kick"]
+    clip = load(out)  # the lead's loader reads it as a plain clip and ignores the labels
+    labels = state_machine.load_labels(out)
+    assert clip.num_frames == summary["frames"] == len(labels["clip"]) == len(labels["command_velocity"])
