@@ -85,3 +85,29 @@ def test_build_command_prints_the_report_last(tmp_path: Path) -> None:
     report = json.loads(run.stdout.strip().splitlines()[-1])
     assert report["states"] == 9 and report["transitions"] == 72
     assert load(out / report["clips"]["fast-right"]).loop
+
+
+def test_build_with_capture_reports_what_came_from_data(tmp_path: Path, mocap_dir: Path) -> None:
+    report = library.build_library(tmp_path / "mocap", None, mocap_dir=mocap_dir, progress=False)
+    assert report["states"] == 9 and report["transitions"] == 72  # the generator fills the rest
+    assert report["states_from_data"] >= 5 and report["transitions_from_data"] >= 5
+    assert report["states_from_data"] + len(report["filled_from_generator"]["states"]) == 9
+    lib = library.load_library(tmp_path / "mocap")
+    for name in report["from_data"]["states"]:
+        assert lib.from_data(name) and lib.clips[name].source == "mocap" and lib.clips[name].loop
+    for name in report["filled_from_generator"]["states"]:
+        assert lib.clips[name].source == "synthetic"
+
+
+@pytest.mark.parametrize("option", ["default", "mocap"])
+def test_motion_config_group_composes(option: str) -> None:
+    from hydra import compose, initialize_config_dir
+
+    overrides = [f"motion={option}"] + (["motion.mocap_dir=../shared/mocap"] if option == "mocap" else [])
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        cfg = compose(config_name="config", overrides=overrides)
+    motion = library.motion_config(cfg)
+    assert motion.name == option and motion.jump.distance_m == 0.45 and motion.kick.pitch_deg == 40.0
+    if option == "mocap":
+        assert "segmentation" in motion and "retarget" in motion
+    assert len(library.library_key(cfg)) == 16
