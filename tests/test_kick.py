@@ -41,6 +41,9 @@ def test_kick_starts_and_ends_in_the_stand_pose() -> None:
     support = [i for i in range(4) if i != 0]
     assert f.foot_contact[:, support].all()
     assert np.abs(np.diff(f.foot_pos[:, support, :2], axis=0)).max() < 1e-9
+    # the kicking foot lifts before it moves: no horizontal motion while within 1 cm of the ground
+    both = f.foot_contact[1:, 0] & f.foot_contact[:-1, 0]
+    assert np.abs(np.diff(f.foot_pos[:, 0, :2], axis=0))[both].max() < 1e-9
 
 
 def test_bad_kick_leg_names_the_key() -> None:

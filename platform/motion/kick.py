@@ -7,7 +7,9 @@ the way up, 1 during the hold, back down symmetrically) and the analytic leg IK:
 
     pitch(t) = -pitch_deg * w(t)                 (nose up is negative pitch about +y)
     trunk(t) = stand + w(t) * (-trunk_back_m, 0, trunk_height_m - stand height)
-    kick foot(t) = (1 - w) * stand foothold + w * (hip_x(top) + foot_forward_m, foothold y, foot_height_m + r)
+    kick foot z(t) = (1 - w) * r + w * (foot_height_m + r)        (r = foot radius)
+    kick foot xy(t) = stand foothold -> (hip_x(top) + foot_forward_m, foothold y), weighted by
+                      smoothstep((w - 0.05) / 0.95): the foot lifts before it moves forward
 
 The other three feet stay on their stand footholds (zero slip). The clip starts and ends at the
 stand pose of the gait generator, so the state machine can enter and leave it from "stand".
@@ -29,6 +31,7 @@ from platform.motion.retarget import config_from_mapping
 from platform.motion.rotations import quat_from_euler, quat_to_euler
 
 KICK_LEGS = ("FR", "FL")
+LIFT_FIRST = 0.05  # share of the rise (in w) in which the kicking foot only lifts
 
 
 class KickConfigError(ValueError):
@@ -89,7 +92,10 @@ def sketch_kick(cfg: Mapping[str, Any], settings: GaitSettings) -> Clip:
     top = int(np.argmax(w))
     hip_top = base_pos[top] + _rotate_pitch(go1.HIP_OFFSETS[leg], pitch[top])
     target = np.array([hip_top[0] + kc.foot_forward_m, feet[0, leg, 1], kc.foot_height_m + go1.FOOT_RADIUS])
-    feet[:, leg] = (1.0 - w)[:, None] * feet[0, leg] + w[:, None] * target
+    # the foot first rises, then also moves forward: no horizontal motion within 1 cm of the ground
+    w_xy = smoothstep((w - LIFT_FIRST) / (1.0 - LIFT_FIRST))
+    feet[:, leg, :2] = (1.0 - w_xy)[:, None] * feet[0, leg, :2] + w_xy[:, None] * target[:2]
+    feet[:, leg, 2] = (1.0 - w) * feet[0, leg, 2] + w * target[2]
     hint = "adjust kick.trunk_height_m, kick.trunk_back_m or kick.foot_forward_m"
     joints = joints_by_ik(base_pos, base_quat, feet, "kick", hint, KickConfigError)
     return Clip("kick", "sketch", settings.fps, False, base_pos, base_quat, joints, skill="kick").validate("kick")
