@@ -158,8 +158,9 @@ def test_short_capture_meets_targets(mocap_dir: Path, name: str) -> None:
 
 
 def _unseen_capture(keypoints: Keypoints) -> Keypoints:
-    """A capture the method never saw: a 10 % smaller dog, mirrored, turned 2 rad, moved away."""
-    pos = keypoints.positions * 0.9
+    """A capture the method never saw: a 10 % smaller dog, mirrored, turned 2 rad, moved away,
+    with 3 mm of extra marker noise."""
+    pos = keypoints.positions * 0.9 + np.random.default_rng(0).normal(0.0, 0.003, keypoints.positions.shape)
     pos[..., 1] *= -1.0
     mirror = np.arange(27)
     for a, b in ((6, 11), (7, 12), (8, 13), (9, 14), (10, 15), (16, 20), (17, 21), (18, 22), (19, 23)):
