@@ -7,6 +7,6 @@ keep_checkpoints: 3
 eval_every: 0  # iterations between evaluation episodes (0: never)
 eval_envs: 16
 eval_steps: 500
-torch_threads: 0  # 0: env.threads
+torch_threads: 1  # torch intra-op threads; 1 is 10-40x faster than 2 on a busy 2-core machine (0: env.threads)
 progress_bar: true
 skill_weights: {}  # {locomotion: w, kick: w, jump: w}; empty: equal shares

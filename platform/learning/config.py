@@ -83,7 +83,7 @@ class TrainerConfig:
     eval_every: int = 0  # iterations between evaluation episodes (0: never)
     eval_envs: int = 16
     eval_steps: int = 500
-    torch_threads: int = 0  # 0: same as env.threads
+    torch_threads: int = 1  # 0: same as env.threads
     progress_bar: bool = True
     skill_weights: dict[str, float] = field(default_factory=dict)  # per-skill clip weights; empty: equal
 

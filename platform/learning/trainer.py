@@ -7,6 +7,7 @@ owns the loop, logs and checkpoints; the algorithm (ppo.PPO) exposes small steps
 from __future__ import annotations
 
 import json
+import os
 import random
 import time
 from collections.abc import Callable, Sequence
@@ -149,7 +150,7 @@ class Trainer:
                    "frames_per_s": frames / (t2 - t0), "collect_s": t1 - t0, "update_s": t2 - t1}
         metrics.update(self._batch_metrics(batch))
         metrics.update({f"loss/{k}": v for k, v in losses.items()})
-        metrics.update({"action_std": float(self.ac.std_head.std().mean()), "std_ceiling": float(self.ac.std_head.ceiling)})
+        metrics.update({"action_std": float(self.ac.std_head.std().detach().mean()), "std_ceiling": float(self.ac.std_head.ceiling)})
         return metrics
 
     def _batch_metrics(self, batch: TensorDictBase) -> dict[str, float]:
@@ -185,6 +186,7 @@ class Trainer:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         if resume:
             self.resume()
+            truncate_metrics(self.run_dir, self.iteration)
         (self.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(self.cfg, resolve=True))
         logger = MetricsLogger(self.run_dir, self.typed["logger"], self.cfg, resume=resume)
         self._restart_env()
@@ -200,6 +202,7 @@ class Trainer:
                 bar.set_postfix(fps=f"{metrics['frames_per_s']:.0f}", reward=f"{metrics['reward']:.3f}",
                                 std=f"{metrics['action_std']:.2f}")
                 if self.iteration % self.tr.checkpoint_every == 0 or self._done():
+                    self._apply_schedules()  # the saved std ceiling is that of the progress reached
                     ckpt.save_checkpoint(self.run_dir, self.state_dict(), self.iteration, self.tr.keep_checkpoints)
                     self._restart_env()
         finally:
@@ -250,6 +253,28 @@ def train(cfg: DictConfig, *, run_dir: Path | None = None, env_factory: EnvFacto
     return Trainer(cfg, run_dir, env_factory, clips).run()
 
 
+def _parsed_lines(path: Path) -> list[tuple[str, dict]]:
+    """(line, object) of every complete JSON line (a line cut by a kill is skipped)."""
+    out = []
+    for line in path.read_text().splitlines():
+        try:
+            out.append((line, json.loads(line)))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def truncate_metrics(run_dir: Path, iteration: int) -> None:
+    """Drops metrics.jsonl lines past ``iteration`` (logged after the checkpoint a resume loads)."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if not path.is_file():
+        return
+    kept = [line for line, m in _parsed_lines(path) if m["iteration"] <= iteration]
+    tmp = path.with_suffix(".jsonl.tmp")
+    tmp.write_text("".join(line + "\n" for line in kept))
+    os.replace(tmp, path)
+
+
 def read_metrics(run_dir: Path) -> list[dict[str, float]]:
     """The run's metrics.jsonl as a list of dicts (one per iteration)."""
-    return [json.loads(line) for line in (Path(run_dir) / "metrics.jsonl").read_text().splitlines() if line.strip()]
+    return [m for _, m in _parsed_lines(Path(run_dir) / "metrics.jsonl")]

@@ -1,0 +1,23 @@
+# @package _global_
+# `python -m platform.train -m +exp=horizon_sweep`: one locomotion policy per reference horizon,
+# two jobs at a time with Hydra's joblib launcher, one MuJoCo thread and one torch thread each.
+defaults:
+  - override /hydra/launcher: joblib
+
+task:
+  action_mode: residual
+  action_scale: 0.25
+env:
+  num_envs: 128
+  threads: 1
+trainer:
+  skill_weights: {locomotion: 1.0}
+  torch_threads: 1
+  max_minutes: 20
+
+hydra:
+  sweeper:
+    params:
+      reference.horizon: 1,2,4,8,16,32
+  launcher:
+    n_jobs: 2

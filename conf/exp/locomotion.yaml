@@ -1,0 +1,7 @@
+# @package _global_
+# Locomotion only: the nine states and their transitions (paper 5.2).
+task:
+  action_mode: residual  # q_des = qj_hat[t+1] + action_scale * a (measured: see platform/learning/README.md)
+  action_scale: 0.25
+trainer:
+  skill_weights: {locomotion: 1.0}

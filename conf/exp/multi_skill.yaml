@@ -1,0 +1,9 @@
+# @package _global_
+# One policy for every skill (the paper's main result): locomotion states and transitions, kick, jump.
+task:
+  action_mode: residual
+  action_scale: 0.25
+trainer:
+  skill_weights: {locomotion: 0.6, kick: 0.2, jump: 0.2}
+  total_frames: 100000000
+  max_minutes: 120

@@ -1,0 +1,82 @@
+"""The LSTM policy: recurrent state resets for exactly the envs whose episode began, and the
+training (recurrent) mode reproduces the step-by-step (collection) mode over whole trajectories."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import set_recurrent_mode
+
+from platform import keys
+from platform.learning.config import ModelConfig
+from platform.learning.policy import build_actor_critic
+
+B, T, OBS = 3, 6, 10
+# episode starts: env 0 restarts at t = 3, env 1 never, env 2 at t = 1 and t = 4
+IS_INIT = torch.zeros(B, T, 1, dtype=torch.bool)
+IS_INIT[:, 0] = True
+IS_INIT[0, 3] = IS_INIT[2, 1] = IS_INIT[2, 4] = True
+
+
+def _ac():
+    torch.manual_seed(0)
+    ac = build_actor_critic(ModelConfig(), obs_dim=OBS, action_dim=2)
+    ac.obs_norm.update(torch.randn(100, OBS))
+    return ac
+
+
+def _sequential(ac, obs: torch.Tensor, is_init: torch.Tensor) -> torch.Tensor:
+    """loc (b, t, 2) stepping one time step at a time, carrying the hidden state, as a rollout does."""
+    b = obs.shape[0]
+    h = torch.full((b, 2, 64), 7.0)  # garbage: must be ignored where is_init
+    c = torch.full((b, 2, 64), -7.0)
+    locs = []
+    for t in range(obs.shape[1]):
+        td = TensorDict({keys.OBSERVATION: obs[:, t], keys.IS_INIT: is_init[:, t],
+                         keys.POLICY_HIDDEN: h, keys.POLICY_CELL: c}, [b])
+        ac.actor(td)
+        locs.append(td[keys.LOC])
+        h, c = td[keys.NEXT, *keys.POLICY_HIDDEN], td[keys.NEXT, *keys.POLICY_CELL]
+    return torch.stack(locs, 1)
+
+
+@torch.no_grad()
+def test_hidden_state_resets_for_exactly_the_envs_that_began_an_episode() -> None:
+    ac = _ac()
+    obs = torch.randn(B, T, OBS)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        loc = _sequential(ac, obs, IS_INIT)
+        # env 0 from t = 3 on must equal a fresh episode on obs[0, 3:]
+        fresh = _sequential(ac, obs[:1, 3:], torch.ones(1, 3, 1, dtype=torch.bool) & (torch.arange(3) == 0).view(1, 3, 1))
+        # env 1 (no restart) must keep its memory: differs from a fresh start at t = 3
+        fresh1 = _sequential(ac, obs[1:2, 3:], torch.ones(1, 3, 1, dtype=torch.bool) & (torch.arange(3) == 0).view(1, 3, 1))
+    assert torch.allclose(loc[0, 3:], fresh[0], atol=1e-6)
+    assert not torch.allclose(loc[1, 3:], fresh1[0], atol=1e-4)
+
+
+@torch.no_grad()
+def test_recurrent_mode_reproduces_the_rollout() -> None:
+    ac = _ac()
+    obs = torch.randn(B, T, OBS)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        loc_seq = _sequential(ac, obs, IS_INIT)
+        td = TensorDict({keys.OBSERVATION: obs, keys.IS_INIT: IS_INIT,
+                         keys.POLICY_HIDDEN: torch.zeros(B, T, 2, 64), keys.POLICY_CELL: torch.zeros(B, T, 2, 64)}, [B, T])
+        with set_recurrent_mode(True):
+            ac.actor(td)
+    assert torch.allclose(td[keys.LOC], loc_seq, atol=1e-5)
+
+
+def test_deterministic_actor_gives_the_mean_and_stochastic_samples_around_it() -> None:
+    ac = _ac()
+    td = TensorDict({keys.OBSERVATION: torch.randn(4, OBS), keys.IS_INIT: torch.ones(4, 1, dtype=torch.bool),
+                     keys.POLICY_HIDDEN: torch.zeros(4, 2, 64), keys.POLICY_CELL: torch.zeros(4, 2, 64)}, [4])
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        a = ac.actor(td.clone())
+    assert torch.equal(a[keys.ACTION], a[keys.LOC])
+    with torch.no_grad():
+        s = ac.actor(td.clone())
+    assert (s[keys.ACTION] - s[keys.LOC]).abs().max() > 1e-3  # std 1.0 at the start
+    assert s[keys.SAMPLE_LOG_PROB].shape == (4,)
