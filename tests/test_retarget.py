@@ -188,3 +188,16 @@ def test_every_capture_meets_targets(mocap_dir: Path) -> None:
     for path in files:
         result = retarget_file(path)
         assert_meets_targets(result.metrics)
+
+
+def _agreement(contact: np.ndarray, a: int, b: int) -> float:
+    """Share of frames where feet a and b are both down or both up (legs FR 0, FL 1, RR 2, RL 3)."""
+    return float(np.mean(contact[:, a] == contact[:, b]))
+
+
+def test_trot_is_diagonal_and_pace_is_lateral(mocap_dir: Path) -> None:
+    # measured: trot diagonal 0.83/0.96 vs lateral 0.13/0.26; pace lateral 0.88/0.81 vs diagonal 0.20/0.11
+    trot = derive(retarget_file(mocap_dir / "dog_trot_joint_pos.txt").clip).foot_contact
+    pace = derive(retarget_file(mocap_dir / "dog_pace_joint_pos.txt").clip).foot_contact
+    assert min(_agreement(trot, 0, 3), _agreement(trot, 1, 2)) > 0.7 > 0.4 > max(_agreement(trot, 0, 2), _agreement(trot, 1, 3))
+    assert min(_agreement(pace, 0, 2), _agreement(pace, 1, 3)) > 0.7 > 0.4 > max(_agreement(pace, 0, 3), _agreement(pace, 1, 2))

@@ -27,8 +27,10 @@ from platform.motion.rotations import quat_to_matrix, yaw_of
 from platform.motion.segmentation import SegmentationConfig, label_frames
 
 #: extra arrays of a synthesized reference that ``show`` plots, by the names they may carry
-COMMAND_KEYS = ("command", "commands", "command_velocity", "commanded_velocity")
-LABEL_KEYS = ("state", "states", "labels", "state_name", "state_names")
+#: (state_machine.save_reference writes ``label_<name>``): numeric (T, k) commands ...
+COMMAND_KEYS = ("label_command_velocity", "command_velocity", "commanded_velocity", "command", "commands")
+#: ... and (T,) string labels
+LABEL_KEYS = ("label_command", "label_state", "state", "states", "labels", "label_label")
 
 
 def clip_stats(clip: Clip) -> dict[str, Any]:
@@ -78,10 +80,13 @@ def load_extras(path: Path) -> dict[str, np.ndarray]:
         return {k: np.asarray(data[k]) for k in data.files}
 
 
-def _find(extras: dict[str, np.ndarray], keys: tuple[str, ...], frames: int) -> np.ndarray | None:
+def _find(extras: dict[str, np.ndarray], keys: tuple[str, ...], frames: int, kind: str) -> np.ndarray | None:
+    """The first of ``keys`` present with ``frames`` rows and dtype kind ``kind`` ("f" number, "U" text)."""
     for key in keys:
-        if key in extras and len(extras[key]) == frames:
-            return extras[key]
+        arr = extras.get(key)
+        if arr is not None and arr.ndim >= 1 and len(arr) == frames:
+            if (kind == "f" and np.issubdtype(arr.dtype, np.number)) or (kind == "U" and arr.dtype.kind in "US"):
+                return arr
     return None
 
 
@@ -102,8 +107,8 @@ def cmd_stats(args: argparse.Namespace) -> dict[str, Any]:
 def cmd_show(args: argparse.Namespace) -> dict[str, Any]:
     clip = load(args.clip)
     extras = load_extras(Path(args.clip))
-    command = _find(extras, COMMAND_KEYS, clip.num_frames)
-    labels = _find(extras, LABEL_KEYS, clip.num_frames)
+    command = _find(extras, COMMAND_KEYS, clip.num_frames, "f")
+    labels = _find(extras, LABEL_KEYS, clip.num_frames, "U")
     if labels is None and clip.skill == "locomotion":
         labels = label_frames(clip, SegmentationConfig.load())
     if command is not None and command.ndim == 1:
