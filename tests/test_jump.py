@@ -33,6 +33,8 @@ def test_jump_goes_045_m_with_a_flight_phase(solved: jump.JumpResult) -> None:
     assert not solved.cached and r["success"] and r["status"] == "Solve_Succeeded"
     assert r["iterations"] > 0
     assert r["dynamics_residual"] < 1e-4  # max trapezoidal defect on the solution
+    # independent: RK4 at 8 substeps per frame with the optimized forces stays within 2 mm of it
+    assert r["rk4_rollout_drift_m"] < 2e-3
     clip = solved.clip
     assert clip.base_pos[-1, 0] - clip.base_pos[0, 0] == pytest.approx(0.45, abs=0.01)
     contact = derive(clip).foot_contact

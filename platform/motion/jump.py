@@ -209,7 +209,7 @@ def solve(jc: JumpConfig, stand_feet_xy: np.ndarray, trunk_height_m: float, fps:
     u0[2::3] = np.where(contact, jc.mass_kg * GRAVITY / 4, 0.0)
     opti.set_initial(x, x0)
     opti.set_initial(u, u0)
-    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": jc.max_iter, "tol": 1e-9})
+    opti.solver("ipopt", {"print_time": False, "expand": True}, {"print_level": 0, "sb": "yes", "max_iter": jc.max_iter, "tol": 1e-9})
     began = time.perf_counter()
     try:
         sol = opti.solve()
@@ -218,6 +218,7 @@ def solve(jc: JumpConfig, stand_feet_xy: np.ndarray, trunk_height_m: float, fps:
         xs, us = np.array(opti.debug.value(x)), np.array(opti.debug.value(u))
     stats = opti.stats()
     residual = dynamics_residual(xs.T, us.T, feet, jc, fps)
+    drift = rollout_drift(xs.T, us.T, feet, jc, fps)
     return {
         "x": xs.T,
         "u": us.T,
@@ -228,10 +229,35 @@ def solve(jc: JumpConfig, stand_feet_xy: np.ndarray, trunk_height_m: float, fps:
             "success": bool(stats.get("success")),
             "iterations": int(stats.get("iter_count", -1)),
             "dynamics_residual": residual,
+            "rk4_rollout_drift_m": drift,
             "solve_s": time.perf_counter() - began,
             "nodes": n,
         },
     }
+
+
+def rollout_drift(xs: np.ndarray, us: np.ndarray, feet: np.ndarray, jc: JumpConfig, fps: float, substeps: int = 8) -> float:
+    """Independent check of the discretization: integrate the rigid body with RK4 (``substeps`` per
+    frame, forces linear between nodes) from the first node and return the largest trunk position
+    error (m) against the collocation solution over all nodes."""
+    import casadi as ca
+
+    f = _dynamics(ca, jc, body_inertia())
+    rate = lambda x, u, p: np.array(f(x, u, p)).ravel()  # noqa: E731
+    h = 1.0 / (fps * substeps)
+    x, worst = xs[0].copy(), 0.0
+    for k in range(len(xs) - 1):
+        p = feet[k].reshape(-1)  # contact points are constant within an interval
+        for j in range(substeps):
+            a, b, c = (j / substeps, (j + 0.5) / substeps, (j + 1) / substeps)
+            ua, ub, uc = ((1 - t) * us[k] + t * us[k + 1] for t in (a, b, c))
+            k1 = rate(x, ua, p)
+            k2 = rate(x + 0.5 * h * k1, ub, p)
+            k3 = rate(x + 0.5 * h * k2, ub, p)
+            k4 = rate(x + h * k3, uc, p)
+            x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        worst = max(worst, float(np.linalg.norm(x[:3] - xs[k + 1, :3])))
+    return worst
 
 
 def dynamics_residual(xs: np.ndarray, us: np.ndarray, feet: np.ndarray, jc: JumpConfig, fps: float) -> float:
