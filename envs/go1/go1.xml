@@ -21,7 +21,7 @@
   </visual>
 
   <asset>
-    <texture name="grid" type="2d" builtin="checker" width="512" height="512" rgb1="0.25 0.3 0.35" rgb2="0.35 0.4 0.45"/>
+    <texture name="grid" type="2d" builtin="checker" width="64" height="64" rgb1="0.25 0.3 0.35" rgb2="0.35 0.4 0.45"/>
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.1"/>
     <material name="body" rgba="0.2 0.2 0.22 1"/>
     <material name="link" rgba="0.75 0.75 0.78 1"/>

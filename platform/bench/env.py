@@ -163,15 +163,35 @@ class RawSide:
         self.rollout.close()
 
 
-def timed(step: Callable[[], None], seconds: float) -> tuple[int, float]:
-    """Call ``step`` for about ``seconds`` wall time; return (calls, elapsed seconds)."""
-    calls, start = 0, time.perf_counter()
+def timed(step: Callable[[], None], seconds: float) -> tuple[int, float, float]:
+    """Call ``step`` for about ``seconds`` wall time; return (calls, wall seconds, CPU seconds).
+
+    CPU seconds are the process's, summed over all its threads (time.process_time).
+    """
+    calls, start, cpu_start = 0, time.perf_counter(), time.process_time()
     while True:
         step()
         calls += 1
         elapsed = time.perf_counter() - start
         if elapsed >= seconds:
-            return calls, elapsed
+            return calls, elapsed, time.process_time() - cpu_start
+
+
+def cpu_figures(totals: dict[str, list], threads: int) -> dict[str, float]:
+    """CPU ms per policy step of each side, and the ratio they predict on an idle machine.
+
+    On a shared machine wall time depends on the neighbours' load; CPU time much less. If the
+    env's CPU beyond raw stepping is single-threaded Python (it is: the task and TorchRL), an idle
+    T-core machine would give ratio = (raw_cpu / T) / (raw_cpu / T + (env_cpu - raw_cpu)).
+    """
+    env_cpu = 1e3 * totals["env"][2] / totals["env"][0]
+    raw_cpu = 1e3 * totals["raw"][2] / totals["raw"][0]
+    physics = raw_cpu / threads
+    return {
+        "env_cpu_ms_per_step": round(env_cpu, 3),
+        "raw_cpu_ms_per_step": round(raw_cpu, 3),
+        "idle_ratio_estimate": round(physics / (physics + max(env_cpu - raw_cpu, 0.0)), 4),
+    }
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -187,14 +207,13 @@ def run(args: argparse.Namespace) -> dict:
         raw.step()
     env.resets = 0
     per_side = args.seconds / (2 * args.rounds)
-    totals = {"env": [0, 0.0], "raw": [0, 0.0]}
+    totals = {"env": [0, 0.0, 0.0], "raw": [0, 0.0, 0.0]}
     progress = tqdm(range(args.rounds), desc="bench env", file=sys.stderr, unit="round")
     for _ in progress:
         for name, side in (("env", env), ("raw", raw)):
-            calls, elapsed = timed(side.step, per_side)
-            totals[name][0] += calls
-            totals[name][1] += elapsed
-        rates = {k: args.num_envs * c / max(t, 1e-9) for k, (c, t) in totals.items()}
+            for i, value in enumerate(timed(side.step, per_side)):
+                totals[name][i] += value
+        rates = {k: args.num_envs * c / max(t, 1e-9) for k, (c, t, _) in totals.items()}
         progress.set_postfix(env=f"{rates['env']:.0f}/s", raw=f"{rates['raw']:.0f}/s")
     env_rate = args.num_envs * totals["env"][0] / totals["env"][1]
     raw_rate = args.num_envs * totals["raw"][0] / totals["raw"][1]
@@ -208,6 +227,7 @@ def run(args: argparse.Namespace) -> dict:
         "seconds": args.seconds,
         "rounds": args.rounds,
         "resets_per_s": round(env.resets / totals["env"][1], 1),
+        **cpu_figures(totals, args.threads),
         "substeps": env.physics.substeps,
         "subject": args.subject,
         "torch_threads": args.torch_threads,
