@@ -49,12 +49,24 @@ def skill_names(env: EnvBase, clips: Sequence[Clip]) -> tuple[str, ...]:
     return tuple(build_clip_bank(clips).skills)
 
 
+def validate_config(cfg: DictConfig) -> dict[str, Any]:
+    """Every group checked before anything is built: learning groups here, env groups by envs.config.
+
+    Raises ConfigError (learning) or envs.config.ConfigError, each naming the key.
+    """
+    from envs.config import parse_env_settings
+
+    typed = validate_learning_config(cfg)
+    parse_env_settings(cfg)
+    return typed
+
+
 class Trainer:
     """Holds env, actor-critic, PPO, logger; ``run()`` trains until the frame or time budget."""
 
     def __init__(self, cfg: DictConfig, run_dir: Path, env_factory: EnvFactory | None = None,
                  clips: Sequence[Clip] | None = None) -> None:
-        self.typed = validate_learning_config(cfg)
+        self.typed = validate_config(cfg)
         self.cfg, self.run_dir = cfg, Path(run_dir)
         self.tr, self.mcfg, self.acfg = self.typed["trainer"], self.typed["model"], self.typed["algo"]
         self.seed = int(cfg.seed)

@@ -1,0 +1,78 @@
+"""Every exp/ preset trains end to end for two tiny iterations on the real batched env, and the
+run it leaves behind (metrics.jsonl, checkpoints, load_run, make_policy_env) is what a user reads."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from platform import keys
+from platform.learning.checkpoint import CheckpointError, list_checkpoints, load_checkpoint, load_run, make_policy_env
+from platform.learning.trainer import read_metrics, train
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = ["env.num_envs=4", "env.threads=1", "trainer.rollout_steps=8", "trainer.total_frames=64",
+        "trainer.checkpoint_every=1", "trainer.progress_bar=false", "algo.epochs=1", "algo.minibatches=2"]
+
+
+def _cfg(overrides: list[str]):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        return compose("config", overrides=[*TINY, *overrides])
+
+
+@pytest.mark.parametrize("exp", ["locomotion", "kick", "jump", "multi_skill", "horizon_sweep"])
+def test_every_exp_trains_two_iterations(exp: str, tmp_path: Path) -> None:
+    cfg = _cfg([f"+exp={exp}", "logger=none", "trainer.max_minutes=null"])
+    run_dir = train(cfg, run_dir=tmp_path)
+    metrics = read_metrics(run_dir)
+    assert [m["iteration"] for m in metrics] == [1, 2]
+    assert [m["frames"] for m in metrics] == [32, 64]  # 4 envs x 8 steps per iteration
+    last = metrics[-1]
+    for key in ("reward", "reward/r_v", "reward/r_h", "reward/r_b", "reward/r_tau", "reward/r_j",
+                "loss/loss_objective", "loss/loss_critic", "loss/kl_approx", "loss/clip_fraction",
+                "action_std", "frames_per_s"):
+        assert key in last and last[key] == last[key], key  # present and not NaN
+    assert 0.0 <= last["reward"] <= 1.0  # eq. (1): weights sum to 1, every term in [0, 1]
+    assert last["action_std"] == pytest.approx(last["std_ceiling"], rel=1e-5) or last["action_std"] < last["std_ceiling"]
+    assert [p.name for p in list_checkpoints(run_dir)] == ["ckpt_000001.pt", "ckpt_000002.pt"]
+
+
+def test_the_run_reloads_as_a_deterministic_policy(tmp_path: Path) -> None:
+    run_dir = train(_cfg(["+exp=locomotion", "logger=csv", "trainer.eval_every=2", "trainer.eval_envs=2",
+                          "trainer.eval_steps=10"]), run_dir=tmp_path)
+    assert "eval/joint_rmse_rad" in read_metrics(run_dir)[-1]
+    assert (run_dir / "metrics.csv").read_text().startswith("iteration,frames")
+    run = load_run(run_dir)
+    assert (run.iteration, run.frames) == (2, 64)
+    # std schedule: at the end of the budget the ceiling is std_final = 0.1
+    assert float(run.ac.std_head.ceiling) == pytest.approx(0.1)
+    from platform.learning.sampler import load_training_clips
+
+    clips = [c for c in load_training_clips(run.cfg) if c.skill == "locomotion"][:2]
+    actions = []
+    for _ in range(2):  # two fresh envs, same seed: the deterministic policy must act the same
+        env = make_policy_env(run, clips, num_envs=2, seed=3, init="start", randomization="none")
+        td = env.reset()
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            for _ in range(3):
+                run.actor(td)
+                actions.append(td[keys.ACTION].clone())
+                _, td = env.step_and_maybe_reset(td)
+    assert torch.equal(torch.stack(actions[:3]), torch.stack(actions[3:]))
+    assert actions[0].shape == (2, 12)
+
+
+def test_a_corrupt_checkpoint_falls_back_loudly(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
+    newest = list_checkpoints(run_dir)[-1]
+    newest.write_bytes(b"not a checkpoint")
+    state, path = load_checkpoint(run_dir)
+    assert path.name == "ckpt_000001.pt" and state["iteration"] == 1
+    assert "corrupt" in capsys.readouterr().out
+    with pytest.raises(CheckpointError, match="ckpt_000002.pt"):
+        load_checkpoint(run_dir, which="2")
