@@ -1,0 +1,57 @@
+"""SIGKILL mid-training, then `resume=<run_dir>`: the run goes on from its last checkpoint with the
+same frame count and, same seed on one thread, the same metrics as an uninterrupted run."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from platform.learning.trainer import read_metrics
+
+REPO = Path(__file__).resolve().parents[1]
+ITERS = 16
+ARGS = ["+exp=locomotion", "env.num_envs=4", "env.threads=1", "trainer.torch_threads=1", "trainer.rollout_steps=8",
+        f"trainer.total_frames={32 * ITERS}", "trainer.checkpoint_every=2", "trainer.progress_bar=false",
+        "algo.epochs=2", "algo.minibatches=2", "logger=none", "seed=3"]
+TIMING = {"wall_s", "frames_per_s", "collect_s", "update_s"}
+
+
+def _train(run_dir: Path, *extra: str) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "platform.train", *ARGS, f"hydra.run.dir={run_dir}", *extra]
+    return subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _without_timing(metrics: list[dict]) -> list[dict]:
+    return [{k: v for k, v in m.items() if k not in TIMING} for m in metrics]
+
+
+def test_sigkill_then_resume_continues_like_an_uninterrupted_run(tmp_path: Path) -> None:
+    reference = _train(tmp_path / "uninterrupted")
+    killed_dir = tmp_path / "killed"
+    victim = _train(killed_dir)
+    ckpt = killed_dir / "checkpoints" / "ckpt_000004.pt"
+    deadline = time.time() + 400
+    while not ckpt.exists() and victim.poll() is None and time.time() < deadline:
+        time.sleep(0.02)
+    os.kill(victim.pid, signal.SIGKILL)
+    victim.wait()
+    assert victim.returncode == -signal.SIGKILL, "the run finished before it could be killed"
+    done_before = read_metrics(killed_dir)
+    assert len(done_before) < ITERS
+
+    resumed = subprocess.run([sys.executable, "-m", "platform.train", f"resume={killed_dir}", "trainer.progress_bar=false",
+                              f"hydra.run.dir={tmp_path / 'resume_job'}"], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-2000:]
+    assert reference.wait(timeout=600) == 0, reference.stdout.read()[-2000:]
+
+    after = read_metrics(killed_dir)
+    start = int(resumed.stdout.split("iteration ")[1].split(",")[0])  # "resumed ... iteration K, F frames"
+    assert start >= 4 and start % 2 == 0  # a checkpoint iteration
+    assert [m["iteration"] for m in after] == list(range(1, ITERS + 1))  # nothing lost, nothing twice
+    assert after[start]["frames"] == 32 * (start + 1)  # the frame count goes on from the checkpoint
+    uninterrupted = read_metrics(tmp_path / "uninterrupted")
+    assert _without_timing(after[start:]) == _without_timing(uninterrupted[start:])
