@@ -124,3 +124,14 @@ def test_synth_command_writes_a_loadable_reference_with_labels(lib, tmp_path: Pa
     clip = load(out)  # the lead's loader reads it as a plain clip and ignores the labels
     labels = state_machine.load_labels(out)
     assert clip.num_frames == summary["frames"] == len(labels["clip"]) == len(labels["command_velocity"])
+
+
+def test_capture_library_joins_are_blended(tmp_path: Path, mocap_dir: Path) -> None:
+    # captured loops meet synthetic transitions with a mismatch in joints; the machine blends it
+    # out over 0.2 s, so the joint steps (pose and velocity) stay within the library clips' own
+    library.build_library(tmp_path / "lib", None, mocap_dir=mocap_dir, progress=False)
+    lib = library.load_library(tmp_path / "lib")
+    ref = state_machine.synthesize(lib, SCRIPT, seed=0)
+    for order in (1, 2):
+        own = max(np.abs(np.diff(c.joint_pos, order, axis=0)).max() for c in lib.clips.values())
+        assert np.abs(np.diff(ref.joint_pos, order, axis=0)).max() <= own

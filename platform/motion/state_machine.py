@@ -38,7 +38,8 @@ import numpy as np
 from platform.motion import clip as clip_format
 from platform.motion.clip import Clip, derive
 from platform.motion.library import MotionLibrary
-from platform.motion.rotations import quat_multiply, yaw_of
+from platform.motion.gaits import smoothstep
+from platform.motion.rotations import quat_from_euler, quat_multiply, quat_to_euler, yaw_of
 
 FRAME_DIM = 19  # base_pos 3 + base_quat 4 + joint_pos 12
 STAND = "stand"
@@ -111,6 +112,24 @@ class _Cursor:
     placement: np.ndarray
     target: str  # the command in force
     skill_done: bool = False  # set when a skill has been played and the machine is back in stand
+    offset: np.ndarray | None = None  # (15,) join mismatch being blended out: joints, height, roll, pitch
+    since_switch: int = 0  # frames emitted since the offset was set
+
+
+def _features(frame: np.ndarray) -> np.ndarray:
+    """What a join blends (15,): joint positions (12), trunk height, roll, pitch (rad); x, y, yaw are placed."""
+    roll_pitch = quat_to_euler(frame[3:7])[:2]
+    return np.concatenate([frame[7:19], frame[2:3], roll_pitch])
+
+
+def _apply_offset(frame: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """A frame (19,) with a feature offset (15,) added (joints, height, roll, pitch; yaw kept)."""
+    out = frame.copy()
+    out[7:19] += offset[:12]
+    out[2] += offset[12]
+    roll, pitch, yaw = quat_to_euler(frame[3:7])
+    out[3:7] = quat_from_euler(roll + offset[13], pitch + offset[14], yaw)
+    return out
 
 
 class StateMachine:
@@ -120,8 +139,9 @@ class StateMachine:
     t+1 .. t+n; command(name) at any time; label() -> the clip, state and command of the last frame.
     """
 
-    def __init__(self, library: MotionLibrary, seed: int = 0, start: str = STAND) -> None:
+    def __init__(self, library: MotionLibrary, seed: int = 0, start: str = STAND, blend_s: float = 0.2) -> None:
         self.library = library
+        self.blend_frames = max(1, int(round(blend_s * float(library.graph.get("fps", 100.0)))))
         self.fps = float(library.graph.get("fps", 100.0))
         self._infos = self._index(library)
         self._next_hop = self._shortest_paths(library)
@@ -208,22 +228,45 @@ class StateMachine:
         j = int(np.argmin(cost))
         return j, _compose(at, _inverse(info.planar[j]))
 
+    def _residual(self, cur: _Cursor) -> np.ndarray:
+        """The part of the current blend offset still to be applied at the next frame."""
+        if cur.offset is None:
+            return np.zeros(15)
+        return cur.offset * (1.0 - smoothstep(np.array(cur.since_switch / self.blend_frames)))
+
+    def _joined(self, new: _Cursor, reference: np.ndarray, entry: np.ndarray, old: _Cursor) -> _Cursor:
+        """``new`` with the blend offset that makes its entry continue ``reference`` (the frame that
+        should have come, or the last one emitted, against ``entry``, its counterpart in the new clip)."""
+        offset = _features(reference) - _features(entry) + self._residual(old)
+        if np.abs(offset).max() < 1e-9:
+            return new
+        return dataclasses.replace(new, offset=offset, since_switch=0)
+
     def _switch(self, cur: _Cursor, info: _ClipInfo) -> _Cursor:
         """Cursor after clip ``info`` reached an exit (a loop exit point or a clip's end)."""
+        if info.kind == "state":
+            return self._leave_loop(cur, info)
+        loop = self._infos[self.library.states[info.target]]
+        world = _compose(cur.placement, info.planar[-1])
+        j, placement = self._enter_loop(loop, info, _compose(world, info.end_step))
+        new = _Cursor(loop.name, j, placement, cur.target, skill_done=cur.skill_done or info.kind == "skill")
+        last = _place(info.frames[-1:], cur.placement)[0]
+        return self._joined(new, last, _place(loop.frames[j - 1 : j] if j else loop.frames[-1:], placement)[0], cur)
+
+    def _leave_loop(self, cur: _Cursor, info: _ClipInfo) -> _Cursor:
+        """At a loop's exit point or wrap: continue the loop, or start the clip the command asks for."""
         world = lambda k: _compose(cur.placement, info.planar[k])  # noqa: E731
         at = _compose(world(len(info.frames) - 1), info.end_step) if cur.frame == len(info.frames) else world(cur.frame)
-        if info.kind == "state":
-            name, target = self._next_clip(info.label, cur.target)
-            nxt = self._infos[name]
-            if nxt.name == info.name:  # continue the loop
-                start = 0 if cur.frame == len(info.frames) else cur.frame
-                return dataclasses.replace(cur, frame=start, placement=_compose(at, _inverse(info.planar[start])))
-            # a skill, once begun, is done: the command falls back to stand
-            target = STAND if nxt.kind == "skill" else target
-            return _Cursor(nxt.name, 0, _compose(at, _inverse(nxt.planar[0])), target)
-        loop = self._infos[self.library.states[info.target]]
-        j, placement = self._enter_loop(loop, info, at)
-        return _Cursor(loop.name, j, placement, cur.target, skill_done=cur.skill_done or info.kind == "skill")
+        start = 0 if cur.frame == len(info.frames) else cur.frame
+        name, target = self._next_clip(info.label, cur.target)
+        nxt = self._infos[name]
+        if nxt.name == info.name:  # continue the loop
+            return dataclasses.replace(cur, frame=start, placement=_compose(at, _inverse(info.planar[start])))
+        # a skill, once begun, is done: the command falls back to stand
+        target = STAND if nxt.kind == "skill" else target
+        new = _Cursor(nxt.name, 0, _compose(at, _inverse(nxt.planar[0])), target)
+        would_be = _place(info.frames[start : start + 1], _compose(at, _inverse(info.planar[start])))[0]
+        return self._joined(new, would_be, _place(nxt.frames[:1], new.placement)[0], cur)
 
     def _advance(self, cur: _Cursor) -> tuple[np.ndarray, _Cursor, str]:
         """Emit one frame from ``cur``; returns the frame (19,), the next cursor and the clip name."""
@@ -235,7 +278,13 @@ class StateMachine:
             cur = self._switch(cur, info)
             info = self._infos[cur.clip]
         frame = _place(info.frames[cur.frame : cur.frame + 1], cur.placement)[0]
-        return frame, dataclasses.replace(cur, frame=cur.frame + 1), info.name
+        if cur.offset is not None:
+            if cur.since_switch >= self.blend_frames:
+                cur = dataclasses.replace(cur, offset=None)
+            else:
+                frame = _apply_offset(frame, self._residual(cur))
+        nxt = dataclasses.replace(cur, frame=cur.frame + 1, since_switch=cur.since_switch + 1)
+        return frame, nxt, info.name
 
     def _fill(self, n: int) -> None:
         cur = self._ahead[-1][1] if self._ahead else self._cursor
