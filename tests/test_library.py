@@ -111,3 +111,13 @@ def test_motion_config_group_composes(option: str) -> None:
     if option == "mocap":
         assert "segmentation" in motion and "retarget" in motion
     assert len(library.library_key(cfg)) == 16
+
+
+def test_cache_build_keeps_a_library_that_appeared_meanwhile(tmp_path: Path) -> None:
+    # two training processes (a Hydra multirun) may build the same cached library at once
+    out = tmp_path / "lib"
+    library.build_library(out, None, progress=False)
+    stamp = (out / "graph.json").stat().st_mtime_ns
+    library.build_library(out, None, progress=False, replace=False)
+    assert (out / "graph.json").stat().st_mtime_ns == stamp
+    assert [p.name for p in tmp_path.iterdir()] == ["lib"]  # no temp folder left behind

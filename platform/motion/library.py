@@ -226,8 +226,11 @@ def coverage_report(graph: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _write_folder(out: Path, clips: dict[str, Clip], graph: dict[str, Any]) -> None:
-    """Write the library whole: into a sibling temp folder, then swap it in place of ``out``."""
+def _write_folder(out: Path, clips: dict[str, Clip], graph: dict[str, Any], replace: bool = True) -> None:
+    """Write the library whole: into a sibling temp folder, then swap it in place of ``out``.
+
+    replace=False (a cache): if another process has put a library at ``out`` meanwhile, keep
+    that one and drop ours (renaming onto an existing folder fails atomically)."""
     if out.exists() and any(out.iterdir()) and not (out / GRAPH_FILE).is_file():
         raise LibraryError(f"library {out}: the folder exists and is not a motion library (no {GRAPH_FILE}); refusing to replace it")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -236,19 +239,27 @@ def _write_folder(out: Path, clips: dict[str, Clip], graph: dict[str, Any]) -> N
         for name, clip in clips.items():
             clip_format.save(clip, tmp / graph["clips"][name]["file"])
         (tmp / GRAPH_FILE).write_text(json.dumps(graph, indent=1) + "\n")
-        if out.exists():
+        if out.exists() and replace:
             shutil.rmtree(out)
-        os.replace(tmp, out)
+        try:
+            os.replace(tmp, out)
+        except OSError:
+            if replace or not (out / GRAPH_FILE).is_file():
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)  # a concurrent build won: use it
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
 
 
-def build_library(out: Path, cfg: Mapping[str, Any] | None = None, mocap_dir: Path | None = None, progress: bool = True) -> dict[str, Any]:
+def build_library(
+    out: Path, cfg: Mapping[str, Any] | None = None, mocap_dir: Path | None = None, progress: bool = True, replace: bool = True
+) -> dict[str, Any]:
     """Build the library into folder ``out`` and return its coverage report (see :func:`coverage_report`).
 
     cfg: the motion config (or a root config with a ``motion`` section); None = conf/motion/default.yaml.
-    mocap_dir: a folder of dog captures (../shared/mocap format); None = no data (all synthetic).
+    mocap_dir: a folder of dog captures (../shared/mocap format); None = cfg.mocap_dir, or no data.
+    replace: replace an existing library at ``out`` (False: keep it if one appears meanwhile).
     """
     cfg = motion_config(cfg)
     if mocap_dir is None and cfg.get("mocap_dir"):
@@ -260,7 +271,7 @@ def build_library(out: Path, cfg: Mapping[str, Any] | None = None, mocap_dir: Pa
     graph["solver"] = solver_reports
     graph["report"] = {k: v for k, v in coverage_report(graph).items() if k != "clips"}
     clips = {c.name: c for group in (states, transitions, skills) for c in group.values()}
-    _write_folder(Path(out), clips, graph)
+    _write_folder(Path(out), clips, graph, replace)
     return coverage_report(graph)
 
 
@@ -324,5 +335,5 @@ def ensure_default_library(cache_dir: Path, cfg: Mapping[str, Any] | None = None
     cfg = motion_config(cfg)
     root = Path(cache_dir) / f"library-{library_key(cfg)}"
     if not (root / GRAPH_FILE).is_file():
-        build_library(root, cfg, progress=progress)
+        build_library(root, cfg, progress=progress, replace=False)
     return root
