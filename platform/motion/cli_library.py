@@ -62,5 +62,5 @@ def main(argv: list[str] | None = None) -> None:
     args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
     try:
         args.run(args)
-    except (library.LibraryError, ValueError) as exc:
+    except (library.LibraryError, ValueError, OSError) as exc:
         sys.exit(f"error: {exc}")
