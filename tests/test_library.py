@@ -121,3 +121,10 @@ def test_cache_build_keeps_a_library_that_appeared_meanwhile(tmp_path: Path) -> 
     library.build_library(out, None, progress=False, replace=False)
     assert (out / "graph.json").stat().st_mtime_ns == stamp
     assert [p.name for p in tmp_path.iterdir()] == ["lib"]  # no temp folder left behind
+
+
+def test_where_the_library_lies_is_not_part_of_its_key() -> None:
+    cfg = library.motion_config(None)
+    cfg.cache_dir = "/elsewhere"
+    cfg.library = None
+    assert library.library_key(cfg) == library.library_key(None)

@@ -5,6 +5,8 @@ fps: 100  # clip rate (DESIGN.md)
 mocap_dir: null
 # where `ensure_default_library` builds and caches the library (a hash of these inputs names it)
 cache_dir: .cache/motion
+library: null  # a built library folder to use as is (training/evaluation read it instead of building)
+demo: false  # train on envs.demo_clips instead of the library (platform/learning/sampler.py)
 
 gaits:
   trunk_height_m: 0.28

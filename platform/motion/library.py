@@ -44,6 +44,10 @@ SKILL_NAMES: tuple[str, ...] = ("kick", "jump")
 _CODE_FILES = ("gaits.py", "kick.py", "jump.py", "library.py", "clip.py", "kinematics.py", "retarget.py", "segmentation.py")
 
 
+#: motion config keys that say where a library lies or whether to use one, not what it holds
+_NOT_INPUTS = ("cache_dir", "library", "demo")
+
+
 class LibraryError(ValueError):
     """A missing or malformed library: the message names the folder or file and the field."""
 
@@ -319,7 +323,7 @@ def library_key(cfg: Mapping[str, Any] | None) -> str:
     """Hash of the inputs of a build: the motion config, the code of the motion generators and the
     capture files (names, sizes, times) when the config names a mocap_dir."""
     cfg = motion_config(cfg)
-    plain = OmegaConf.to_container(cfg, resolve=True)
+    plain = {k: v for k, v in OmegaConf.to_container(cfg, resolve=True).items() if k not in _NOT_INPUTS}  # type: ignore[union-attr]
     mocap = _resolve_dir(cfg.mocap_dir, REPO_ROOT) if cfg.get("mocap_dir") else None
     digest = hashlib.sha256(json.dumps([plain, _mocap_fingerprint(mocap)], sort_keys=True, default=str).encode())
     here = Path(__file__).parent
