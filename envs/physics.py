@@ -135,6 +135,9 @@ class BatchedPhysics:
         self.nominal_geom_rbound = m.geom_rbound.copy()
         self.nominal_geom_aabb = m.geom_aabb.copy()
         self.nominal_floor_friction = float(m.geom_friction[self.index.floor_geom, 0])
+        # make the fields mj_setConst derives from masses (subtree masses, inverse weights, M0, ...)
+        # per-env now, once, rather than at the first randomized reset
+        b.set_const()
 
     def _integration_state_after_reset(self) -> np.ndarray:
         """(nstate,) the batch's state row of a freshly ``mj_resetData``-ed env (time 0, qpos0, zeros)."""
