@@ -19,5 +19,3 @@ hydra:
   sweeper:
     params:
       reference.horizon: 1,2,4,8,16,32
-  launcher:
-    n_jobs: 2

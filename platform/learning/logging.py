@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import secrets
 from pathlib import Path
 from typing import Any
 
@@ -63,7 +64,7 @@ class MetricsLogger:
         import wandb
 
         run_id_file = self.run_dir / "wandb_run_id.txt"
-        run_id = run_id_file.read_text().strip() if resume and run_id_file.is_file() else wandb.util.generate_id()
+        run_id = run_id_file.read_text().strip() if resume and run_id_file.is_file() else secrets.token_hex(4)
         run_id_file.write_text(run_id)
         return wandb.init(
             project=self.cfg.project,
