@@ -73,9 +73,20 @@ def test_segment_library_states_transitions_and_report() -> None:
         assert clip.loop and clip.name == name and 0.6 <= clip.duration <= 2.0
     trans = result.transitions[("slow", "fast")]
     v = derive(trans).x_ref[:, 0]
-    # 0.5 s either side of the change: starts slow, ends fast
-    assert trans.num_frames == 100 and v[5] == pytest.approx(0.5, abs=0.01) and v[-5] == pytest.approx(1.5, abs=0.01)
+    # 0.2 s to 1.0 s of slow before the change, 0.5 s of fast after it
+    assert 0.7 <= trans.duration <= 1.5 and v[5] == pytest.approx(0.5, abs=0.01) and v[-5] == pytest.approx(1.5, abs=0.01)
+    # a steady profile repeats its phase exactly: the start matches the slow loop's first frame
+    assert result.report["transition_start_mismatch"]["slow->fast"] < 1e-9
     assert result.labels[0].shape == (1400,)
+
+
+def test_transitions_need_loops_of_both_states() -> None:
+    # 1.0 s of slow is too short for a 1.5 s loop: no slow loop, so no transition through slow
+    clip = profile_clip([(3.0, 0.0, 0.0), (1.0, 0.5, 0.0), (3.0, 1.5, 0.0)])
+    result = segment_library([clip], SegmentationConfig(loop_min_s=1.5, loop_max_s=2.0))
+    assert set(result.states) == {"stand", "fast"}
+    assert result.transitions == {}
+    assert result.report["transitions_without_data_loops"] == ["slow->fast", "stand->slow"]
 
 
 def test_unknown_segmentation_key_is_named() -> None:

@@ -40,4 +40,4 @@ segmentation:
   min_height_m: 0.2  # ... and frames with a lower trunk
   loop_min_s: 0.6  # a looping state clip lasts at least this long
   loop_max_s: 2.0  # ... and at most this long
-  transition_pad_s: 0.5  # a transition clip spans this long before and after the label change
+  transition_pad_s: 0.5  # a transition clip spans 0.2 s to 2x this before the label change, this after

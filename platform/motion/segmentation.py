@@ -11,8 +11,10 @@ From the labels come
   and ``loop_max_s`` long, whose last frame best matches its first (joints, joint velocities,
   height, gravity direction and trunk velocity: the same gait phase), with the small remaining
   joint and height mismatch spread linearly over the clip so that the wrap is continuous;
-- one transition clip per ordered pair (a, b) of states that follow each other in the data:
-  ``transition_pad_s`` of a, then ``transition_pad_s`` of b (shorter where a segment is).
+- one transition clip per ordered pair (a, b) of states that follow each other in the data and
+  both have a loop: from the frame of a (0.2 s to 2 ``transition_pad_s`` before the change)
+  whose gait phase best matches a's loop's first frame, to ``transition_pad_s`` into b
+  (shorter where b's run is).
 State names: "stand", "stand-left", "stand-right", "slow", "slow-left", ..., "fast-right".
 """
 
@@ -198,9 +200,15 @@ def loop_clip(clip: Clip, i: int, j: int, name: str) -> Clip:
 
 
 def segment_library(clips: Sequence[Clip], cfg: SegmentationConfig | Mapping[str, Any] | None = None) -> SegmentationResult:
-    """Label the clips, extract a loop per state found and a transition clip per ordered pair found."""
+    """Label the clips, extract a loop per state found and a transition clip per ordered pair found.
+
+    A transition is kept only where both its states have a loop from the data, and it starts at
+    the frame (0.2 s to 2 ``transition_pad_s`` before the change) whose gait phase best matches
+    the first frame of its source loop, so that leaving the loop at its wrap is as continuous
+    as the data allows.
+    """
     cfg = cfg if isinstance(cfg, SegmentationConfig) else SegmentationConfig.from_mapping(cfg)
-    labels, candidates_loop, candidates_trans = [], {}, {}
+    labels, loops, changes = [], {}, {}
     seconds = {s: 0.0 for s in STATES}
     for clip in clips:
         features = derive(clip)
@@ -213,29 +221,46 @@ def segment_library(clips: Sequence[Clip], cfg: SegmentationConfig | Mapping[str
                 continue
             seconds[name] += (b - a) / clip.fps
             found = best_loop(phase, a, b, int(cfg.loop_min_s * clip.fps), int(cfg.loop_max_s * clip.fps))
-            if found and (name not in candidates_loop or found[2] < candidates_loop[name][0]):
-                candidates_loop[name] = (found[2], clip, found[0], found[1])
-        _collect_transitions(clip, runs, cfg, candidates_trans)
-    states = {name: loop_clip(clip, i, j, name) for name, (_, clip, i, j) in candidates_loop.items()}
-    transitions = {pair: _slice(clip, a, b, f"{pair[0]}->{pair[1]}", loop=False) for pair, (_, clip, a, b) in candidates_trans.items()}
+            if found and (name not in loops or found[2] < loops[name][0]):
+                loops[name] = (found[2], clip, found[0], found[1])
+        for (a0, a1, first), (_, b1, second) in zip(runs[:-1], runs[1:]):
+            if OTHER not in (first, second):
+                changes.setdefault((first, second), []).append((clip, phase, a0, a1, b1))
+    states = {name: loop_clip(clip, i, j, name) for name, (_, clip, i, j) in loops.items()}
+    transitions, start_mismatch = _transitions(changes, states, cfg)
     report = {
         "states_from_data": [s for s in STATES if s in states],
         "transitions_from_data": [f"{a}->{b}" for a, b in PAIRS if (a, b) in transitions],
+        "transitions_without_data_loops": sorted(f"{a}->{b}" for a, b in changes if (a, b) not in transitions),
         "num_states": len(states),
         "num_transitions": len(transitions),
         "seconds_per_state": {s: round(t, 2) for s, t in seconds.items()},
-        "loop_mismatch": {name: round(c[0], 4) for name, c in candidates_loop.items()},
+        "loop_mismatch": {name: round(c[0], 4) for name, c in loops.items()},
+        "transition_start_mismatch": {f"{a}->{b}": round(c, 4) for (a, b), c in start_mismatch.items()},
     }
     return SegmentationResult(states, transitions, labels, report)
 
 
-def _collect_transitions(clip: Clip, runs: list[tuple[int, int, str]], cfg: SegmentationConfig, out: dict) -> None:
-    """Keep, per ordered pair, the longest window around a change from one state run to the next."""
-    pad = int(cfg.transition_pad_s * clip.fps)
-    for (a0, a1, first), (_, b1, second) in zip(runs[:-1], runs[1:]):
-        if OTHER in (first, second):
+def _transitions(
+    changes: dict[tuple[str, str], list[tuple[Clip, np.ndarray, int, int, int]]],
+    states: dict[str, Clip],
+    cfg: SegmentationConfig,
+) -> tuple[dict[tuple[str, str], Clip], dict[tuple[str, str], float]]:
+    """Per ordered pair with both loops, the change whose start best matches the source loop's first frame."""
+    loop_start = {name: _phase_features(c, derive(c))[0] for name, c in states.items()}
+    clips, mismatch = {}, {}
+    for (first, second), found in changes.items():
+        if first not in states or second not in states:
             continue
-        start, stop = max(a0, a1 - pad), min(b1, a1 + pad)
-        length = stop - start
-        if (first, second) not in out or length > out[(first, second)][0]:
-            out[(first, second)] = (length, clip, start, stop)
+        best = None
+        for clip, phase, a0, a1, b1 in found:
+            pad, lead = int(cfg.transition_pad_s * clip.fps), int(0.2 * clip.fps)
+            lo, hi = max(a0, a1 - 2 * pad), max(a0, a1 - lead)
+            cost = np.linalg.norm(phase[lo : hi + 1] - loop_start[first], axis=1)
+            k = int(np.argmin(cost))
+            if best is None or cost[k] < best[0]:
+                best = (float(cost[k]), clip, lo + k, min(b1, a1 + pad))
+        cost, clip, start, stop = best
+        clips[(first, second)] = _slice(clip, start, stop, f"{first}->{second}", loop=False)
+        mismatch[(first, second)] = cost
+    return clips, mismatch
