@@ -120,6 +120,10 @@ def test_config_rejects_unknown_keys_and_bad_values() -> None:
         RetargetConfig.from_mapping({"scael": 0.8})
     with pytest.raises(ValueError, match="retarget.scale: must be > 0"):
         RetargetConfig.from_mapping({"scale": 0.0})
+    with pytest.raises(ValueError, match="retarget.scale: expected a float, got 'big'"):
+        RetargetConfig.from_mapping({"scale": "big"})
+    with pytest.raises(ValueError, match="retarget.axes.*allowed: unity_left_handed"):
+        RetargetConfig.from_mapping({"axes": "y_down"})
     assert RetargetConfig.load().scale == pytest.approx(0.8)
 
 

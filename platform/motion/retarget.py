@@ -34,7 +34,7 @@ from scipy.ndimage import distance_transform_edt, gaussian_filter1d
 from envs.go1 import constants as go1
 from platform.motion.clip import CONTACT_HEIGHT, Clip
 from platform.motion.kinematics import feet_ik, feet_in_world, feet_world_to_trunk
-from platform.motion.mocap import Keypoints, load_keypoints
+from platform.motion.mocap import AXES, Keypoints, load_keypoints
 from platform.motion.rotations import matrix_to_quat, yaw_of
 
 CONFIG_FILE = Path(__file__).resolve().parents[2] / "conf" / "motion" / "retarget.yaml"
@@ -48,6 +48,14 @@ def config_from_mapping(cls: type[T], mapping: Mapping[str, Any] | None, section
     unknown = sorted(set(mapping) - allowed)
     if unknown:
         raise ValueError(f"{section}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(sorted(allowed))}")
+    kinds = {"float": float, "int": int, "str": str}
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        kind = kinds.get(str(f.type))
+        if kind is not None and f.name in mapping:
+            try:
+                mapping[f.name] = kind(mapping[f.name])
+            except (TypeError, ValueError):
+                raise ValueError(f"{section}.{f.name}: expected a {f.type}, got {mapping[f.name]!r}") from None
     return cls(**mapping)
 
 
@@ -100,6 +108,8 @@ class RetargetConfig(SectionConfig):
     swing_clearance_m: float = 0.03
 
     def __post_init__(self) -> None:
+        if self.axes not in AXES:
+            raise ValueError(f"retarget.axes: {self.axes!r} is not known; allowed: {', '.join(AXES)}")
         object.__setattr__(self, "shoulder_ids", tuple(int(i) for i in self.shoulder_ids))
         object.__setattr__(self, "toe_ids", tuple(int(i) for i in self.toe_ids))
         for key in ("shoulder_ids", "toe_ids"):
