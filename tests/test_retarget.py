@@ -28,7 +28,7 @@ def assert_meets_targets(metrics: dict) -> None:
     assert metrics["foot_rmse_m"] <= TARGETS["foot_rmse_m"], metrics
     assert metrics["unreachable_fraction"] <= TARGETS["unreachable_fraction"], metrics
     assert metrics["max_joint_limit_violation_rad"] == 0.0, metrics
-    assert metrics["min_foot_height_m"] >= -1e-9, metrics
+    assert metrics["min_foot_height_m"] >= 0.0, metrics
 
 
 def test_unity_axes_by_hand() -> None:

@@ -293,14 +293,17 @@ def retarget(keypoints: Keypoints, cfg: RetargetConfig | None = None, name: str 
 
 
 def retarget_metrics(clip: Clip, targets: np.ndarray, reachable: np.ndarray) -> dict[str, float | int]:
-    """foot_rmse_m, unreachable_fraction, max_joint_limit_violation_rad, min_foot_height_m, frames."""
+    """foot_rmse_m, unreachable_fraction, max_joint_limit_violation_rad, min_foot_height_m, frames.
+
+    Lengths and angles are rounded to 1e-9 (m, rad): float round-off (1e-16) is not a miss.
+    """
     feet = feet_in_world(clip.base_pos, clip.base_quat, clip.joint_pos)
     violation = np.maximum(go1.JOINT_LOWER - clip.joint_pos, clip.joint_pos - go1.JOINT_UPPER)
     return {
-        "foot_rmse_m": float(np.sqrt(np.mean(np.sum((feet - targets) ** 2, axis=-1)))),
+        "foot_rmse_m": round(float(np.sqrt(np.mean(np.sum((feet - targets) ** 2, axis=-1)))), 9),
         "unreachable_fraction": float(np.mean(~reachable.all(axis=-1))),
-        "max_joint_limit_violation_rad": float(max(violation.max(), 0.0)),
-        "min_foot_height_m": float((feet[..., 2] - go1.FOOT_RADIUS).min()),
+        "max_joint_limit_violation_rad": round(float(max(violation.max(), 0.0)), 9),
+        "min_foot_height_m": round(float((feet[..., 2] - go1.FOOT_RADIUS).min()), 9) + 0.0,
         "frames": int(clip.num_frames),
         "duration_s": float(clip.duration),
         "mean_yaw_rate_radps": float(np.mean(np.gradient(np.unwrap(yaw_of(clip.base_quat)))) * clip.fps),
