@@ -104,22 +104,22 @@ class EnvSide:
 
 
 class PhysicsSide:
-    """BatchedPhysics.step alone under random q_des (no task, no torch): the wrapper's own cost."""
+    """BatchedPhysics.step alone (no task, no torch) under the raw side's fixed stand controls.
 
-    def __init__(self, cfg, seed: int) -> None:  # noqa: ANN001 (omegaconf.DictConfig)
+    Same models, same controls, same state as (b): the difference is the wrapper's own cost.
+    """
+
+    def __init__(self, cfg, seed: int) -> None:  # noqa: ANN001, ARG002 (omegaconf.DictConfig)
         from envs.physics import BatchedPhysics
 
         self.physics = BatchedPhysics(cfg.robot, int(cfg.env.num_envs), int(cfg.env.threads))
-        rng = np.random.default_rng(seed)
         stand = self.physics.stand_qpos[self.physics.index.joint_qpos]
-        self._q_des = stand + 0.2 * rng.standard_normal((ACTION_BANK, self.physics.num_envs, len(stand)))
-        self._i = 0
+        self._q_des = np.tile(stand, (self.physics.num_envs, 1))
         self.obs_dim = 0
         self.resets = 0
 
     def step(self) -> None:
-        self.physics.step(self._q_des[self._i % ACTION_BANK])
-        self._i += 1
+        self.physics.step(self._q_des)
 
     def close(self) -> None:
         self.physics.close()
