@@ -7,7 +7,7 @@ entropy_coeff: 0.0
 critic_coeff: 1.0
 loss_critic_type: l2
 normalize_advantage: true
-epochs: 5
+epochs: 3
 minibatches: 4  # over environments: each minibatch holds whole env trajectories
 lr: 1.0e-3
 lr_schedule: adaptive  # adaptive (KL, rsl_rl) | linear | constant

@@ -166,14 +166,16 @@ def make_policy_env(
     seed: int,
     init: str = "start",
     randomization: str | None = None,
+    clip_weights: Sequence[float] | None = None,
 ) -> TransformedEnv:
     """The env the policy was trained in (config, InitTracker, recurrent-state primer).
 
     Observation normalization lives inside the actor (its RunningNorm), so it travels with it.
-    init: "start" (frame 0 of each clip) or "random"; randomization: a preset name or None.
+    init: "start" (frame 0 of each clip) or "random"; randomization: a preset name or None (the
+    run's own); clip_weights: per-clip sampling weights (None: uniform).
     """
     from envs.factory import make_env
 
     cfg = _with_overrides(run.cfg, init, randomization)
-    env = make_env(cfg, list(clips), None, num_envs=num_envs, seed=seed)
+    env = make_env(cfg, list(clips), clip_weights, num_envs=num_envs, seed=seed)
     return policy_transforms(env, run.ac)

@@ -46,7 +46,7 @@ class AlgoConfig:
     critic_coeff: float = 1.0
     loss_critic_type: str = "l2"
     normalize_advantage: bool = True
-    epochs: int = 5
+    epochs: int = 3
     minibatches: int = 4  # minibatches over environments (whole env trajectories)
     lr: float = 1.0e-3
     lr_schedule: str = "adaptive"  # adaptive (on KL, as rsl_rl) | linear | constant

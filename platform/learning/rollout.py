@@ -1,10 +1,10 @@
 """Collection: T policy steps over the batched env, recorded as one (B, T) TensorDict.
 
-A plain loop over ``env.step_and_maybe_reset`` (what TorchRL's SyncDataCollector does inside,
-without its per-batch bookkeeping); the bench compares both. Per step: fold the observation
+A plain loop over ``env.step_and_maybe_reset`` (what TorchRL's Collector (SyncDataCollector) does inside,
+without its per-batch bookkeeping; `bench train` measures both). Per step: fold the observation
 into the running normalizer, actor and critic in sequential mode, step (+ partial auto-reset),
-then V(s_{t+1}) on the step's next observation with the carried critic state, for GAE's
-bootstrap (a truncated step bootstraps from its true final observation).
+then, for GAE, V(s_{t+1}): the next recorded value, or for a truncated env V(final observation)
+(computed on those envs only), and V(s_T) once per rollout.
 """
 
 from __future__ import annotations
@@ -93,29 +93,51 @@ class Rollout:
         self.stats.reset_running()
 
     @torch.no_grad()
-    def _next_value(self, step: TensorDictBase) -> torch.Tensor:
-        """V(s_{t+1}) (B, 1): the critic on the step's next observation, carried critic state."""
+    def _critic_on_next(self, step: TensorDictBase, rows: torch.Tensor | None = None) -> torch.Tensor:
+        """V(s_{t+1}) (k, 1) on the step's next observation with the carried critic state (rows: which envs)."""
         nxt = step.get(keys.NEXT)
         td = nxt.select(keys.OBSERVATION, keys.PRIVILEGED, keys.CRITIC_HIDDEN, keys.CRITIC_CELL, strict=False)
-        td.set(keys.IS_INIT, torch.zeros(step.shape[0], 1, dtype=torch.bool))
+        if rows is not None:
+            td = td[rows]
+        td.set(keys.IS_INIT, torch.zeros(td.shape[0], 1, dtype=torch.bool))
         return self.ac.critic(td).get(keys.STATE_VALUE)
+
+    @staticmethod
+    def _next_values(frames: list[TensorDictBase], last_value: torch.Tensor, final_values: list[tuple]) -> None:
+        """Fills ("next", state_value) (B, 1) of every step: V(s_{t+1}) = the value recorded at t + 1
+        (same observation, same critic state, same parameters), except where the episode ended
+        (truncated: V(final observation), computed at that step; terminated: unused, set 0) and at
+        the last step (V(s_T), one critic call per rollout)."""
+        for t, frame in enumerate(frames):
+            value = frames[t + 1].get(keys.STATE_VALUE) if t + 1 < len(frames) else last_value
+            done = frame.get((keys.NEXT, keys.DONE)).reshape(-1, 1)
+            value = torch.where(done, torch.zeros_like(value), value)
+            rows, final = final_values[t]
+            if rows is not None:
+                value = value.clone()
+                value[rows] = final
+            frame.set((keys.NEXT, keys.STATE_VALUE), value)
 
     @torch.no_grad()
     def collect(self) -> TensorDictBase:
         """T steps of every env: a (B, T) TensorDict of the keys PPO and the logs read."""
         if self.td is None:
             self.reset()
-        td, frames = self.td, []
+        td, frames, finals = self.td, [], []
         for _ in range(self.steps):
             self.ac.update_normalizers(td)
             self.ac.actor(td)
             self.ac.critic(td)
             step, td = self.env.step_and_maybe_reset(td)
-            step.set((keys.NEXT, keys.STATE_VALUE), self._next_value(step))
             nxt = step.get(keys.NEXT)
+            truncated = nxt.get(keys.TRUNCATED).reshape(-1) & ~nxt.get(keys.TERMINATED).reshape(-1)
+            rows = truncated.nonzero().flatten() if bool(truncated.any()) else None
+            finals.append((rows, self._critic_on_next(step, rows) if rows is not None else None))
             self.stats.add_step(nxt.get(keys.REWARD).reshape(-1), nxt.get(keys.DONE).reshape(-1), _skill_of(step))
             root = step.select(*_ROOT_KEYS, strict=False)
             root.set(keys.NEXT, nxt.select(*_NEXT_KEYS, strict=False))
             frames.append(root.clone())
+        last = self._critic_on_next(step)
+        self._next_values(frames, last, finals)
         self.td = td
         return torch.stack(frames, dim=1)

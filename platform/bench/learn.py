@@ -1,0 +1,100 @@
+"""`python -m platform.bench learn --exp locomotion --minutes M`: train, then measure tracking.
+
+Trains with the preset's defaults for M minutes of training wall time (trainer.max_minutes: the
+std and lr schedules run over that budget), then evaluates --episodes episodes of 10 s (1000
+policy steps) from reference state initialization on the training clips, deterministic policy,
+the training randomization, with evals.rollout.run_tracking + evals.metrics.tracking_metrics.
+Writes <run_dir>/learning_curve.png and <run_dir>/bench_learn.json; the last line printed is a
+JSON object with frames, fall_rate, velocity_rmse_mps, joint_rmse_rad, posture_rmse_rad,
+mean_reward. ``--eval-only RUN_DIR`` skips training and evaluates an existing run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import time
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+
+from platform.learning.checkpoint import load_run, make_policy_env
+from platform.learning.sampler import load_training_clips, skill_weighted_clips
+from platform.learning.trainer import read_metrics, train
+
+REPO = Path(__file__).resolve().parents[2]
+CURVE_KEYS = ("reward", "reward/r_j", "reward/r_v", "episode_length", "eval/fall_rate", "eval/joint_rmse_rad")
+
+
+def _parse(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m platform.bench learn", description=__doc__)
+    p.add_argument("--exp", default="locomotion", help="conf/exp preset (default: locomotion)")
+    p.add_argument("--minutes", type=float, default=30.0, help="training wall-time budget")
+    p.add_argument("--episodes", type=int, default=100, help="evaluation episodes (one env each)")
+    p.add_argument("--seconds", type=float, default=10.0, help="evaluation episode length")
+    p.add_argument("--run-dir", type=Path, default=None, help="where the run goes (default runs/bench_learn/<time>)")
+    p.add_argument("--eval-only", type=Path, default=None, help="evaluate this existing run instead of training")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("overrides", nargs="*", help="extra Hydra overrides for training")
+    return p.parse_args(argv)
+
+
+def _train(args: argparse.Namespace) -> Path:
+    run_dir = args.run_dir or REPO / "runs" / "bench_learn" / time.strftime("%Y-%m-%d_%H-%M-%S")
+    overrides = [f"+exp={args.exp}", f"trainer.max_minutes={args.minutes}", "trainer.total_frames=1000000000000",
+                 f"seed={args.seed}", "logger=none", "trainer.eval_every=50", *args.overrides]
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        cfg = compose("config", overrides=overrides)
+    return train(cfg, run_dir=run_dir)
+
+
+def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int) -> dict[str, float]:
+    """Tracking metrics of the run's last checkpoint: ``episodes`` RSI episodes on its training clips."""
+    from evals.metrics import tracking_metrics
+    from evals.rollout import run_tracking
+
+    run = load_run(run_dir)
+    clips, weights = skill_weighted_clips(load_training_clips(run.cfg), run.cfg.trainer.skill_weights)
+    env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=weights)
+    log = run_tracking(env, run.actor, int(round(seconds * 100)), progress=True)
+    metrics = tracking_metrics(log)
+    return {"frames": run.frames, **{k: metrics[k] for k in ("fall_rate", "velocity_rmse_mps", "joint_rmse_rad",
+                                                             "posture_rmse_rad", "mean_reward")},
+            "yaw_rate_rmse_radps": metrics["yaw_rate_rmse_radps"], "mean_episode_s": metrics["mean_episode_s"],
+            "episodes": metrics["episodes"], "iteration": run.iteration}
+
+
+def plot_curve(run_dir: Path) -> Path:
+    """<run_dir>/learning_curve.png: training reward, tracking terms and eval figures vs frames."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = read_metrics(run_dir)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
+    for ax, key in zip(axes.flat, CURVE_KEYS):
+        pts = [(m["frames"], m[key]) for m in rows if key in m]
+        if pts:
+            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="." if key.startswith("eval/") else None)
+        ax.set_title(key)
+        ax.set_xlabel("frames")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = run_dir / "learning_curve.png"
+    tmp = run_dir / "learning_curve.tmp.png"
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def main(argv: list[str]) -> None:
+    args = _parse(argv)
+    run_dir = args.eval_only if args.eval_only is not None else _train(args)
+    result = evaluate(Path(run_dir), args.episodes, args.seconds, args.seed)
+    plot_curve(Path(run_dir))
+    (Path(run_dir) / "bench_learn.json").write_text(json.dumps(result, indent=1))
+    print(f"run: {run_dir}", flush=True)
+    print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}))
