@@ -61,6 +61,7 @@ def fig7_predictability(
     bin_names: Sequence[str],
     path: Path,
     dt: float = 0.01,
+    transitions: np.ndarray | None = None,
 ) -> Path:
     """Fig. 7: (a) prediction error over time; (b, c) predicted vs actual FR joints at the instants.
 
@@ -68,15 +69,20 @@ def fig7_predictability(
         x_ref: (T, 19) the reference; errors: (T,) its per-step prediction error.
         predict: callable (W, n_in, 19) -> (W, M, 19), the fitted model's ``predict``.
         instants: label -> step, e.g. {"periodic": 1341, "transition": 992}.
+        transitions: optional (T,) bool, frames the state machine spent in a transition clip (shaded).
     """
-    fig = plt.figure(figsize=(11, 6.5))
-    grid = fig.add_gridspec(2, 1 + len(instants), height_ratios=(1, 1.2))
+    fig = plt.figure(figsize=(11, 7))
+    grid = fig.add_gridspec(2, len(instants), height_ratios=(1, 1.2), hspace=0.35)
     ax = fig.add_subplot(grid[0, :])
     t = np.arange(len(errors)) * dt
     ax.plot(t, errors, lw=1.0, color="k")
     _shade_bins(ax, edges, bin_names)
+    if transitions is not None and np.any(transitions):
+        ax.fill_between(t, 0, 1, where=transitions[: len(t)], transform=ax.get_xaxis_transform(),
+                        color="tab:blue", alpha=0.12, lw=0, label="transition clip")
+        ax.legend(fontsize=7, loc="upper left")
     ax.set(xlabel="time (s)", ylabel="prediction error", title="(a) predictability of the reference")
-    ax.set_ylim(0, max(float(np.nanmax(errors)) * 1.05, edges[-1]))
+    ax.set_ylim(0, max(float(np.nanmax(errors)) * 1.05 if np.isfinite(errors).any() else 0.0, edges[-1]))
     for k, (label, step) in enumerate(instants.items()):
         ax.axvline(step * dt, color=f"C{k + 1}", ls="--", lw=1)
         _plot_window(fig.add_subplot(grid[1, k]), x_ref, predict, n_in, step, f"({chr(98 + k)}) {label}, T = {step * dt:.2f} s", dt)
@@ -95,7 +101,7 @@ def _plot_window(ax: plt.Axes, x_ref: np.ndarray, predict: Any, n_in: int, step:
         ax.plot(future_idx * dt, pred[:, col], color=f"C{j}", ls="--", lw=1.5, label=f"{name} predicted")
         ax.plot(given_idx * dt, x_ref[given_idx, col], "o", color=f"C{j}", ms=3)
     ax.set(xlabel="time (s)", ylabel="joint position (rad)", title=title)
-    ax.legend(fontsize=6, ncol=2)
+    ax.legend(fontsize=6, ncol=2, loc="center left")
 
 
 def fig8_horizon(tables: dict[str, Any], bin_names: Sequence[str], path: Path) -> Path:

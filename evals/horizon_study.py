@@ -121,7 +121,8 @@ def horizon_tables(evals: Sequence[ScenarioEval], edges: Sequence[float], bin_na
 def reference_fractions(
     frame_errors: Sequence[np.ndarray], edges: Sequence[float], bin_names: Sequence[str]
 ) -> tuple[dict[str, float], dict[str, int]]:
-    """Fraction and count of reference frames per bin (plus ``beyond``: at or above the last edge)."""
+    """Fraction and count of the scored reference frames per bin (plus ``beyond``: at or above the
+    last edge); unscored frames (NaN: the last m_out of a reference) count in none."""
     e = np.concatenate([np.asarray(f, dtype=np.float64) for f in frame_errors]) if frame_errors else np.zeros(0)
     idx = assign_bins(e, edges)
     names = list(bin_names) + ["beyond"]

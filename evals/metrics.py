@@ -128,9 +128,3 @@ def rmse_by_bin(
         values[b] = rmse(errors, sel)
     return values, counts
 
-
-def episode_rmse_by_bin(
-    errors: np.ndarray, bins_per_step: np.ndarray, edges: Sequence[float], mask: np.ndarray
-) -> np.ndarray:
-    """(B, K) RMSE per episode (row) and bin: the spread over episodes. NaN where empty."""
-    return np.stack([rmse_by_bin(errors[b], bins_per_step[b], edges, mask[b])[0] for b in range(errors.shape[0])])

@@ -10,8 +10,8 @@ is the set of motions the controller learned, so the split guards the fit, not g
 
 The per-step prediction error, e_t, is the RMSE of the standardized predicted window:
 ``e_t = sqrt(mean over the M frames and 19 features of (x_pred - x_true)^2 / std^2)``.
-Past the end of a non-looping reference the true future holds the last frame (the env's rule);
-before its start the given frames hold the first frame. A looping clip wraps.
+Before the start of a non-looping reference the given frames hold its first frame; the last M
+steps, whose future runs past the reference's end, are not scored (NaN). A looping clip wraps.
 
 Fitted models are cached under ``cache_dir`` keyed by a hash of the dataset, the config and
 ``MODEL_VERSION``, so the same inputs never train twice.
@@ -45,19 +45,20 @@ class PredictabilityConfig:
 
     n_in: int = 2  # N_in given frames
     m_out: int = 30  # M predicted frames
-    hidden: int = 512  # width of each hidden layer
+    hidden: int = 256  # width of each hidden layer
     depth: int = 3  # hidden layers
     lr: float = 1e-3
     weight_decay: float = 0.0
-    batch_size: int = 256
-    max_epochs: int = 400
-    patience: int = 25  # epochs without validation improvement before stopping
+    batch_size: int = 512
+    max_epochs: int = 150
+    patience: int = 20  # epochs without validation improvement before stopping
     val_fraction: float = 0.15
     std_floor: float = 0.02  # floor of each feature's standard deviation
-    max_seconds: float = 90.0  # wall-clock cap of one fit
-    min_steps_per_epoch: int = 50  # small datasets: repeat windows so an epoch has this many batches
+    max_seconds: float = 240.0  # safety cap of one fit's wall time (the fit is otherwise deterministic)
+    min_steps_per_epoch: int = 10  # small datasets: repeat windows so an epoch has this many batches
+    loop_weight: float = 30.0  # sampling weight of a looping clip's windows relative to a one-shot clip's
     seed: int = 0
-    threads: int = 2
+    threads: int = 1  # torch threads of the fit (1 is fastest on a shared 2-core machine)
     edges: tuple[float, ...] = (0.0, 0.05, 0.30, 0.60)  # Fig. 8 bin edges
     bin_names: tuple[str, ...] = ("highly", "moderately", "hardly")
 
@@ -68,6 +69,7 @@ class PredictabilityConfig:
             "hidden": self.hidden >= 1,
             "depth": self.depth >= 1,
             "lr": self.lr > 0,
+            "loop_weight": self.loop_weight > 0,
             "val_fraction": 0.0 < self.val_fraction < 1.0,
             "edges": len(self.edges) >= 2 and all(b > a for a, b in zip(self.edges, self.edges[1:])),
             "bin_names": len(self.bin_names) == len(self.edges) - 1,
@@ -185,9 +187,17 @@ class PredictabilityModel(nn.Module):
 
 
 def per_step_error(model: PredictabilityModel, x_ref: np.ndarray, loop: bool = False) -> np.ndarray:
-    """(T,) prediction error e_t of every step of a reference x_ref (T, 19) (see the module doc)."""
-    given, future = window_indices(x_ref.shape[0], model.cfg.n_in, model.cfg.m_out, loop)
-    return model.window_error(x_ref[given], x_ref[future])
+    """(T,) prediction error e_t of every step of a reference x_ref (T, 19) (see the module doc).
+
+    The last m_out steps of a non-looping reference have no complete future (the reference
+    ends inside their window): their error is NaN, they are scored in no bin.
+    """
+    n = x_ref.shape[0]
+    given, future = window_indices(n, model.cfg.n_in, model.cfg.m_out, loop)
+    errors = model.window_error(x_ref[given], x_ref[future])
+    if not loop:
+        errors[max(0, n - model.cfg.m_out) :] = np.nan
+    return errors
 
 
 @dataclasses.dataclass
@@ -211,15 +221,23 @@ class FitResult:
         }
 
 
-def _dataset(sequences: Sequence[ReferenceSequence], cfg: PredictabilityConfig) -> tuple[np.ndarray, np.ndarray]:
-    pairs = [training_windows(s, cfg.n_in, cfg.m_out) for s in sequences]
-    pairs = [p for p in pairs if p[0].shape[0] > 0]
+def _dataset(
+    sequences: Sequence[ReferenceSequence], cfg: PredictabilityConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Given (W, n_in, 19) and future (W, m_out, 19) frames of every window, and their weights (W,)."""
+    pairs = [(training_windows(s, cfg.n_in, cfg.m_out), s.loop) for s in sequences]
+    pairs = [(p, loop) for p, loop in pairs if p[0].shape[0] > 0]
     if not pairs:
         raise ValueError(
             f"predictability: no training windows; every non-looping reference must be longer than "
             f"n_in + m_out = {cfg.n_in + cfg.m_out} frames"
         )
-    return np.concatenate([p[0] for p in pairs]), np.concatenate([p[1] for p in pairs])
+    weights = [np.full(p[0].shape[0], cfg.loop_weight if loop else 1.0) for p, loop in pairs]
+    return (
+        np.concatenate([p[0] for p, _ in pairs]),
+        np.concatenate([p[1] for p, _ in pairs]),
+        np.concatenate(weights),
+    )
 
 
 def _standardization(sequences: Sequence[ReferenceSequence], floor: float) -> tuple[np.ndarray, np.ndarray]:
@@ -233,9 +251,11 @@ def _split(n: int, cfg: PredictabilityConfig) -> tuple[np.ndarray, np.ndarray]:
     return perm[n_val:], perm[:n_val]
 
 
-def _mse(model: PredictabilityModel, g: torch.Tensor, f: torch.Tensor) -> float:
+def _mse(model: PredictabilityModel, g: torch.Tensor, f: torch.Tensor, w: torch.Tensor) -> float:
+    """Weighted mean of the windows' mean squared standardized error."""
     with torch.no_grad():
-        return float(torch.mean((model(g) - f) ** 2))
+        per_window = torch.mean((model(g) - f) ** 2, dim=(1, 2))
+        return float(torch.sum(per_window * w) / torch.sum(w))
 
 
 def fit(sequences: Sequence[ReferenceSequence], cfg: PredictabilityConfig, *, progress: bool = True) -> FitResult:
@@ -251,10 +271,11 @@ def fit(sequences: Sequence[ReferenceSequence], cfg: PredictabilityConfig, *, pr
 
 def _fit(sequences: Sequence[ReferenceSequence], cfg: PredictabilityConfig, progress: bool) -> FitResult:
     start = time.perf_counter()
-    given, future = _dataset(sequences, cfg)
+    given, future, weight = _dataset(sequences, cfg)
     model = PredictabilityModel(cfg, *_standardization(sequences, cfg.std_floor))
     g = model.standardize(torch.as_tensor(given, dtype=torch.float32))
     f = model.standardize(torch.as_tensor(future, dtype=torch.float32))
+    w = torch.as_tensor(weight, dtype=torch.float32)
     train, val = (torch.as_tensor(i) for i in _split(g.shape[0], cfg))
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(opt, factor=0.5, patience=max(2, cfg.patience // 4))
@@ -262,8 +283,8 @@ def _fit(sequences: Sequence[ReferenceSequence], cfg: PredictabilityConfig, prog
     steps = max(cfg.min_steps_per_epoch, -(-train.numel() // cfg.batch_size))
     bar = tqdm(range(cfg.max_epochs), desc="predictability fit", disable=not progress, leave=False)
     for epoch in bar:
-        _train_epoch(model, opt, g, f, train, steps, cfg.batch_size)
-        val_mse = _mse(model, g[val], f[val])
+        _train_epoch(model, opt, g, f, train, w[train], steps, cfg.batch_size)
+        val_mse = _mse(model, g[val], f[val], w[val])
         sched.step(val_mse)
         bar.set_postfix(val_rmse=f"{val_mse ** 0.5:.4f}")
         if val_mse < best * (1 - 1e-4):
@@ -274,7 +295,7 @@ def _fit(sequences: Sequence[ReferenceSequence], cfg: PredictabilityConfig, prog
             break
     model.load_state_dict(best_state)
     model.eval()
-    train_rmse = _mse(model, g[train], f[train]) ** 0.5
+    train_rmse = _mse(model, g[train], f[train], w[train]) ** 0.5
     return FitResult(model, train_rmse, best**0.5, epoch + 1, time.perf_counter() - start, int(g.shape[0]))
 
 
@@ -284,11 +305,13 @@ def _train_epoch(
     g: torch.Tensor,
     f: torch.Tensor,
     train: torch.Tensor,
+    weight: torch.Tensor,
     steps: int,
     batch_size: int,
 ) -> None:
+    """``steps`` minibatches of windows drawn (with replacement) in proportion to their weights."""
     model.train()
-    order = train[torch.randint(train.numel(), (steps * batch_size,))].view(steps, batch_size)
+    order = train[torch.multinomial(weight, steps * batch_size, replacement=True)].view(steps, batch_size)
     for idx in order:
         loss = torch.mean((model(g[idx]) - f[idx]) ** 2)
         opt.zero_grad(set_to_none=True)

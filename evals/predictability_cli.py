@@ -30,6 +30,14 @@ def errors_csv(errors: np.ndarray, bins: np.ndarray, names: list[str], dt: float
     return buf.getvalue()
 
 
+def transition_frames(reference: Path) -> np.ndarray | None:
+    """(T,) bool: frames labelled as a transition ("A->B") by ``platform.motion synth``, if labelled."""
+    with np.load(reference, allow_pickle=False) as data:
+        if "label_label" not in data.files:
+            return None
+        return np.char.find(data["label_label"].astype(str), "->") >= 0
+
+
 def reference_predictability(
     reference: Path, cfg: DictConfig, *, library: Path | None, out: Path, loop: bool = False
 ) -> dict[str, Any]:
@@ -50,14 +58,15 @@ def reference_predictability(
     _write_text(error_path, errors_csv(errors, bins, list(pcfg.bin_names), 1.0 / clip.fps))
     plot = figures.fig7_predictability(
         x_ref, errors, model.predict, pcfg.n_in, fig7_instants(x_ref, errors, pcfg.edges), pcfg.edges, pcfg.bin_names,
-        out / f"{reference.stem}.predictability.png", dt=1.0 / clip.fps,
+        out / f"{reference.stem}.predictability.png", dt=1.0 / clip.fps, transitions=transition_frames(reference),
     )
     fractions, counts = reference_fractions([errors], pcfg.edges, pcfg.bin_names)
     return {
         "reference": str(reference),
         "steps": int(errors.size),
-        "mean_error": float(np.mean(errors)),
-        "max_error": float(np.max(errors)),
+        "scored_steps": int(np.sum(np.isfinite(errors))),
+        "mean_error": float(np.nanmean(errors)),
+        "max_error": float(np.nanmax(errors)),
         "fraction_per_bin": fractions,
         "counts_per_bin": counts,
         "edges": list(pcfg.edges),

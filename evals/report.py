@@ -108,6 +108,12 @@ class References:
     x_ref: dict[str, np.ndarray]
     frame_error: dict[str, np.ndarray]
 
+    def transitions(self, name: str) -> np.ndarray | None:
+        """(F,) bool: frames of a transition clip ("A->B" labels of the state machine), if labelled."""
+        labels = getattr(self.clips[name], "labels", None) or {}
+        label = labels.get("label")
+        return None if label is None else np.char.find(label.astype(str), "->") >= 0
+
 
 def scenario_references(lib: Any, scenarios: Sequence[Scenario], model: PredictabilityModel, seed: int) -> References:
     """Each scenario's synthesized reference and its per-frame predictability error."""
@@ -118,15 +124,20 @@ def scenario_references(lib: Any, scenarios: Sequence[Scenario], model: Predicta
 
 
 def fig7_instants(x_ref: np.ndarray, errors: np.ndarray, edges: Sequence[float]) -> dict[str, int]:
-    """A periodic instant (a moving step of the lowest error in the last half) and the transition
-    instant (the highest error)."""
+    """Fig. 7's two instants: a periodic one (a moving, highly predictable step at least 0.6 s from
+    any less predictable step, nearest to 85 % of the reference) and the transition one (the
+    highest error)."""
     n = len(errors)
+    e = np.nan_to_num(errors, nan=np.inf)
+    unsure = np.flatnonzero(e >= edges[1])
+    far = np.ones(n, bool) if unsure.size == 0 else np.min(np.abs(np.arange(n)[:, None] - unsure[None, :]), axis=1) >= 60
     moving = np.linalg.norm(x_ref[:, :2], axis=1) > 0.15
-    candidates = np.flatnonzero(moving & (np.arange(n) >= n // 2) & (np.arange(n) < n - 40))
+    candidates = np.flatnonzero(moving & far & (e < edges[1]))
     if candidates.size == 0:
-        candidates = np.arange(n)
-    periodic = int(candidates[np.argmin(errors[candidates])])
-    return {"periodic": periodic, "transition": int(np.nanargmax(errors))}
+        candidates = np.flatnonzero(np.isfinite(errors)) if np.isfinite(errors).any() else np.arange(n)
+    periodic = int(candidates[np.argmin(np.abs(candidates - 0.85 * n))])
+    transition = int(np.nanargmax(errors)) if np.isfinite(errors).any() else 0
+    return {"periodic": periodic, "transition": transition}
 
 
 # --- the whole report -----------------------------------------------------------------------------
@@ -186,7 +197,7 @@ def assemble(
                 "commands": s.commands if s.commands is not None else f"clip {s.clip}",
                 "study": s.study,
                 "steps": int(refs.clips[s.name].num_frames),
-                "mean_prediction_error": float(np.mean(refs.frame_error[s.name])),
+                "mean_prediction_error": float(np.nanmean(refs.frame_error[s.name])),
             }
             for s in refs.scenarios
         },
@@ -224,7 +235,8 @@ def make_figures(
     if ecfg.fig7_scenario in refs.x_ref:
         x, e = refs.x_ref[ecfg.fig7_scenario], refs.frame_error[ecfg.fig7_scenario]
         images["fig7_predictability"] = figures.fig7_predictability(
-            x, e, model.predict, pcfg.n_in, fig7_instants(x, e, pcfg.edges), pcfg.edges, pcfg.bin_names, out / "fig7_predictability.png"
+            x, e, model.predict, pcfg.n_in, fig7_instants(x, e, pcfg.edges), pcfg.edges, pcfg.bin_names,
+            out / "fig7_predictability.png", transitions=refs.transitions(ecfg.fig7_scenario),
         )
     if not runs:
         return images

@@ -109,4 +109,5 @@ def test_predictability_command(setup: dict[str, Path], capsys: pytest.CaptureFi
     rows = Path(result["error_path"]).read_text().splitlines()
     assert rows[0] == "step,time_s,error,bin" and len(rows) == frames + 1
     errors = np.array([float(r.split(",")[2]) for r in rows[1:]])
-    assert result["mean_error"] == pytest.approx(errors.mean(), rel=1e-4)
+    assert result["mean_error"] == pytest.approx(np.nanmean(errors), rel=1e-4)
+    assert np.all(np.isnan(errors[-30:])) and result["scored_steps"] == frames - 30  # no full future: unscored
