@@ -30,6 +30,12 @@ class PolicyRun:
     seed: int
     loaded: Any  # platform.learning.checkpoint.LoadedRun
 
+    def trained_on(self, skill: str) -> bool:
+        """Whether the run trained on ``skill``: trainer.skill_weights empty (every skill of the
+        library) or giving it a positive weight."""
+        weights = (self.loaded.cfg.get("trainer") or {}).get("skill_weights") or {}
+        return not weights or float(weights.get(skill, 0.0)) > 0.0
+
     @classmethod
     def load(cls, run_dir: Path | str, which: str = "last") -> "PolicyRun":
         from platform.learning.checkpoint import load_run
@@ -101,7 +107,7 @@ def track_reference(
 
 def evaluate_scenarios(
     runs: Sequence[PolicyRun],
-    references: dict[str, tuple[Clip, np.ndarray, bool]],
+    references: dict[str, tuple[Clip, np.ndarray, bool, str]],
     *,
     num_envs: int,
     seeds: Sequence[int],
@@ -112,14 +118,17 @@ def evaluate_scenarios(
 
     Args:
         runs: the policies.
-        references: scenario name -> (reference clip, per-frame predictability error (F,), study flag).
+        references: scenario name -> (reference clip, per-frame predictability error (F,), study flag,
+            skill); a run is evaluated on a scenario only if it trained on the scenario's skill.
         num_envs: parallel episodes per (run, scenario, seed).
         seeds: evaluation seeds (env seeds: randomization draws, observation noise, pushes).
         randomization: preset name ("none", "paper") or None for the run's own.
     """
     out = []
     for run in runs:
-        for name, (clip, frame_error, study) in references.items():
+        for name, (clip, frame_error, study, skill) in references.items():
+            if not run.trained_on(skill):
+                continue
             logs = [
                 track_reference(run, clip, num_envs=num_envs, seed=s, randomization=randomization, progress=progress)
                 for s in seeds

@@ -155,7 +155,7 @@ def build_report(cfg: DictConfig) -> dict[str, Any]:
     model, fit_summary = load_or_fit(library_sequences(lib), pcfg, Path(ecfg.cache_dir), progress=ecfg.progress)
     scenario_dir = Path(ecfg.scenario_dir) if ecfg.scenario_dir else SCENARIO_DIR
     refs = scenario_references(lib, load_scenarios(ecfg.scenarios, scenario_dir), model, ecfg.scenario_seed)
-    study_refs = {s.name: (refs.clips[s.name], refs.frame_error[s.name], s.study) for s in refs.scenarios}
+    study_refs = {s.name: (refs.clips[s.name], refs.frame_error[s.name], s.study, s.skill) for s in refs.scenarios}
     evals = evaluate_scenarios(
         runs, study_refs, num_envs=ecfg.num_envs, seeds=ecfg.seeds, randomization=ecfg.randomization_preset, progress=ecfg.progress
     )
@@ -196,6 +196,7 @@ def assemble(
             s.name: {
                 "commands": s.commands if s.commands is not None else f"clip {s.clip}",
                 "study": s.study,
+                "skill": s.skill,
                 "steps": int(refs.clips[s.name].num_frames),
                 "mean_prediction_error": float(np.nanmean(refs.frame_error[s.name])),
             }

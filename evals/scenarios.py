@@ -33,6 +33,7 @@ class Scenario:
     clip: str | None = None  # a reference .npz instead of a command script (relative: to the repo)
     description: str = ""
     study: bool = True
+    skill: str = "locomotion"  # the skill a policy must have trained on to be evaluated here
 
 
 def available(scenario_dir: Path = SCENARIO_DIR) -> list[str]:

@@ -3,3 +3,4 @@ name: jump
 description: "forward jump from stand (trajectory optimization source)"
 commands: "stand:1,jump,stand:1"
 study: false
+skill: jump  # evaluated only on policies trained on this skill

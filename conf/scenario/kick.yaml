@@ -3,3 +3,4 @@ name: kick
 description: "high kick from stand (sketch source)"
 commands: "stand:1,kick,stand:1"
 study: false
+skill: kick  # evaluated only on policies trained on this skill

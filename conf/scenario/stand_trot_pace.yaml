@@ -4,3 +4,4 @@ name: stand_trot_pace
 description: "stand, trot (fast), pace (slow): the paper's Fig. 5 and Fig. 7 script"
 commands: "stand:5,fast:5,slow:6"
 study: true  # counts in the horizon study's bins (a locomotion scenario)
+skill: locomotion
