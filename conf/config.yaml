@@ -19,6 +19,7 @@ env:
   num_envs: 256  # B: environments stepped together
   threads: 2  # MuJoCo stepping threads (default: this machine's 2 cores)
   device: cpu
+  torch_threads: 1  # torch threads inside env step/reset (envs/README.md: TorchRL's small ops vs MuJoCo's threads)
 
 hydra:
   run:

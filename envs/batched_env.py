@@ -17,11 +17,14 @@ transform; ``set_seed`` reseeds both, so the same seed and actions give the same
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
+
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Composite, Unbounded
-from torchrl.envs import EnvBase
+from torchrl.envs import EnvBase, TransformedEnv
 
 from envs.go1.constants import NUM_JOINTS
 from platform import keys
@@ -151,3 +154,43 @@ class ImitationEnv(EnvBase):
     def close(self, *, raise_if_closed: bool = True) -> None:
         self.physics.close()
         super().close(raise_if_closed=raise_if_closed)
+
+
+@contextlib.contextmanager
+def torch_threads(threads: int) -> Iterator[None]:
+    """Run the block with ``torch.set_num_threads(threads)`` (0: leave torch's setting), then restore it."""
+    before = torch.get_num_threads()
+    if threads <= 0 or threads == before:
+        yield
+        return
+    torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+class ImitationTransformedEnv(TransformedEnv):
+    """The transformed imitation env; stepping and resets use ``step_threads`` torch threads.
+
+    TorchRL's bookkeeping around a step (step_mdp, partial-reset merges) is many small torch ops
+    on (B, 638) tensors; split over torch's OpenMP threads they fight MuJoCo's stepping threads
+    for the cores (measured on this 2-core machine: 14-24 ms instead of 5 ms of overhead per step
+    at B = 256). One thread inside the env is much faster; the policy keeps torch's setting.
+    """
+
+    def __init__(self, env: EnvBase, transform, *, step_threads: int = 1) -> None:  # noqa: ANN001
+        super().__init__(env, transform)
+        self.step_threads = step_threads
+
+    def step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        with torch_threads(self.step_threads):
+            return super().step(tensordict)
+
+    def reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:  # noqa: ANN003
+        with torch_threads(self.step_threads):
+            return super().reset(tensordict, **kwargs)
+
+    def step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
+        with torch_threads(self.step_threads):
+            return super().step_and_maybe_reset(tensordict)

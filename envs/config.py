@@ -158,12 +158,15 @@ class EnvConfig:
     num_envs: int = 256
     threads: int = 2
     device: str = "cpu"
+    torch_threads: int = 1  # torch threads inside env step/reset (0: leave torch's setting); see envs/README.md
 
     def check(self) -> None:
         if self.num_envs < 1:
             raise ConfigError(f"env.num_envs must be >= 1, got {self.num_envs}")
         if self.threads < 1:
             raise ConfigError(f"env.threads must be >= 1, got {self.threads}")
+        if self.torch_threads < 0:
+            raise ConfigError(f"env.torch_threads must be >= 0 (0: torch's own setting), got {self.torch_threads}")
         if self.device != "cpu":
             raise ConfigError(f"env.device must be 'cpu' (MuJoCo runs on the CPU), got {self.device!r}")
 

@@ -2,7 +2,8 @@
 
 ``make_env`` reads cfg.env (num_envs, threads, device), cfg.task, cfg.robot, cfg.reference and
 cfg.randomization, checks them (envs/config.py: an unknown key or a bad value names the key),
-and returns ``TransformedEnv(ImitationEnv, Compose(ReferenceWindow, [ObservationNoise]))``.
+and returns ``ImitationTransformedEnv(ImitationEnv, Compose(ReferenceWindow, [ObservationNoise]))``
+(a TorchRL ``TransformedEnv`` whose step and reset run on ``env.torch_threads`` torch threads).
 """
 
 from __future__ import annotations
@@ -11,9 +12,9 @@ from collections.abc import Sequence
 
 import numpy as np
 from omegaconf import DictConfig
-from torchrl.envs import Compose, TransformedEnv
+from torchrl.envs import Compose
 
-from envs.batched_env import ImitationEnv
+from envs.batched_env import ImitationEnv, ImitationTransformedEnv
 from envs.config import ConfigError, EnvSettings, NoiseConfig, parse_env_settings
 from envs.dm_control_env import make_dm_control_env
 from envs.physics import BatchedPhysics
@@ -51,7 +52,7 @@ def make_env(
     *,
     num_envs: int | None = None,
     seed: int | None = None,
-) -> TransformedEnv:
+) -> ImitationTransformedEnv:
     """The batched imitation env (TorchRL, batch_size [B]) with its transforms.
 
     Args:
@@ -72,4 +73,4 @@ def make_env(
     transforms = [ReferenceWindow(settings.reference.horizon, settings.reference.pad_to)]
     if has_noise(settings.randomization.noise):
         transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator))
-    return TransformedEnv(base, Compose(*transforms))
+    return ImitationTransformedEnv(base, Compose(*transforms), step_threads=settings.env.torch_threads)

@@ -43,33 +43,41 @@ def assemble_observation(robot_state: torch.Tensor, window: torch.Tensor, pad_to
     return observation[:, ROBOT_STATE_DIM:].view(b, pad_to, X_REF_DIM), observation
 
 
-def _rotate(v: torch.Tensor, rotvec: torch.Tensor) -> torch.Tensor:
-    """Rotate vectors v (B, 3) by rotation vectors (B, 3) (Rodrigues)."""
-    angle = torch.linalg.vector_norm(rotvec, dim=1, keepdim=True)
-    axis = rotvec / angle.clamp_min(1e-12)
-    cos, sin = torch.cos(angle), torch.sin(angle)
-    dot = (axis * v).sum(dim=1, keepdim=True)
-    return v * cos + torch.cross(axis, v, dim=1) * sin + axis * dot * (1.0 - cos)
+def _rotate(v: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
+    """Rotate vectors v (B, 3) by rotation vectors (B, 3) (Rodrigues), numpy."""
+    angle = np.sqrt(np.einsum("bi,bi->b", rotvec, rotvec))[:, None]
+    axis = rotvec / np.maximum(angle, 1e-12)
+    cos, sin = np.cos(angle), np.sin(angle)
+    ax, ay, az = axis.T
+    vx, vy, vz = v.T
+    cross = np.stack([ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx], axis=-1)
+    dot = np.einsum("bi,bi->b", axis, v)[:, None]
+    return v * cos + cross * sin + axis * dot * (1.0 - cos)
+
+
+def _noise_std(noise: NoiseConfig) -> np.ndarray:
+    """Per-column standard deviations (30,) over the robot state: q_j, dq_j, omega, then r_g's rotation vector."""
+    std = np.empty(ROBOT_STATE_DIM)
+    std[Q_J], std[DQ_J], std[OMEGA], std[R_G] = noise.joint_pos, noise.joint_vel, noise.angular_velocity, noise.posture
+    return std
 
 
 def add_observation_noise(observation: torch.Tensor, noise: NoiseConfig, generator: torch.Generator) -> torch.Tensor:
-    """A noisy copy of observation (B, D >= 30): Table 2's sensor noises on the robot state.
+    """A noisy copy of observation (B, D >= 30) (CPU): Table 2's sensor noises on the robot state.
 
     q_j += N(0, joint_pos^2), dq_j += N(0, joint_vel^2), trunk angular velocity += N(0, angular_velocity^2);
     r_g is rotated by a rotation vector with i.i.d. N(0, posture^2) components (trunk frame) and
-    renormalized, so it stays a unit vector and its angle error is the posture noise.
+    renormalized, so it stays a unit vector and its angle error is the posture noise. One torch
+    draw of (B, 30) standard normals per call (seeded by ``generator``); the arithmetic is numpy
+    (single-threaded, see :func:`assemble_observation`).
     """
-    out = torch.from_numpy(observation.numpy().copy())  # numpy copy: see assemble_observation
-    b = out.shape[0]
-    for part, std in ((Q_J, noise.joint_pos), (DQ_J, noise.joint_vel), (OMEGA, noise.angular_velocity)):
-        if std > 0:
-            width = part.stop - part.start
-            out[:, part] += std * torch.randn((b, width), generator=generator, dtype=out.dtype)
+    out = observation.numpy().copy()
+    draw = torch.randn((out.shape[0], ROBOT_STATE_DIM), generator=generator).numpy() * _noise_std(noise)
+    out[:, : R_G.start] += draw[:, : R_G.start]
     if noise.posture > 0:
-        rotvec = noise.posture * torch.randn((b, 3), generator=generator, dtype=out.dtype)
-        r_g = _rotate(out[:, R_G], rotvec)
-        out[:, R_G] = r_g / torch.linalg.vector_norm(r_g, dim=1, keepdim=True).clamp_min(1e-12)
-    return out
+        r_g = _rotate(out[:, R_G].astype(np.float64), draw[:, R_G])
+        out[:, R_G] = r_g / np.maximum(np.sqrt(np.einsum("bi,bi->b", r_g, r_g)), 1e-12)[:, None]
+    return torch.from_numpy(out)
 
 
 class ReferenceWindow(Transform):

@@ -58,24 +58,67 @@ def gravity_in_trunk(quat: np.ndarray) -> np.ndarray:
     return -np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1)
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for (B, 3) arrays (written out: np.cross costs ~50 us at B = 256)."""
+    ax, ay, az = a.T
+    bx, by, bz = b.T
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+
+
 def world_to_trunk(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
     """R(q)^T v for (B, 4), (B, 3) -> (B, 3)."""
     u = -quat[:, 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + quat[:, :1] * t + np.cross(u, t)
+    t = 2.0 * _cross(u, v)
+    return v + quat[:, :1] * t + _cross(u, t)
 
 
 def velocity_in_yaw_frame(quat: np.ndarray, lin_vel_world: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """x_ref's v representation (B, 3): forward and lateral velocity in the yaw frame, yaw rate.
 
-    The yaw rate is the world-z component of the angular velocity, (R omega)_z = -r_g . omega.
+    The heading (cos yaw, sin yaw) is the normalized horizontal part of the trunk x axis,
+    (1 - 2 (y^2 + z^2), 2 (w z + x y)); the yaw rate is the world-z component of the angular
+    velocity, (R omega)_z = -r_g . omega.
     """
     w, x, y, z = quat.T
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    c, s = np.cos(yaw), np.sin(yaw)
+    hx, hy = 1 - 2 * (y * y + z * z), 2 * (w * z + x * y)
+    norm = np.maximum(np.sqrt(hx * hx + hy * hy), 1e-12)  # 0 only with the trunk x axis vertical
+    c, s = hx / norm, hy / norm
     vx, vy = lin_vel_world[:, 0], lin_vel_world[:, 1]
     yaw_rate = -np.einsum("bi,bi->b", gravity_in_trunk(quat), omega)
     return np.stack([c * vx + s * vy, -s * vx + c * vy, yaw_rate], axis=-1)
+
+
+def as_slice(index: np.ndarray) -> slice | np.ndarray:
+    """A contiguous ascending index array as a slice (a view instead of a gather), else unchanged."""
+    index = np.asarray(index)
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
+
+
+@dataclasses.dataclass(frozen=True)
+class StateColumns:
+    """Where the task's quantities sit in qpos / qvel / sensordata (slices when contiguous)."""
+
+    base_z: int
+    quat: slice | np.ndarray
+    q_j: slice | np.ndarray
+    lin_vel: slice | np.ndarray
+    omega: slice | np.ndarray
+    dq_j: slice | np.ndarray
+    tau: slice | np.ndarray
+
+    @classmethod
+    def from_index(cls, index) -> StateColumns:  # noqa: ANN001 (RobotIndex)
+        return cls(
+            base_z=int(index.root_qpos[2]),
+            quat=as_slice(index.root_qpos[3:]),
+            q_j=as_slice(index.joint_qpos),
+            lin_vel=as_slice(index.root_qvel[:3]),
+            omega=as_slice(index.root_qvel[3:]),
+            dq_j=as_slice(index.joint_qvel),
+            tau=as_slice(index.torque),
+        )
 
 
 @dataclasses.dataclass
@@ -150,6 +193,7 @@ class Imitation:
         self._fixed_bodies = np.arange(index.nbody) == 0  # the world body
         self._fixed_geoms = np.arange(index.ngeom) == index.floor_geom
         self._diverged = np.zeros(physics.num_envs, dtype=bool)
+        self._cols = StateColumns.from_index(index)
 
     def initialize_episode(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
         """Reset env_ids (k,): sample the domain, a clip and a start frame, and set the robot there."""
@@ -231,18 +275,17 @@ class Imitation:
         self._m = self._measure(physics)
 
     def _measure(self, physics) -> RobotMeasurement:  # noqa: ANN001
-        index, s = physics.index, self._state
-        qpos, qvel, sensors = physics.qpos, physics.qvel, physics.sensordata
-        quat = qpos[:, index.root_qpos[3:]]
-        lin_vel = qvel[:, index.root_qvel[:3]]
-        omega = qvel[:, index.root_qvel[3:]]
-        tau = sensors[:, index.torque]
+        col, s = self._cols, self._state
+        qpos, qvel = physics.qpos, physics.qvel
+        quat, lin_vel, omega = qpos[:, col.quat], qvel[:, col.lin_vel], qvel[:, col.omega]
+        tau = physics.sensordata[:, col.tau].copy()
+        r_g = gravity_in_trunk(quat)
         return RobotMeasurement(
-            q_j=qpos[:, index.joint_qpos],
-            dq_j=qvel[:, index.joint_qvel],
-            omega=omega,
-            r_g=gravity_in_trunk(quat),
-            height=qpos[:, index.root_qpos[2]],
+            q_j=qpos[:, col.q_j].copy(),
+            dq_j=qvel[:, col.dq_j].copy(),
+            omega=omega.copy(),
+            r_g=r_g,
+            height=qpos[:, col.base_z].copy(),
             v=velocity_in_yaw_frame(quat, lin_vel, omega),
             lin_vel_trunk=world_to_trunk(quat, lin_vel),
             tau=tau,
