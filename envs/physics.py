@@ -36,19 +36,21 @@ _AABB_HALF = slice(3, 6)  # geom_aabb rows: centre (3), half sizes (3)
 _SMALL_CALL = 4
 
 
-def _env_ids(env_ids: np.ndarray, num_envs: int) -> tuple[np.ndarray, np.ndarray]:
-    """Sorted unique env ids (k,) and the permutation that sorts the caller's rows.
+def _env_ids(env_ids: np.ndarray, num_envs: int) -> tuple[np.ndarray, np.ndarray | slice]:
+    """Sorted unique env ids (k,) and the index that sorts the caller's rows (a slice if sorted).
 
     Raises ValueError naming the bad ids (out of range, repeated).
     """
     ids = np.asarray(env_ids, dtype=np.int64).reshape(-1)
-    order = np.argsort(ids, kind="stable")
-    sorted_ids = ids[order]
-    if sorted_ids.size and (sorted_ids[0] < 0 or sorted_ids[-1] >= num_envs):
-        raise ValueError(f"env_ids must lie in [0, {num_envs}), got {ids.tolist()}")
-    if np.any(sorted_ids[1:] == sorted_ids[:-1]):
-        raise ValueError(f"env_ids must be unique, got {ids.tolist()}")
-    return sorted_ids, order
+    order: np.ndarray | slice = slice(None)
+    if ids.size > 1 and not (ids[1:] > ids[:-1]).all():  # the usual flatnonzero ids skip this
+        order = np.argsort(ids, kind="stable")
+        ids = ids[order]
+        if np.any(ids[1:] == ids[:-1]):
+            raise ValueError(f"env_ids must be unique, got {np.asarray(env_ids).tolist()}")
+    if ids.size and (ids[0] < 0 or ids[-1] >= num_envs):
+        raise ValueError(f"env_ids must lie in [0, {num_envs}), got {np.asarray(env_ids).tolist()}")
+    return ids, order
 
 
 def _check_shape(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

@@ -215,3 +215,14 @@ def test_bench_env_prints_the_figures_as_its_last_line(capsys: pytest.CaptureFix
     assert result["obs_dim"] == 638 and result["num_envs"] == 4 and result["threads"] == 1
     assert result["env_steps_per_s"] > 0 and result["raw_steps_per_s"] > 0
     assert result["ratio"] == pytest.approx(result["env_steps_per_s"] / result["raw_steps_per_s"], rel=1e-3)
+
+
+def test_bad_env_ids_are_errors_naming_them() -> None:
+    physics = BatchedPhysics(None, num_envs=3, threads=1)
+    state = (np.tile(physics.stand_qpos, (2, 1)), np.zeros((2, 18)))
+    with pytest.raises(ValueError, match=r"env_ids must be unique, got \[1, 1\]"):
+        physics.set_state(np.array([1, 1]), *state)
+    with pytest.raises(ValueError, match=r"env_ids must lie in \[0, 3\), got \[0, 3\]"):
+        physics.set_state(np.array([0, 3]), *state)
+    with pytest.raises(ValueError, match=r"qpos must have shape \(2, 19\)"):
+        physics.set_state(np.array([0, 1]), np.zeros((2, 7)), state[1])

@@ -43,9 +43,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     )
     parser.add_argument(
         "--subject",
-        choices=("env", "physics"),
+        choices=("env", "physics", "ceiling"),
         default="env",
-        help="env: the full TorchRL env (the acceptance figure); physics: BatchedPhysics.step alone",
+        help=(
+            "env: the full TorchRL env (the acceptance figure); physics: BatchedPhysics.step alone; "
+            "ceiling: physics + partial resets inside a task-free TorchRL env (the best an env can do)"
+        ),
     )
     args = parser.parse_args(argv)
     for key in ("num_envs", "threads", "rounds", "torch_threads"):
@@ -125,6 +128,78 @@ class PhysicsSide:
         self.physics.close()
 
 
+def _ceiling_env(cfg, resets_per_step: int):  # noqa: ANN001, ANN202 (DictConfig -> TransformedEnv)
+    """A task-free TorchRL env: BatchedPhysics under stand controls, constant observations of the
+    real size, ``resets_per_step`` envs done every step (reset with set_state). What remains of
+    the full env's cost once the task's math is free: TorchRL's step/reset machinery + physics."""
+    import torch
+    from tensordict import TensorDict
+    from torchrl.data import Bounded, Composite, Unbounded
+    from torchrl.envs import EnvBase, TransformedEnv
+
+    from envs.physics import BatchedPhysics
+    from platform import keys
+
+    class CeilingEnv(EnvBase):
+        def __init__(self) -> None:
+            physics = BatchedPhysics(cfg.robot, int(cfg.env.num_envs), int(cfg.env.threads))
+            b = physics.num_envs
+            super().__init__(batch_size=torch.Size([b]))
+            self.physics = physics
+            obs_dim = 30 + 19 * int(cfg.reference.pad_to)
+            self.observation_spec = Composite({keys.OBSERVATION: Unbounded(shape=(b, obs_dim))}, shape=(b,))
+            self.action_spec = Bounded(-1.0, 1.0, shape=(b, 12))
+            self.reward_spec = Unbounded(shape=(b, 1))
+            self._obs = torch.zeros(b, obs_dim)
+            self._q_des = np.tile(physics.stand_qpos[physics.index.joint_qpos], (b, 1))
+            self._qvel = np.zeros((b, physics.index.nv))
+            self._stand = np.tile(physics.stand_qpos, (b, 1))
+            self._i = 0
+
+        def _outputs(self, done: torch.Tensor) -> TensorDict:
+            out = {keys.OBSERVATION: self._obs.clone(), keys.REWARD: torch.zeros(self.batch_size[0], 1)}
+            out.update({keys.DONE: done, keys.TERMINATED: done.clone(), keys.TRUNCATED: torch.zeros_like(done)})
+            return TensorDict(out, batch_size=self.batch_size)
+
+        def _step(self, tensordict: TensorDict) -> TensorDict:
+            self.physics.step(self._q_des)
+            done = torch.zeros(self.batch_size[0], 1, dtype=torch.bool)
+            self._i += 1
+            done[(self._i * 7 + np.arange(resets_per_step) * 13) % self.batch_size[0]] = True
+            return self._outputs(done)
+
+        def _reset(self, tensordict: TensorDict | None = None, **kwargs) -> TensorDict:  # noqa: ANN003, ARG002
+            mask = None if tensordict is None else tensordict.get("_reset", None)
+            ids = np.arange(self.batch_size[0]) if mask is None else np.flatnonzero(mask.reshape(-1).numpy())
+            self.physics.set_state(ids, self._stand[ids], self._qvel[ids])
+            return self._outputs(torch.zeros(self.batch_size[0], 1, dtype=torch.bool))
+
+        def _set_seed(self, seed: int | None) -> None:
+            pass
+
+    return TransformedEnv(CeilingEnv())
+
+
+class CeilingSide(EnvSide):
+    """The task-free env of :func:`_ceiling_env`, driven like (a)."""
+
+    def __init__(self, cfg, seed: int) -> None:  # noqa: ANN001 (omegaconf.DictConfig)
+        import torch
+
+        from platform import keys
+
+        self._torch = torch
+        self._action_key = keys.ACTION
+        self.env = _ceiling_env(cfg, resets_per_step=3)
+        self.physics = self.env.base_env.physics
+        self.obs_dim = int(self.env.observation_spec[keys.OBSERVATION].shape[-1])
+        with torch.inference_mode():
+            self._actions = torch.stack([self.env.action_spec.rand() for _ in range(ACTION_BANK)])
+            self._td = self.env.reset()
+        self._i = 0
+        self.resets = 0
+
+
 class RawSide:
     """(b): mujoco.rollout on the same B models, 4 substeps per call, fixed controls."""
 
@@ -200,7 +275,7 @@ def run(args: argparse.Namespace) -> dict:
 
     torch.set_num_threads(args.torch_threads)
     cfg = compose_config(args.num_envs, args.threads)
-    env = EnvSide(cfg, args.seed) if args.subject == "env" else PhysicsSide(cfg, args.seed)
+    env = {"env": EnvSide, "physics": PhysicsSide, "ceiling": CeilingSide}[args.subject](cfg, args.seed)
     raw = RawSide(env.physics)
     for _ in range(WARMUP_STEPS):
         env.step()
