@@ -44,13 +44,26 @@ class PolicyRun:
         if not run_dir.is_dir():
             raise FileNotFoundError(f"runs: {run_dir} is not a run folder (a training run's hydra.run.dir)")
         loaded = load_run(run_dir, which)
+        horizon, seed = int(loaded.cfg.reference.horizon), int(loaded.cfg.get("seed", 0))
+        name = run_dir.name if len(run_dir.name) <= 24 else f"{run_dir.name.split('_')[0]}_N{horizon}_s{seed}"
         return cls(
-            name=run_dir.name,
+            name=name,
             path=run_dir,
-            horizon=int(loaded.cfg.reference.horizon),
-            seed=int(loaded.cfg.get("seed", 0)),
+            horizon=horizon,
+            seed=seed,
             loaded=loaded,
         )
+
+
+def sweep_runs(sweep_dir: Path | str) -> list[Path]:
+    """The run folders of a sweep (Hydra multirun dir): every sub-folder holding checkpoints/."""
+    sweep_dir = Path(sweep_dir)
+    if not sweep_dir.is_dir():
+        raise FileNotFoundError(f"sweep: {sweep_dir} is not a folder (a Hydra multirun directory)")
+    runs = sorted(p for p in sweep_dir.iterdir() if (p / "checkpoints").is_dir())
+    if not runs:
+        raise FileNotFoundError(f"sweep: no run folder (with checkpoints/) under {sweep_dir}")
+    return runs
 
 
 @dataclasses.dataclass

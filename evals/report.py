@@ -23,7 +23,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from evals import figures
-from evals.closed_loop import PolicyRun, ScenarioEval, evaluate_scenarios
+from evals.closed_loop import PolicyRun, ScenarioEval, evaluate_scenarios, sweep_runs
 from evals.horizon_study import horizon_tables, reference_fractions, scenario_summary
 from evals.metrics import METRICS
 from evals.predictability import PredictabilityConfig, PredictabilityModel, ReferenceSequence, load_or_fit, per_step_error
@@ -39,6 +39,7 @@ class EvaluateConfig:
     """conf/evaluate.yaml, checked: an unknown key or impossible value names the key."""
 
     runs: tuple[str, ...] = ()
+    sweep: str | None = None  # a Hydra multirun folder: every run in it is added to ``runs``
     out: str = "reports/latest"
     which: str = "last"  # checkpoint of each run
     scenarios: tuple[str, ...] = ("stand_trot_pace", "locomotion_turns", "kick", "jump")
@@ -150,7 +151,8 @@ def build_report(cfg: DictConfig) -> dict[str, Any]:
     pcfg = PredictabilityConfig.from_mapping(cfg.get("predictability"))
     out = Path(ecfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    runs = [PolicyRun.load(Path(r), ecfg.which) for r in ecfg.runs]
+    run_dirs = [Path(r) for r in ecfg.runs] + (sweep_runs(ecfg.sweep) if ecfg.sweep else [])
+    runs = [PolicyRun.load(r, ecfg.which) for r in run_dirs]
     lib = load_motion_library(ecfg, runs)
     model, fit_summary = load_or_fit(library_sequences(lib), pcfg, Path(ecfg.cache_dir), progress=ecfg.progress)
     scenario_dir = Path(ecfg.scenario_dir) if ecfg.scenario_dir else SCENARIO_DIR
