@@ -106,6 +106,30 @@ def test_batched_stepping_equals_single_env_mj_step_bit_for_bit(threads: int) ->
     assert np.abs(qpos_batch[-1, :, :3] - qpos_batch[0, :, :3]).max() > 0.01  # it did move
 
 
+def test_size_and_friction_changes_between_steps_act_at_the_next_step_exactly() -> None:
+    physics = BatchedPhysics(None, num_envs=2, threads=1)
+    q_des = np.tile(STAND, (2, 1))
+    for _ in range(5):
+        physics.step(q_des)
+    state = np.array(physics._batch.state[0])  # env 0's integration state before the change
+    scale = np.ones((2, physics.index.ngeom))
+    scale[:, physics.index.foot_geoms] = 1.3
+    physics.scale_geom_sizes(np.arange(2), scale)
+    physics.set_floor_friction(np.arange(2), np.array([0.3, 0.3]))
+    physics.step(q_des)
+    model = load_model(None)  # the same change made by hand on a single model
+    model.geom_size[:] *= scale[0][:, None]
+    model.geom_rbound[:] *= scale[0]
+    model.geom_aabb[:, 3:] *= scale[0][:, None]
+    model.geom_friction[physics.index.floor_geom, 0] = 0.3
+    data = mujoco.MjData(model)
+    mujoco.mj_setState(model, data, state, mujoco.mjtState.mjSTATE_INTEGRATION)
+    data.ctrl[:] = STAND
+    for _ in range(4):
+        mujoco.mj_step(model, data)
+    np.testing.assert_array_equal(physics.qpos[0], data.qpos)
+
+
 def test_same_inputs_give_the_same_trajectory_bit_for_bit() -> None:
     q_des = _q_des_sequence(40, 3, seed=3)
     runs = []
