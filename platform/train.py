@@ -6,10 +6,14 @@ call directly.
 
 from __future__ import annotations
 
-import hydra
-from omegaconf import DictConfig
+import os
 
-from platform.learning.trainer import train
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering of evaluation videos (before mujoco loads)
+
+import hydra  # noqa: E402
+from omegaconf import DictConfig  # noqa: E402
+
+from platform.learning.trainer import train  # noqa: E402
 
 
 @hydra.main(version_base=None, config_path="../conf", config_name="config")

@@ -67,6 +67,18 @@ def test_the_run_reloads_as_a_deterministic_policy(tmp_path: Path) -> None:
     assert actions[0].shape == (2, 12)
 
 
+def test_wandb_offline_run_with_an_evaluation_video(tmp_path: Path) -> None:
+    run_dir = train(_cfg(["+exp=locomotion", "logger=wandb", "logger.mode=offline", "logger.video_every=2",
+                          "logger.video_steps=10", "trainer.eval_envs=2"]), run_dir=tmp_path)
+    import imageio.v2 as imageio
+
+    frames = imageio.mimread(run_dir / "videos" / "iter_000002.mp4")
+    assert len(frames) == 10 and frames[0].shape == (240, 320, 3)
+    assert frames[0].std() > 5  # a rendered scene, not a blank image
+    logged = list((run_dir / "wandb").glob("offline-run-*/files/media/videos/eval/*.mp4"))
+    assert logged, "the video is logged to the W&B run"
+
+
 def test_a_corrupt_checkpoint_falls_back_loudly(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
     newest = list_checkpoints(run_dir)[-1]
