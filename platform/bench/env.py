@@ -36,6 +36,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     parser.add_argument("--rounds", type=int, default=10, help="alternations of (a) env and (b) raw")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
+        "--ceiling-resets", type=int, default=3, help="--subject ceiling: envs done and reset every step"
+    )
+    parser.add_argument(
         "--torch-threads",
         type=int,
         default=1,
@@ -51,6 +54,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
         ),
     )
     args = parser.parse_args(argv)
+    if not 0 <= args.ceiling_resets <= args.num_envs:
+        parser.error(f"--ceiling-resets must lie in [0, --num-envs], got {args.ceiling_resets}")
     for key in ("num_envs", "threads", "rounds", "torch_threads"):
         if getattr(args, key) < 1:
             parser.error(f"--{key.replace('_', '-')} must be >= 1, got {getattr(args, key)}")
@@ -183,14 +188,14 @@ def _ceiling_env(cfg, resets_per_step: int):  # noqa: ANN001, ANN202 (DictConfig
 class CeilingSide(EnvSide):
     """The task-free env of :func:`_ceiling_env`, driven like (a)."""
 
-    def __init__(self, cfg, seed: int) -> None:  # noqa: ANN001 (omegaconf.DictConfig)
+    def __init__(self, cfg, seed: int, resets_per_step: int = 3) -> None:  # noqa: ANN001, ARG002 (DictConfig)
         import torch
 
         from platform import keys
 
         self._torch = torch
         self._action_key = keys.ACTION
-        self.env = _ceiling_env(cfg, resets_per_step=3)
+        self.env = _ceiling_env(cfg, resets_per_step=resets_per_step)
         self.physics = self.env.base_env.physics
         self.obs_dim = int(self.env.observation_spec[keys.OBSERVATION].shape[-1])
         with torch.inference_mode():
@@ -275,7 +280,10 @@ def run(args: argparse.Namespace) -> dict:
 
     torch.set_num_threads(args.torch_threads)
     cfg = compose_config(args.num_envs, args.threads)
-    env = {"env": EnvSide, "physics": PhysicsSide, "ceiling": CeilingSide}[args.subject](cfg, args.seed)
+    if args.subject == "ceiling":
+        env = CeilingSide(cfg, args.seed, resets_per_step=args.ceiling_resets)
+    else:
+        env = {"env": EnvSide, "physics": PhysicsSide}[args.subject](cfg, args.seed)
     raw = RawSide(env.physics)
     for _ in range(WARMUP_STEPS):
         env.step()
