@@ -74,6 +74,7 @@ class ImitationEnv(EnvBase):
         task.bind(physics)
         self._make_specs()
         self._all_ids = np.arange(self.num_envs)
+        self._last_obs: dict[str, np.ndarray] | None = None
 
     # --- specs -----------------------------------------------------------------------------------
     def _make_specs(self) -> None:
@@ -113,7 +114,10 @@ class ImitationEnv(EnvBase):
         reset = None if tensordict is None else tensordict.get("_reset", None)
         ids = self._all_ids if reset is None else np.flatnonzero(reset.reshape(-1).numpy())
         self.task.initialize_episode(self.physics, ids, self._np_rng)
-        out = self._outputs()
+        if ids.shape[0] == self.num_envs or self._last_obs is None:
+            out = self._outputs()
+        else:
+            out = self._outputs_after_partial_reset(ids)
         zeros = torch.zeros((self.num_envs, 1), dtype=torch.bool)
         out.set(keys.DONE, zeros)
         out.set(keys.TERMINATED, zeros.clone())
@@ -122,6 +126,19 @@ class ImitationEnv(EnvBase):
         for name in self.task.reward_terms:
             terms.set(name, torch.zeros((self.num_envs, 1)))
         return out
+
+    def _outputs_after_partial_reset(self, ids: np.ndarray) -> TensorDictBase:
+        """Outputs with rows ``ids`` observed afresh and the other rows as of the last step (copies).
+
+        Only the reset rows are measured and observed (TorchRL keeps the others from the input).
+        """
+        rows = self.task.get_observation(self.physics, rows=ids)
+        obs = {}
+        for name, value in self._last_obs.items():
+            fresh = value.copy()
+            fresh[ids] = rows[name]
+            obs[name] = fresh
+        return self._wrap(obs)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get(keys.ACTION).numpy().astype(np.float64)
@@ -142,7 +159,10 @@ class ImitationEnv(EnvBase):
 
     def _outputs(self) -> TensorDictBase:
         """The task's observation entries as a (B,) TensorDict (with an empty REWARD_TERMS node)."""
-        obs = self.task.get_observation(self.physics)
+        return self._wrap(self.task.get_observation(self.physics))
+
+    def _wrap(self, obs: dict[str, np.ndarray]) -> TensorDictBase:
+        self._last_obs = obs  # fresh arrays each step: never written in place afterwards
         source = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
         source[keys.REWARD_TERMS] = TensorDict({}, batch_size=self.batch_size)
         return TensorDict(source, batch_size=self.batch_size)

@@ -128,14 +128,18 @@ class EpisodeState:
     clip_index: np.ndarray  # (B,) int64
     clip_time: np.ndarray  # (B,) int64, frame on the clip (100 Hz)
     step_count: np.ndarray  # (B,) int64, policy steps since the episode began
-    prev_tau: np.ndarray  # (B, 12) N m, torques of the previous step (NaN right after a reset)
+    fresh: np.ndarray  # (B,) bool: reset since the last step (dtau = 0 on the episode's first step)
     friction: np.ndarray  # (B,) floor friction of the episode
     trunk_mass_scale: np.ndarray  # (B,)
+
+    def select(self, rows: np.ndarray) -> EpisodeState:
+        """The state of envs ``rows`` (k,) (copies)."""
+        return EpisodeState(*(getattr(self, f.name)[rows] for f in dataclasses.fields(self)))
 
     @classmethod
     def zeros(cls, num_envs: int, friction: float) -> EpisodeState:
         z = np.zeros(num_envs, dtype=np.int64)
-        return cls(z.copy(), z.copy(), z.copy(), np.full((num_envs, 12), np.nan), np.full(num_envs, friction), np.ones(num_envs))
+        return cls(z.copy(), z.copy(), z.copy(), np.ones(num_envs, dtype=bool), np.full(num_envs, friction), np.ones(num_envs))
 
 
 class Imitation:
@@ -159,6 +163,7 @@ class Imitation:
         self.diverged_count = 0
         self._state: EpisodeState | None = None
         self._m: RobotMeasurement | None = None
+        self._stale = False  # a partial reset happened since the last full measurement
         self._diverged: np.ndarray | None = None
 
     # --- shapes (the env builds its specs from these) -------------------------------------------
@@ -203,12 +208,15 @@ class Imitation:
         s.clip_index[env_ids] = clips
         s.clip_time[env_ids] = self.bank.sample_start(clips, rng, random_time=self.cfg.init == "random")
         s.step_count[env_ids] = 0
-        s.prev_tau[env_ids] = np.nan
+        s.fresh[env_ids] = True
         self._set_reference_state(physics, env_ids)
         if self.randomization.push.enabled:
             self._pushes.reset(env_ids, rng)
         self._diverged[env_ids] = False
-        self._m = self._measure(physics)
+        if env_ids.shape[0] == physics.num_envs:
+            self._m = self._measure(physics)
+        else:  # measured lazily: get_observation(physics, rows=env_ids) observes just these
+            self._stale = True
 
     def _randomize_domain(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
         cfg = self.randomization
@@ -263,8 +271,7 @@ class Imitation:
     def after_step(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
         """Advance the clip time; put diverged envs (B,) back on their reference (counted), then measure."""
         s = self._state
-        if self._m is not None:
-            s.prev_tau[:] = self._m.tau
+        prev_tau = None if self._m is None else self._m.tau
         s.clip_time += 1
         s.step_count += 1
         self._diverged = diverged
@@ -272,13 +279,22 @@ class Imitation:
         if bad.size:
             self.diverged_count += int(bad.size)
             self._set_reference_state(physics, bad)
-        self._m = self._measure(physics)
+        self._m = self._measure(physics, prev_tau=prev_tau)
+        s.fresh[:] = False
+        self._stale = False
 
-    def _measure(self, physics) -> RobotMeasurement:  # noqa: ANN001
+    def _measure(self, physics, prev_tau: np.ndarray | None = None, rows: np.ndarray | None = None) -> RobotMeasurement:  # noqa: ANN001
+        """Read the robot (all B envs, or ``rows`` (k,)); dtau = tau - prev_tau, 0 where fresh or prev_tau is None."""
         col, s = self._cols, self._state
-        qpos, qvel = physics.qpos, physics.qvel
+        qpos, qvel, sensors = physics.qpos, physics.qvel, physics.sensordata
+        if rows is not None:
+            qpos, qvel, sensors = qpos[rows], qvel[rows], sensors[rows]
         quat, lin_vel, omega = qpos[:, col.quat], qvel[:, col.lin_vel], qvel[:, col.omega]
-        tau = physics.sensordata[:, col.tau].copy()
+        tau = sensors[:, col.tau].copy()
+        dtau = np.zeros_like(tau) if prev_tau is None else np.where(s.fresh[:, None], 0.0, tau - prev_tau)
+        contact = physics.foot_contact(), physics.trunk_contact()
+        if rows is not None:
+            contact = contact[0][rows], contact[1][rows]
         r_g = gravity_in_trunk(quat)
         return RobotMeasurement(
             q_j=qpos[:, col.q_j].copy(),
@@ -289,9 +305,9 @@ class Imitation:
             v=velocity_in_yaw_frame(quat, lin_vel, omega),
             lin_vel_trunk=world_to_trunk(quat, lin_vel),
             tau=tau,
-            dtau=np.where(np.isnan(s.prev_tau), 0.0, tau - s.prev_tau),
-            foot_contact=physics.foot_contact(),
-            trunk_contact=physics.trunk_contact(),
+            dtau=dtau,
+            foot_contact=contact[0],
+            trunk_contact=contact[1],
         )
 
     # --- outputs ----------------------------------------------------------------------------------------
@@ -301,9 +317,16 @@ class Imitation:
         g = self.bank.frame_index(s.clip_index, s.clip_time)
         return ReferenceTarget(self.bank.x_ref[g].astype(np.float64), self.bank.joint_vel[g])
 
-    def get_observation(self, physics) -> dict[str, np.ndarray]:  # noqa: ANN001, ARG002
-        """All per-step outputs (see :meth:`observation_shapes`), numpy, batch first."""
-        m, s = self._m, self._state
+    def get_observation(self, physics, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:  # noqa: ANN001
+        """All per-step outputs (see :meth:`observation_shapes`), numpy, batch first.
+
+        rows: observe only these envs (k,) (each entry then has k rows), e.g. the envs just reset.
+        """
+        if self._stale and rows is None:  # after a partial reset, observing everyone: re-measure
+            self._m, self._stale = self._measure(physics), False
+        m = self._m if rows is None else self._measure(physics, rows=rows)
+        s = self._state if rows is None else self._state.select(rows)
+        diverged = self._diverged if rows is None else self._diverged[rows]
         robot_state = np.concatenate([m.q_j, m.dq_j, m.omega, m.r_g], axis=1)
         privileged = np.concatenate(
             [m.lin_vel_trunk, m.height[:, None], s.friction[:, None], s.trunk_mass_scale[:, None], m.foot_contact], axis=1
@@ -319,7 +342,7 @@ class Imitation:
             "clip_time": s.clip_time.copy(),
             "skill_index": self.bank.skill_index[s.clip_index],
             "step_count": s.step_count[:, None].copy(),
-            "diverged": self._diverged[:, None].copy(),
+            "diverged": diverged[:, None].copy(),
         }
 
     def get_reward(self, physics) -> tuple[np.ndarray, dict[str, np.ndarray]]:  # noqa: ANN001, ARG002
