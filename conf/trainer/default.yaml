@@ -4,7 +4,7 @@ max_minutes: null  # wall-time budget; training stops at whichever comes first
 rollout_steps: 24  # T: policy steps per env per iteration
 checkpoint_every: 50  # iterations; every env restarts from a seeded full reset after each
 keep_checkpoints: 3
-eval_every: 0  # iterations between evaluation episodes (0: never)
+eval_every: 50  # iterations between evaluation episodes (0: never)
 eval_envs: 16
 eval_steps: 500
 torch_threads: 1  # torch intra-op threads; 1 is 10-40x faster than 2 on a busy 2-core machine (0: env.threads)
