@@ -202,6 +202,7 @@ class ImitationTransformedEnv(TransformedEnv):
     def __init__(self, env: EnvBase, transform, *, step_threads: int = 1) -> None:  # noqa: ANN001
         super().__init__(env, transform)
         self.step_threads = step_threads
+        self.fast_reset_merge = True  # False: TorchRL's own _update_during_reset (same result, slower)
 
     def step(self, tensordict: TensorDictBase) -> TensorDictBase:
         with torch_threads(self.step_threads):
@@ -214,3 +215,31 @@ class ImitationTransformedEnv(TransformedEnv):
     def step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
         with torch_threads(self.step_threads):
             return super().step_and_maybe_reset(tensordict)
+
+    def _reset_proc_data(self, tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        """TorchRL's partial-reset merge without its where() over every key and all B rows.
+
+        Same result as ``_update_during_reset`` for a root-level ``_reset``: reset rows take the
+        reset values (keys missing from the reset output get 0 there), the other rows keep the
+        input's. The input's tensors are never written into (they may be the last step's "next"
+        entries); the reset output's tensors are fresh, so the kept rows are copied into them and
+        the input's entries are then rebound to them.
+        """
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        if not self.fast_reset_merge or reset is None or list(self.reset_keys) != ["_reset"] or bool(reset.all()):
+            return super()._reset_proc_data(tensordict, tensordict_reset)
+        self._reset_check_done(tensordict, tensordict_reset)
+        tensordict.pop("_reset")
+        keep = (~reset.reshape(-1)).nonzero().squeeze(-1)
+        fresh = set(tensordict_reset.keys(True, True))
+        for key in fresh:
+            current = tensordict.get(key, None)
+            if current is not None:
+                tensordict_reset.get(key)[keep] = current[keep]
+            else:  # only in the reset output: TorchRL pads the kept rows with 0
+                tensordict_reset.get(key)[keep] = 0
+        for key in set(tensordict.keys(True, True)) - fresh:
+            value = tensordict.get(key).clone()
+            value[(reset.reshape(-1)).nonzero().squeeze(-1)] = 0
+            tensordict_reset.set(key, value)
+        return tensordict.update(tensordict_reset)  # rebinds the input's entries (TorchRL returns the input)

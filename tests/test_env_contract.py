@@ -207,3 +207,24 @@ def test_clip_weights_steer_the_reset_distribution() -> None:
     env.base_env.set_clip_weights([0.0, 1.0, 0.0])  # only the trot
     td = env.reset()
     assert td[keys.CLIP_INDEX].tolist() == [1] * 64
+
+
+def test_fast_partial_reset_merge_equals_torchrl_merge_with_user_transforms() -> None:
+    """The env's k-row merge gives what TorchRL's where() merge gives, also for keys of added transforms."""
+    from torchrl.envs import InitTracker, StepCounter
+
+    actions = 1.5 * torch.randn(40, 8, 12, generator=torch.Generator().manual_seed(3))  # wild: falls
+    clips = [demo_clips.crouch(seconds=0.15), demo_clips.trot()]  # short crouches end at random times
+    runs = []
+    for fast in (True, False):
+        env = _env(["randomization=paper"], clips=clips, num_envs=8, seed=11)
+        env.append_transform(InitTracker())
+        env.append_transform(StepCounter())
+        env.fast_reset_merge = fast
+        runs.append(_rollout(env, actions))
+    partial = [bool(s["next", keys.DONE].any() and not s["next", keys.DONE].all()) for s in runs[0]]
+    assert sum(partial) > 5  # partial resets happened
+    for a, b in zip(*runs):
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
+        for key in a.keys(True, True):
+            assert torch.equal(a[key], b[key]), key
