@@ -2,7 +2,7 @@
 # One policy for every skill (the paper's main result): locomotion states and transitions, kick, jump.
 task:
   action_mode: residual
-  action_scale: 0.25
+  action_scale: 0.1  # more authority than locomotion's 0.05 for the dynamic skills (README)
 trainer:
   skill_weights: {locomotion: 0.6, kick: 0.2, jump: 0.2}
   total_frames: 100000000

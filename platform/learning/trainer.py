@@ -42,7 +42,7 @@ def default_env_factory(cfg: DictConfig, clips: Sequence[Clip], clip_weights: Se
     return make_env(cfg, clips, clip_weights, num_envs=num_envs, seed=seed)
 
 
-def skill_names(env: EnvBase, clips: Sequence[Clip]) -> tuple[str, ...]:
+def skill_names(clips: Sequence[Clip]) -> tuple[str, ...]:
     """Names for SKILL_INDEX values: the env's clip bank vocabulary (envs.reference)."""
     from envs.reference import build_clip_bank
 
@@ -81,7 +81,7 @@ class Trainer:
         self.ac = build_actor_critic(self.mcfg, **self.dims)
         ckpt.policy_transforms(self.env, self.ac)
         self.ppo = PPO(self.acfg, self.ac)
-        self.skills = skill_names(self.env, self.clips) if env_factory is None else tuple(f"skill{i}" for i in range(8))
+        self.skills = skill_names(self.clips)
         self.stats = EpisodeStats(self.num_envs, len(self.skills))
         self.rollout = Rollout(self.env, self.ac, self.tr.rollout_steps, self.stats)
         self.generator = torch.Generator().manual_seed(self.seed)
