@@ -228,3 +228,21 @@ def test_fast_partial_reset_merge_equals_torchrl_merge_with_user_transforms() ->
         assert set(a.keys(True, True)) == set(b.keys(True, True))
         for key in a.keys(True, True):
             assert torch.equal(a[key], b[key]), key
+
+
+def test_torque_rate_is_zero_on_the_first_step_and_per_policy_step_after() -> None:
+    env = _env(["randomization=none"], num_envs=4)
+    physics = env.base_env.physics
+    td = env.reset()
+    taus, r_tau = [], []
+    for _ in range(2):
+        td.set(keys.ACTION, 0.2 * torch.ones(4, 12))
+        td = env.step(td)["next"]
+        taus.append(physics.joint_torque().copy())
+        r_tau.append(td[keys.REWARD_TERMS, "r_tau"][:, 0].double().numpy())
+    size = [0.5 * np.exp(-np.sum((0.05 * t) ** 2, axis=1)) for t in taus]
+    # step 1: dtau = 0, so the rate half is 0.5 exp(0) = 0.5
+    np.testing.assert_allclose(r_tau[0], size[0] + 0.5, atol=1e-6)
+    # step 2: dtau = tau_2 - tau_1, N m per policy step
+    rate = 0.5 * np.exp(-np.sum((0.5 * (taus[1] - taus[0])) ** 2, axis=1))
+    np.testing.assert_allclose(r_tau[1], size[1] + rate, atol=1e-6)
