@@ -17,6 +17,7 @@ import os
 import time
 from pathlib import Path
 
+import torch
 from hydra import compose, initialize_config_dir
 
 from platform.learning.checkpoint import load_run, make_policy_env
@@ -55,6 +56,7 @@ def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int) -> dict[st
     from evals.rollout import run_tracking
 
     run = load_run(run_dir)
+    torch.set_num_threads(int(run.cfg.trainer.get("torch_threads", 1) or 1))  # see README: threads
     clips, weights = skill_weighted_clips(load_training_clips(run.cfg), run.cfg.trainer.skill_weights)
     env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=weights)
     log = run_tracking(env, run.actor, int(round(seconds * 100)), progress=True)
