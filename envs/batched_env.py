@@ -222,24 +222,27 @@ class ImitationTransformedEnv(TransformedEnv):
         Same result as ``_update_during_reset`` for a root-level ``_reset``: reset rows take the
         reset values (keys missing from the reset output get 0 there), the other rows keep the
         input's. The input's tensors are never written into (they may be the last step's "next"
-        entries); the reset output's tensors are fresh, so the kept rows are copied into them and
-        the input's entries are then rebound to them.
+        entries): each entry is a copy of the input's with the k reset rows written in, and the
+        input's entries are then rebound to these.
         """
         reset = None if tensordict is None else tensordict.get("_reset", None)
         if not self.fast_reset_merge or reset is None or list(self.reset_keys) != ["_reset"] or bool(reset.all()):
             return super()._reset_proc_data(tensordict, tensordict_reset)
         self._reset_check_done(tensordict, tensordict_reset)
         tensordict.pop("_reset")
-        keep = (~reset.reshape(-1)).nonzero().squeeze(-1)
+        mask = reset.reshape(-1)
+        ids = mask.nonzero().squeeze(-1)
         fresh = set(tensordict_reset.keys(True, True))
         for key in fresh:
-            current = tensordict.get(key, None)
-            if current is not None:
-                tensordict_reset.get(key)[keep] = current[keep]
-            else:  # only in the reset output: TorchRL pads the kept rows with 0
-                tensordict_reset.get(key)[keep] = 0
+            value, current = tensordict_reset.get(key), tensordict.get(key, None)
+            if current is None:  # only in the reset output: TorchRL pads the kept rows with 0
+                merged = torch.zeros_like(value)
+            else:
+                merged = current.clone()  # a memcpy; then k rows: cheaper than indexing B - k rows
+            merged[ids] = value[ids]
+            tensordict_reset.set(key, merged)
         for key in set(tensordict.keys(True, True)) - fresh:
-            value = tensordict.get(key).clone()
-            value[(reset.reshape(-1)).nonzero().squeeze(-1)] = 0
-            tensordict_reset.set(key, value)
+            merged = tensordict.get(key).clone()
+            merged[ids] = 0
+            tensordict_reset.set(key, merged)
         return tensordict.update(tensordict_reset)  # rebinds the input's entries (TorchRL returns the input)
