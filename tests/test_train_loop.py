@@ -88,3 +88,13 @@ def test_a_corrupt_checkpoint_falls_back_loudly(tmp_path: Path, capsys: pytest.C
     assert "corrupt" in capsys.readouterr().out
     with pytest.raises(CheckpointError, match="ckpt_000002.pt"):
         load_checkpoint(run_dir, which="2")
+
+
+def test_a_rerun_in_the_same_dir_resumes_it(tmp_path: Path) -> None:
+    train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
+    train(_cfg(["+exp=locomotion", "logger=none", "trainer.total_frames=96"]), run_dir=tmp_path)  # requeue, bigger budget
+    assert [m["frames"] for m in read_metrics(tmp_path)] == [32, 64, 96]
+    from platform.learning.config import ConfigError
+
+    with pytest.raises(ConfigError, match="auto_resume"):
+        train(_cfg(["+exp=locomotion", "logger=none", "trainer.auto_resume=false"]), run_dir=tmp_path)

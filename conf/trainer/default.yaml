@@ -9,4 +9,5 @@ eval_envs: 16
 eval_steps: 500
 torch_threads: 1  # torch intra-op threads; 1 is 10-40x faster than 2 on a busy 2-core machine (0: env.threads)
 progress_bar: true
+auto_resume: true  # a run dir that already holds checkpoints is resumed, not overwritten (SLURM requeue)
 skill_weights: {}  # {locomotion: w, kick: w, jump: w}; empty: equal shares

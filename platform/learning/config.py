@@ -85,6 +85,7 @@ class TrainerConfig:
     eval_steps: int = 500
     torch_threads: int = 1  # 0: same as env.threads
     progress_bar: bool = True
+    auto_resume: bool = True  # a run dir that already holds checkpoints is resumed (SLURM requeue)
     skill_weights: dict[str, float] = field(default_factory=dict)  # per-skill clip weights; empty: equal
 
 

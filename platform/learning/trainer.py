@@ -262,6 +262,13 @@ def train(cfg: DictConfig, *, run_dir: Path | None = None, env_factory: EnvFacto
         cfg = _resume_config(cfg, resume_dir)
         return Trainer(cfg, resume_dir, env_factory, clips).run(resume=True)
     run_dir = Path(run_dir) if run_dir is not None else hydra_run_dir()
+    if ckpt.list_checkpoints(run_dir):
+        # the same job dir again: a SLURM requeue (submitit resubmits the same job) or a rerun
+        if not cfg.trainer.get("auto_resume", True):
+            raise ConfigError(f"{run_dir} already holds checkpoints and trainer.auto_resume=false: "
+                              "pass resume=<run_dir> or another hydra.run.dir")
+        print(f"WARNING: {run_dir} already holds checkpoints: resuming it (trainer.auto_resume=false to refuse)", flush=True)
+        return Trainer(cfg, run_dir, env_factory, clips).run(resume=True)  # same job: its own config
     return Trainer(cfg, run_dir, env_factory, clips).run()
 
 
