@@ -96,6 +96,7 @@ class TaskConfig:
 class ReferenceConfig:
     horizon: int = 32  # N: frames t+1 .. t+N in the observation
     pad_to: int = 32  # frames after zero-padding (observation 30 + 19 * pad_to)
+    keep_window: bool = False  # also emit keys.REFERENCE_WINDOW (B, pad_to, 19) beside the observation
 
     def check(self) -> None:
         if self.pad_to < 1:

@@ -70,7 +70,7 @@ def make_env(
     task = build_task(settings, clips, clip_weights)
     physics = BatchedPhysics(cfg.get("robot"), b, settings.env.threads)
     base = ImitationEnv(physics, task, seed=seed)
-    transforms = [ReferenceWindow(settings.reference.horizon, settings.reference.pad_to)]
+    transforms = [ReferenceWindow(settings.reference.horizon, settings.reference.pad_to, settings.reference.keep_window)]
     if has_noise(settings.randomization.noise):
         transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator))
     return ImitationTransformedEnv(base, Compose(*transforms), step_threads=settings.env.torch_threads)

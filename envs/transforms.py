@@ -1,7 +1,7 @@
 """TorchRL transforms of the imitation env, composed from the Hydra groups ``reference/`` and ``randomization/``.
 
-- :class:`ReferenceWindow` (group ``reference``: horizon N, pad_to): zero-pads the env's window
-  of frames t+1 .. t+N (B, N, 19) to (B, pad_to, 19) and assembles keys.OBSERVATION =
+- :class:`ReferenceWindow` (group ``reference``: horizon N, pad_to, keep_window): zero-pads the
+  env's window of frames t+1 .. t+N (B, N, 19) to pad_to frames and assembles keys.OBSERVATION =
   [robot state (30), window flattened (19 * pad_to)]; the padded frames are exactly zero.
 - :class:`ObservationNoise` (group ``randomization``: the four sensor noises of Table 2): adds
   zero-mean Gaussian noise to the robot-state part of keys.OBSERVATION (the policy's input);
@@ -84,17 +84,19 @@ class ReferenceWindow(Transform):
     """Pad the reference window to ``pad_to`` frames and assemble keys.OBSERVATION.
 
     in_keys: [ROBOT_STATE (B, 30), REFERENCE_WINDOW (B, horizon, 19)];
-    out_keys: [REFERENCE_WINDOW (B, pad_to, 19), OBSERVATION (B, 30 + 19 * pad_to)].
+    out_keys: [OBSERVATION (B, 30 + 19 * pad_to)] and, with ``keep_window``, REFERENCE_WINDOW
+    (B, pad_to, 19) (a view into the observation). By default the separate window is dropped: its
+    numbers are the observation's last 19 * pad_to, and every extra key costs TorchRL time per step.
     """
 
-    def __init__(self, horizon: int, pad_to: int) -> None:
+    def __init__(self, horizon: int, pad_to: int, keep_window: bool = False) -> None:
         if not 1 <= horizon <= pad_to:
             raise ValueError(f"reference.horizon must be in [1, reference.pad_to={pad_to}], got {horizon}")
-        super().__init__(
-            in_keys=[keys.ROBOT_STATE, keys.REFERENCE_WINDOW], out_keys=[keys.REFERENCE_WINDOW, keys.OBSERVATION]
-        )
+        out_keys = [keys.REFERENCE_WINDOW, keys.OBSERVATION] if keep_window else [keys.OBSERVATION]
+        super().__init__(in_keys=[keys.ROBOT_STATE, keys.REFERENCE_WINDOW], out_keys=out_keys)
         self.horizon = horizon
         self.pad_to = pad_to
+        self.keep_window = keep_window
 
     @property
     def obs_dim(self) -> int:
@@ -105,7 +107,10 @@ class ReferenceWindow(Transform):
         if window.shape[-2] != self.horizon:
             raise ValueError(f"ReferenceWindow: the env gives {window.shape[-2]} frames, expected horizon {self.horizon}")
         padded, observation = assemble_observation(next_tensordict.get(keys.ROBOT_STATE), window, self.pad_to)
-        next_tensordict.set(keys.REFERENCE_WINDOW, padded)
+        if self.keep_window:
+            next_tensordict.set(keys.REFERENCE_WINDOW, padded)
+        else:
+            del next_tensordict[keys.REFERENCE_WINDOW]
         next_tensordict.set(keys.OBSERVATION, observation)
         return next_tensordict
 
@@ -114,7 +119,10 @@ class ReferenceWindow(Transform):
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         batch = observation_spec.shape
-        observation_spec[keys.REFERENCE_WINDOW] = Unbounded(shape=(*batch, self.pad_to, X_REF_DIM))
+        if self.keep_window:
+            observation_spec[keys.REFERENCE_WINDOW] = Unbounded(shape=(*batch, self.pad_to, X_REF_DIM))
+        else:
+            del observation_spec[keys.REFERENCE_WINDOW]
         observation_spec[keys.OBSERVATION] = Unbounded(shape=(*batch, self.obs_dim))
         return observation_spec
 

@@ -44,11 +44,11 @@ def test_observation_is_638_numbers_at_the_defaults() -> None:
     assert env.observation_spec[keys.OBSERVATION].shape == torch.Size([4, 638])  # 30 + 19 * 32
     td = env.reset()
     assert td[keys.OBSERVATION].shape == (4, 638)
-    assert td[keys.REFERENCE_WINDOW].shape == (4, 32, 19)
+    assert keys.REFERENCE_WINDOW not in td.keys()  # dropped by default: it is the observation's tail
 
 
 def test_window_holds_frames_t_plus_1_to_t_plus_n_and_the_padding_is_exactly_zero() -> None:
-    env = _env(["reference.horizon=8", "randomization=none"])
+    env = _env(["reference.horizon=8", "randomization=none", "reference.keep_window=true"])
     bank = env.base_env.task.bank
     td = env.reset()
     for _ in range(3):

@@ -90,7 +90,9 @@ def test_observation_noise_has_the_configured_spread(paper_env) -> None:  # noqa
     _check_normal(noise[:, 0:12], 0.0, 0.002)  # joint positions, rad (6144 samples)
     _check_normal(noise[:, 12:24], 0.0, 0.3)  # joint velocities, rad/s
     _check_normal(noise[:, 24:27], 0.0, 0.3)  # trunk angular velocity, rad/s
-    assert torch.equal(td[keys.OBSERVATION][:, 30:], td[keys.REFERENCE_WINDOW].reshape(B, -1))  # reference untouched
+    bank = paper_env.base_env.task.bank
+    window = bank.window(td[keys.CLIP_INDEX].numpy(), td[keys.CLIP_TIME].numpy(), 32)
+    np.testing.assert_array_equal(td[keys.OBSERVATION][:, 30:].numpy(), window.reshape(B, -1))  # reference untouched
 
 
 def test_posture_noise_rotates_r_g_by_the_configured_angle() -> None:
