@@ -142,7 +142,15 @@ class ObservationNoise(Transform):
         return add_observation_noise(observation, self.noise, self.generator)
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self._call(tensordict_reset)
+        """Noise the reset rows only: on a partial reset TorchRL keeps the other rows from the input."""
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        if reset is None or bool(reset.all()):
+            return self._call(tensordict_reset)
+        ids = reset.reshape(-1).nonzero().squeeze(-1)
+        observation = tensordict_reset.get(keys.OBSERVATION).clone()
+        observation[ids] = add_observation_noise(observation[ids], self.noise, self.generator)
+        tensordict_reset.set(keys.OBSERVATION, observation)
+        return tensordict_reset
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         return observation_spec  # same key, same shape
