@@ -141,7 +141,7 @@ class ImitationEnv(EnvBase):
         return self._wrap(obs)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get(keys.ACTION).numpy().astype(np.float64)
+        action = tensordict.get(keys.ACTION).detach().cpu().numpy().astype(np.float64)
         q_des, wrench = self.task.before_step(action, self.physics, self._np_rng)
         diverged = self.physics.step(q_des, wrench)
         self.task.after_step(self.physics, diverged)

@@ -246,3 +246,16 @@ def test_torque_rate_is_zero_on_the_first_step_and_per_policy_step_after() -> No
     # step 2: dtau = tau_2 - tau_1, N m per policy step
     rate = 0.5 * np.exp(-np.sum((0.5 * (taus[1] - taus[0])) ** 2, axis=1))
     np.testing.assert_allclose(r_tau[1], size[1] + rate, atol=1e-6)
+
+
+def test_a_nan_action_is_contained_and_torch_threads_are_restored() -> None:
+    env = _env(["randomization=none"], num_envs=3)
+    threads = torch.get_num_threads()
+    td = env.reset()
+    action = torch.zeros(3, 12)
+    action[2, 4] = float("nan")
+    td.set(keys.ACTION, action)
+    step, td = env.step_and_maybe_reset(td)
+    assert step["next", keys.DIVERGED][:, 0].tolist() == [False, False, True]
+    assert torch.isfinite(step["next", keys.OBSERVATION]).all() and torch.isfinite(td[keys.OBSERVATION]).all()
+    assert torch.get_num_threads() == threads  # the env ran on env.torch_threads and gave torch back
