@@ -164,6 +164,7 @@ class Imitation:
         self._state: EpisodeState | None = None
         self._m: RobotMeasurement | None = None
         self._stale = False  # a partial reset happened since the last full measurement
+        self._target: ReferenceTarget | None = None  # reference at the current clip times (cache)
         self._diverged: np.ndarray | None = None
 
     # --- shapes (the env builds its specs from these) -------------------------------------------
@@ -209,6 +210,7 @@ class Imitation:
         s.clip_time[env_ids] = self.bank.sample_start(clips, rng, random_time=self.cfg.init == "random")
         s.step_count[env_ids] = 0
         s.fresh[env_ids] = True
+        self._target = None
         self._set_reference_state(physics, env_ids)
         if self.randomization.push.enabled:
             self._pushes.reset(env_ids, rng)
@@ -274,6 +276,7 @@ class Imitation:
         prev_tau = None if self._m is None else self._m.tau
         s.clip_time += 1
         s.step_count += 1
+        self._target = None
         self._diverged = diverged
         bad = np.flatnonzero(diverged)
         if bad.size:
@@ -312,10 +315,12 @@ class Imitation:
 
     # --- outputs ----------------------------------------------------------------------------------------
     def target(self) -> ReferenceTarget:
-        """The reference at the current clip time: x_ref (B, 19) and dq_j_hat (B, 12)."""
-        s = self._state
-        g = self.bank.frame_index(s.clip_index, s.clip_time)
-        return ReferenceTarget(self.bank.x_ref[g].astype(np.float64), self.bank.joint_vel[g])
+        """The reference at the current clip time: x_ref (B, 19) and dq_j_hat (B, 12) (cached per step)."""
+        if self._target is None:
+            s = self._state
+            g = self.bank.frame_index(s.clip_index, s.clip_time)
+            self._target = ReferenceTarget(self.bank.x_ref[g].astype(np.float64), self.bank.joint_vel[g])
+        return self._target
 
     def get_observation(self, physics, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:  # noqa: ANN001
         """All per-step outputs (see :meth:`observation_shapes`), numpy, batch first.
