@@ -165,6 +165,7 @@ def run_tracking(
     progress: bool = True,
     dt: float = 0.01,
     stop_when_all_done: bool = True,
+    torch_threads: int | None = 1,
 ) -> TrackingLog:
     """Run ``actor`` deterministically in ``env`` for ``num_steps`` policy steps, one episode per env.
 
@@ -177,11 +178,25 @@ def run_tracking(
         dt: seconds per policy step (the env's 0.01 s).
         stop_when_all_done: stop stepping once every env's first episode has ended (the rest of
             the arrays is masked out anyway).
+        torch_threads: torch threads during the rollout (restored after); None leaves them. One
+            thread is 7-10x faster here for the small LSTM policy (B = 16, measured in one run on
+            the shared 2-core machine: 37-46 ms per step with 2 threads, 4.5-6.4 ms with 1);
+            MuJoCo keeps its own stepping threads.
     Returns:
         A TrackingLog with (B, T, ...) arrays.
     """
     if num_steps < 1:
         raise ValueError(f"run_tracking: num_steps must be >= 1, got {num_steps}")
+    previous = torch.get_num_threads()
+    if torch_threads is not None:
+        torch.set_num_threads(torch_threads)
+    try:
+        return _run(env, actor, num_steps, progress, dt, stop_when_all_done)
+    finally:
+        torch.set_num_threads(previous)
+
+
+def _run(env: EnvBase, actor: Actor, num_steps: int, progress: bool, dt: float, stop_when_all_done: bool) -> TrackingLog:
     batch = int(env.batch_size[0]) if len(env.batch_size) else 1
     buf = _buffers(num_steps, batch)
     alive = torch.ones(batch, dtype=torch.bool)
