@@ -18,13 +18,14 @@ transform; ``set_seed`` reseeds both, so the same seed and actions give the same
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Composite, Unbounded
-from torchrl.envs import EnvBase, TransformedEnv
+from torchrl.envs import EnvBase, InitTracker, StepCounter, TensorDictPrimer, TransformedEnv
+from torchrl.envs.transforms import Compose, Transform
 
 from envs.go1.constants import NUM_JOINTS
 from platform import keys
@@ -127,6 +128,21 @@ class ImitationEnv(EnvBase):
             terms.set(name, torch.zeros((self.num_envs, 1)))
         return out
 
+    def reset_rows(self, ids: np.ndarray) -> TensorDictBase:
+        """Reset envs ``ids`` (k,) and return only their outputs, a TensorDict of batch size [k].
+
+        What :meth:`_reset` gives for these rows (observations, done flags and reward terms 0),
+        without the other B - k rows: the lean partial reset of ImitationTransformedEnv merges them.
+        """
+        self.task.initialize_episode(self.physics, ids, self._np_rng)
+        k = ids.shape[0]
+        source = {OBSERVATION_KEYS[n]: torch.from_numpy(v) for n, v in self.task.get_observation(self.physics, rows=ids).items()}
+        zeros = torch.zeros((k, 1), dtype=torch.bool)
+        source[keys.DONE], source[keys.TERMINATED], source[keys.TRUNCATED] = zeros, zeros.clone(), zeros.clone()
+        terms = torch.zeros((k, 1))
+        source[keys.REWARD_TERMS] = TensorDict({n: terms.clone() for n in self.task.reward_terms}, batch_size=(k,))
+        return TensorDict(source, batch_size=(k,))
+
     def _outputs_after_partial_reset(self, ids: np.ndarray) -> TensorDictBase:
         """Outputs with rows ``ids`` observed afresh and the other rows as of the last step (copies).
 
@@ -216,6 +232,41 @@ class ImitationTransformedEnv(TransformedEnv):
         with torch_threads(self.step_threads):
             return super().step_and_maybe_reset(tensordict)
 
+    def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Reset the done envs of ``tensordict`` (a step_mdp output), in one k-row pass when possible.
+
+        The lean path (``fast_reset_merge`` and every transform one of ReferenceWindow,
+        ObservationNoise, InitTracker, StepCounter without max_steps, a non-random TensorDictPrimer
+        with constant defaults) resets just the k done rows (:meth:`ImitationEnv.reset_rows`),
+        applies each transform's reset effect to those k rows, and writes them into copies of
+        the input's entries: exactly TorchRL's result (tested key by key), without its reset
+        call chain, full-batch reset outputs and where() merge. Otherwise TorchRL's own path.
+        """
+        row_resets = self._row_resets() if self.fast_reset_merge else None
+        done = tensordict.get(keys.DONE, None)
+        if row_resets is None or done is None or list(self.reset_keys) != ["_reset"]:
+            return super().maybe_reset(tensordict)
+        ids = done.reshape(-1).nonzero().squeeze(-1)
+        k = ids.shape[0]
+        if k == 0:
+            return tensordict
+        if k == self.base_env.num_envs:
+            return super().maybe_reset(tensordict)
+        rows = self.base_env.reset_rows(ids.numpy())
+        for reset_rows in row_resets:
+            rows = reset_rows(rows)
+        return _write_rows(tensordict, rows, ids)
+
+    def _row_resets(self) -> list[Callable[[TensorDictBase], TensorDictBase]] | None:
+        """Each transform's reset effect on k reset rows, in order; None if one has no known k-row form."""
+        key = tuple(id(t) for t in _flat_transforms(self.transform))
+        cache = self.__dict__.get("_row_resets_cache")
+        if cache is None or cache[0] != key:
+            fns = [_row_reset_of(t, self) for t in _flat_transforms(self.transform)]
+            cache = (key, None if any(f is None for f in fns) else fns)
+            self.__dict__["_row_resets_cache"] = cache
+        return cache[1]
+
     def _reset_proc_data(self, tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase) -> TensorDictBase:
         """TorchRL's partial-reset merge without its where() over every key and all B rows.
 
@@ -246,3 +297,57 @@ class ImitationTransformedEnv(TransformedEnv):
             merged[ids] = 0
             tensordict_reset.set(key, merged)
         return tensordict.update(tensordict_reset)  # rebinds the input's entries (TorchRL returns the input)
+
+
+def _flat_transforms(transform: Transform) -> list[Transform]:
+    """The leaf transforms of a (nested) Compose, in application order."""
+    if isinstance(transform, Compose):
+        return [leaf for t in transform.transforms for leaf in _flat_transforms(t)]
+    return [transform]
+
+
+def _row_reset_of(transform: Transform, env: TransformedEnv) -> Callable[[TensorDictBase], TensorDictBase] | None:
+    """The reset effect of ``transform`` on a TensorDict of k reset rows (what TorchRL's reset + merge
+    leaves in those rows), or None if the transform has no known k-row form (TorchRL's path is used)."""
+    if hasattr(transform, "reset_rows"):  # the project's transforms (envs/transforms.py)
+        return transform.reset_rows
+    if type(transform) is InitTracker and list(transform.reset_keys) == ["_reset"]:
+        init_key = transform.init_keys[0]
+        return lambda rows: rows.set(init_key, torch.ones((rows.shape[0], 1), dtype=torch.bool))
+    if type(transform) is StepCounter and transform.max_steps is None and list(transform.reset_keys) == ["_reset"]:
+        count_key = transform.step_count_keys[0]
+        return lambda rows: rows.set(count_key, torch.zeros((rows.shape[0], 1), dtype=torch.int64))
+    if type(transform) is TensorDictPrimer and not transform.random and not transform.call_before_env_reset:
+        defaults = transform.default_value
+        if callable(defaults) or not all(isinstance(v, (int, float)) for v in defaults.values()):
+            return None
+        specs = {key: env.observation_spec[key] for key in transform.primers.keys(True, True)}
+
+        def primed(rows: TensorDictBase) -> TensorDictBase:
+            for key, spec in specs.items():
+                rows.set(key, torch.full((rows.shape[0], *spec.shape[1:]), defaults[key], dtype=spec.dtype))
+            return rows
+
+        return primed
+    return None
+
+
+def _write_rows(tensordict: TensorDictBase, rows: TensorDictBase, ids: torch.Tensor) -> TensorDictBase:
+    """Rebind every entry of ``tensordict`` (B rows) to a copy with rows ``ids`` (k,) taken from ``rows`` (k rows).
+
+    TorchRL's partial-reset merge: entries only in ``rows`` get 0 in the other rows, entries only
+    in ``tensordict`` get 0 in the reset rows. The input's tensors are never written into (they
+    are the last step's "next" entries).
+    """
+    fresh = set(rows.keys(True, True))
+    b = tensordict.shape[0]
+    for key in fresh:
+        value, current = rows.get(key), tensordict.get(key, None)
+        merged = value.new_zeros((b, *value.shape[1:])) if current is None else current.clone()
+        merged[ids] = value
+        tensordict.set(key, merged)
+    for key in set(tensordict.keys(True, True)) - fresh:
+        merged = tensordict.get(key).clone()
+        merged[ids] = 0
+        tensordict.set(key, merged)
+    return tensordict

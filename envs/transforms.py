@@ -117,6 +117,10 @@ class ReferenceWindow(Transform):
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         return self._call(tensordict_reset)
 
+    def reset_rows(self, rows: TensorDictBase) -> TensorDictBase:
+        """The reset effect on a TensorDict of just the k reset rows (ImitationTransformedEnv's lean reset)."""
+        return self._call(rows)
+
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         batch = observation_spec.shape
         if self.keep_window:
@@ -151,6 +155,11 @@ class ObservationNoise(Transform):
         observation[ids] = add_observation_noise(observation[ids], self.noise, self.generator)
         tensordict_reset.set(keys.OBSERVATION, observation)
         return tensordict_reset
+
+    def reset_rows(self, rows: TensorDictBase) -> TensorDictBase:
+        """Noise a TensorDict of just the k reset rows: the same (k, 30) draw as :meth:`_reset` makes."""
+        rows.set(keys.OBSERVATION, add_observation_noise(rows.get(keys.OBSERVATION), self.noise, self.generator))
+        return rows
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         return observation_spec  # same key, same shape

@@ -259,3 +259,40 @@ def test_a_nan_action_is_contained_and_torch_threads_are_restored() -> None:
     assert step["next", keys.DIVERGED][:, 0].tolist() == [False, False, True]
     assert torch.isfinite(step["next", keys.OBSERVATION]).all() and torch.isfinite(td[keys.OBSERVATION]).all()
     assert torch.get_num_threads() == threads  # the env ran on env.torch_threads and gave torch back
+
+
+def test_lean_partial_reset_equals_torchrl_with_the_trainers_transforms() -> None:
+    """The k-row reset (InitTracker + an LSTM's recurrent-state primer, as the trainer appends them,
+    and the observation noise of ``paper``) gives TorchRL's generic reset key by key, root and next."""
+    from torchrl.envs import InitTracker
+    from torchrl.modules import LSTMModule
+
+    lstm = LSTMModule(input_size=4, hidden_size=3, in_key="x", out_key="y")
+    actions = 1.5 * torch.randn(40, 8, 12, generator=torch.Generator().manual_seed(3))  # wild: falls
+    states = torch.randn(40, 8, 1, 3, generator=torch.Generator().manual_seed(6))  # a policy's recurrent state
+    runs = []
+    for lean in (True, False):
+        env = _env(["randomization=paper"], clips=[demo_clips.crouch(seconds=0.15), demo_clips.trot()], num_envs=8, seed=11)
+        env.append_transform(InitTracker(init_key=keys.IS_INIT))
+        env.append_transform(lstm.make_tensordict_primer())
+        env.fast_reset_merge = lean
+        assert env._row_resets() is not None  # every transform has its k-row form
+        td, out = env.reset(), []
+        for a, h in zip(actions, states):
+            td.set(keys.ACTION, a)
+            td.set("recurrent_state_h", h)
+            step, td = env.step_and_maybe_reset(td)
+            out += [step.clone(), td.clone()]  # the step (root and next) and the reset root after it
+        runs.append(out)
+    resets = [int(s["next", keys.DONE].sum()) for s in runs[0][::2]]
+    assert sum(0 < r < 8 for r in resets) > 5  # partial resets happened
+    for a, b in zip(*runs):
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
+        for key in a.keys(True, True):
+            assert torch.equal(a[key], b[key]), key
+    # a reset row's recurrent state is zeroed, a kept row keeps the policy's
+    i = next(i for i, r in enumerate(resets) if 0 < r < 8)
+    done = runs[0][2 * i]["next", keys.DONE].reshape(-1)
+    root = runs[0][2 * i + 1]
+    assert torch.all(root["recurrent_state_h"][done] == 0)
+    assert torch.all(root[keys.IS_INIT][done]) and not torch.any(root[keys.IS_INIT][~done])
