@@ -98,3 +98,13 @@ def test_a_rerun_in_the_same_dir_resumes_it(tmp_path: Path) -> None:
 
     with pytest.raises(ConfigError, match="auto_resume"):
         train(_cfg(["+exp=locomotion", "logger=none", "trainer.auto_resume=false"]), run_dir=tmp_path)
+
+
+@pytest.mark.parametrize("model", [["model=mlp"], ["model.privileged_critic=true"], ["model.critic=mlp"]])
+def test_model_options_train(model: list[str], tmp_path: Path) -> None:
+    run_dir = train(_cfg(["+exp=locomotion", "logger=none", *model]), run_dir=tmp_path)
+    last = read_metrics(run_dir)[-1]
+    assert last["frames"] == 64 and last["loss/loss_critic"] == last["loss/loss_critic"]
+    run = load_run(run_dir)
+    assert run.ac.recurrent == (model != ["model=mlp"])
+    assert (run.ac.priv_norm is not None) == (model == ["model.privileged_critic=true"])
