@@ -93,3 +93,9 @@ def test_adaptive_lr_follows_the_kl_rule() -> None:
     assert ppo.lr == pytest.approx(1e-3)
     ppo._adapt_lr(0.01)  # in band: unchanged
     assert ppo.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3)
+
+
+def test_normalization_can_be_switched_off() -> None:
+    ac = build_actor_critic(ModelConfig(name="mlp", critic="mlp", normalize_observations=False), obs_dim=3, action_dim=2)
+    ac.update_normalizers(TensorDict({keys.OBSERVATION: torch.full((8, 3), 5.0)}, [8]))
+    assert ac.obs_norm.mean.tolist() == [0.0, 0.0, 0.0]  # statistics untouched: the identity map

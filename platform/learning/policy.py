@@ -39,6 +39,8 @@ from platform.learning.config import ModelConfig
 class RunningNorm(nn.Module):
     """Running mean/variance normalizer (Chan et al. parallel update), saved in the state dict.
 
+    Before any update it is the identity up to eps (mean 0, var 1), clamped to +-clip.
+
     forward: x (..., D) -> clamp((x - mean) / sqrt(var + eps), -clip, clip). Constant inputs
     (e.g. zero-padded reference frames) have var 0 and map to (x - mean) / sqrt(eps) = 0.
     """
@@ -111,6 +113,7 @@ class ActorCritic:
     priv_norm: RunningNorm | None
     std_head: GaussianStd
     recurrent: bool
+    normalize: bool = True  # model.normalize_observations: False keeps the normalizer at identity
 
     def modules(self) -> nn.ModuleDict:
         """Everything with parameters or buffers, for state dicts and optimizers."""
@@ -124,6 +127,8 @@ class ActorCritic:
     @torch.no_grad()
     def update_normalizers(self, td) -> None:
         """Fold one step's observations (B, obs_dim) (and privileged state) into the statistics."""
+        if not self.normalize:
+            return
         self.obs_norm.update(td.get(keys.OBSERVATION))
         if self.priv_norm is not None:
             self.priv_norm.update(td.get(keys.PRIVILEGED))
@@ -204,4 +209,4 @@ def build_actor_critic(cfg: ModelConfig, obs_dim: int, action_dim: int, privileg
     ]
     critic = TensorDictSequential(*critic_parts)
     recurrent = bool(_lstms(actor) or _lstms(critic))
-    return ActorCritic(actor, critic, obs_norm, priv_norm, std_head, recurrent)
+    return ActorCritic(actor, critic, obs_norm, priv_norm, std_head, recurrent, cfg.normalize_observations)
