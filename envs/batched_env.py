@@ -140,8 +140,8 @@ class ImitationEnv(EnvBase):
         zeros = torch.zeros((k, 1), dtype=torch.bool)
         source[keys.DONE], source[keys.TERMINATED], source[keys.TRUNCATED] = zeros, zeros.clone(), zeros.clone()
         terms = torch.zeros((k, 1))
-        source[keys.REWARD_TERMS] = TensorDict({n: terms.clone() for n in self.task.reward_terms}, batch_size=(k,))
-        return TensorDict(source, batch_size=(k,))
+        source[keys.REWARD_TERMS] = TensorDict._new_unsafe({n: terms.clone() for n in self.task.reward_terms}, batch_size=(k,))
+        return TensorDict._new_unsafe(source, batch_size=(k,))
 
     def _outputs_after_partial_reset(self, ids: np.ndarray) -> TensorDictBase:
         """Outputs with rows ``ids`` observed afresh and the other rows as of the last step (copies).
@@ -161,27 +161,33 @@ class ImitationEnv(EnvBase):
         q_des, wrench = self.task.before_step(action, self.physics, self._np_rng)
         diverged = self.physics.step(q_des, wrench)
         self.task.after_step(self.physics, diverged)
-        out = self._outputs()
+        obs = self.task.get_observation(self.physics)
         reward, terms = self.task.get_reward(self.physics)
         terminated, truncated = self.task.get_termination(self.physics)
-        out.set(keys.REWARD, torch.from_numpy(reward.astype(np.float32)[:, None]))
-        td_terms = out.get(keys.REWARD_TERMS)
-        for name, value in terms.items():
-            td_terms.set(name, torch.from_numpy(value.astype(np.float32)[:, None]))
-        out.set(keys.TERMINATED, torch.from_numpy(terminated[:, None]))
-        out.set(keys.TRUNCATED, torch.from_numpy(truncated[:, None]))
-        out.set(keys.DONE, torch.from_numpy((terminated | truncated)[:, None]))
-        return out
+        f32 = lambda v: torch.from_numpy(v.astype(np.float32)[:, None])  # noqa: E731 (B,) -> (B, 1)
+        flags = {
+            keys.REWARD: f32(reward),
+            keys.TERMINATED: torch.from_numpy(terminated[:, None]),
+            keys.TRUNCATED: torch.from_numpy(truncated[:, None]),
+            keys.DONE: torch.from_numpy((terminated | truncated)[:, None]),
+        }
+        return self._wrap(obs, {name: f32(value) for name, value in terms.items()}, flags)
 
     def _outputs(self) -> TensorDictBase:
         """The task's observation entries as a (B,) TensorDict (with an empty REWARD_TERMS node)."""
         return self._wrap(self.task.get_observation(self.physics))
 
-    def _wrap(self, obs: dict[str, np.ndarray]) -> TensorDictBase:
+    def _wrap(self, obs: dict[str, np.ndarray], terms: dict[str, torch.Tensor] | None = None, extra: dict[str, torch.Tensor] | None = None) -> TensorDictBase:
+        """One (B,) TensorDict of the observation entries, REWARD_TERMS (``terms``, or empty) and ``extra``.
+
+        Built with TensorDict's unchecked constructor: every shape here is the env's own.
+        """
         self._last_obs = obs  # fresh arrays each step: never written in place afterwards
         source = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
-        source[keys.REWARD_TERMS] = TensorDict({}, batch_size=self.batch_size)
-        return TensorDict(source, batch_size=self.batch_size)
+        source[keys.REWARD_TERMS] = TensorDict._new_unsafe(terms or {}, batch_size=self.batch_size)
+        if extra:
+            source.update(extra)
+        return TensorDict._new_unsafe(source, batch_size=self.batch_size)
 
     def render(self, env_index: int = 0, width: int = 640, height: int = 480, camera: str = "track") -> np.ndarray:
         """(H, W, 3) uint8 frame of environment ``env_index``."""
@@ -340,14 +346,14 @@ def _write_rows(tensordict: TensorDictBase, rows: TensorDictBase, ids: torch.Ten
     are the last step's "next" entries).
     """
     fresh = set(rows.keys(True, True))
-    b = tensordict.shape[0]
-    for key in fresh:
-        value, current = rows.get(key), tensordict.get(key, None)
-        merged = value.new_zeros((b, *value.shape[1:])) if current is None else current.clone()
-        merged[ids] = value
-        tensordict.set(key, merged)
+    b, rows_np = tensordict.shape[0], ids.numpy()
+    for key in fresh:  # numpy copies and row writes: a fraction of torch's indexing cost for small tensors
+        value, current = rows.get(key).numpy(), tensordict.get(key, None)
+        merged = np.zeros((b, *value.shape[1:]), value.dtype) if current is None else current.numpy().copy()
+        merged[rows_np] = value
+        tensordict.set(key, torch.from_numpy(merged))
     for key in set(tensordict.keys(True, True)) - fresh:
-        merged = tensordict.get(key).clone()
-        merged[ids] = 0
-        tensordict.set(key, merged)
+        merged = tensordict.get(key).numpy().copy()
+        merged[rows_np] = 0
+        tensordict.set(key, torch.from_numpy(merged))
     return tensordict
