@@ -193,6 +193,13 @@ class Trainer:
     def _done(self) -> bool:
         return self.frames >= self.tr.total_frames or (bool(self.tr.max_minutes) and self.wall_s >= 60.0 * self.tr.max_minutes)
 
+    def _fit_bar_total(self, bar: tqdm, frames: int) -> None:
+        """Under a wall-time budget, the bar's total is the frame count the budget will reach, so
+        that its percentage and ETA follow whichever budget ends training first."""
+        p = self.progress()
+        if p > 0.0:
+            bar.total = max(frames, min(self.tr.total_frames, int(round(frames / p))))
+
     def run(self, resume: bool = False) -> Path:
         """Trains until the budget; returns the run directory."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -210,6 +217,7 @@ class Trainer:
                 if self.evaluator is not None:
                     metrics.update(self.evaluator.maybe_run(self.iteration, logger))
                 logger.log(metrics)
+                self._fit_bar_total(bar, metrics["frames"])
                 bar.update(metrics["frames"] - bar.n)
                 bar.set_postfix(fps=f"{metrics['frames_per_s']:.0f}", reward=f"{metrics['reward']:.3f}",
                                 std=f"{metrics['action_std']:.2f}")
