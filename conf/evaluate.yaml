@@ -4,7 +4,7 @@ defaults:
   - _self_
 
 runs: []  # training run folders (hydra.run.dir of platform.train); empty: predictability only
-sweep: null  # a Hydra multirun folder (python -m platform.train -m ...): all its runs are added
+sweep: []  # Hydra multirun folders (python -m platform.train -m ...), one or a list: all their runs are added
 out: reports/latest
 which: last  # checkpoint of each run
 scenarios: [stand_trot_pace, locomotion_turns, kick, jump]  # conf/scenario/<name>.yaml

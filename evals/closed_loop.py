@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
+from omegaconf import OmegaConf
 
 from envs.go1 import constants as go1
 from evals.rollout import TrackingLog, run_tracking
@@ -45,7 +46,7 @@ class PolicyRun:
             raise FileNotFoundError(f"runs: {run_dir} is not a run folder (a training run's hydra.run.dir)")
         loaded = load_run(run_dir, which)
         horizon, seed = int(loaded.cfg.reference.horizon), int(loaded.cfg.get("seed", 0))
-        name = run_dir.name if len(run_dir.name) <= 24 else f"{run_dir.name.split('_')[0]}_N{horizon}_s{seed}"
+        name = run_dir.name if len(run_dir.name) <= 24 and "=" not in run_dir.name else _short_name(loaded.cfg)
         return cls(
             name=name,
             path=run_dir,
@@ -53,6 +54,14 @@ class PolicyRun:
             seed=seed,
             loaded=loaded,
         )
+
+
+def _short_name(cfg: Any) -> str:
+    """<skills>_N<horizon>_s<seed> for a run whose folder name is a long Hydra override string."""
+    weights = (cfg.get("trainer") or {}).get("skill_weights") or {}
+    skills = [k for k, w in weights.items() if float(w) > 0]
+    label = "all" if not skills else (skills[0] if len(skills) == 1 else "multi")
+    return f"{label}_N{int(cfg.reference.horizon)}_s{int(cfg.get('seed', 0))}"
 
 
 def sweep_runs(sweep_dir: Path | str) -> list[Path]:
@@ -97,6 +106,15 @@ class ScenarioEval:
         return self.frame_error[idx]
 
 
+def _long_enough(loaded: Any, reference: Clip) -> Any:
+    """The run with its time limit (task.episode_seconds) raised to cover the whole reference,
+    so that the episode ends at the reference's end (truncated), not at the training time limit."""
+    cfg = OmegaConf.create(OmegaConf.to_container(loaded.cfg, resolve=True))
+    if "task" in cfg and cfg.task is not None:
+        cfg.task.episode_seconds = max(float(cfg.task.get("episode_seconds", 0.0)), reference.duration + 1.0)
+    return dataclasses.replace(loaded, cfg=cfg)
+
+
 def track_reference(
     run: PolicyRun,
     reference: Clip,
@@ -110,7 +128,8 @@ def track_reference(
     from platform.learning.checkpoint import make_policy_env
 
     env = make_policy_env(
-        run.loaded, [reference], num_envs=num_envs, seed=seed, init="start", randomization=randomization
+        _long_enough(run.loaded, reference), [reference], num_envs=num_envs, seed=seed, init="start",
+        randomization=randomization,
     )
     try:
         return run_tracking(env, run.loaded.actor, reference.num_frames, progress=progress)

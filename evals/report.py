@@ -39,7 +39,7 @@ class EvaluateConfig:
     """conf/evaluate.yaml, checked: an unknown key or impossible value names the key."""
 
     runs: tuple[str, ...] = ()
-    sweep: str | None = None  # a Hydra multirun folder: every run in it is added to ``runs``
+    sweep: tuple[str, ...] = ()  # Hydra multirun folders (one, or a list): every run in them is added
     out: str = "reports/latest"
     which: str = "last"  # checkpoint of each run
     scenarios: tuple[str, ...] = ("stand_trot_pace", "locomotion_turns", "kick", "jump")
@@ -74,9 +74,11 @@ class EvaluateConfig:
         unknown = sorted(set(node) - allowed)
         if unknown:
             raise KeyError(f"evaluate: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
-        for name in ("runs", "scenarios", "seeds", "fig9_horizons"):
-            if name in node and node[name] is not None:
-                node[name] = tuple(node[name])
+        for name in ("runs", "sweep", "scenarios", "seeds", "fig9_horizons"):
+            if isinstance(node.get(name), str):
+                node[name] = (node[name],)
+            elif name in node:
+                node[name] = tuple(node[name] or ())
         return cls(**node)
 
 
@@ -151,8 +153,8 @@ def build_report(cfg: DictConfig) -> dict[str, Any]:
     pcfg = PredictabilityConfig.from_mapping(cfg.get("predictability"))
     out = Path(ecfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    run_dirs = [Path(r) for r in ecfg.runs] + (sweep_runs(ecfg.sweep) if ecfg.sweep else [])
-    runs = [PolicyRun.load(r, ecfg.which) for r in run_dirs]
+    run_dirs = [Path(r) for r in ecfg.runs] + [r for sweep in ecfg.sweep for r in sweep_runs(sweep)]
+    runs = _unique_names([PolicyRun.load(r, ecfg.which) for r in run_dirs])
     lib = load_motion_library(ecfg, runs)
     model, fit_summary = load_or_fit(library_sequences(lib), pcfg, Path(ecfg.cache_dir), progress=ecfg.progress)
     scenario_dir = Path(ecfg.scenario_dir) if ecfg.scenario_dir else SCENARIO_DIR
@@ -214,6 +216,16 @@ def assemble(
             "checkpoint": ecfg.which,
         },
     }
+
+
+def _unique_names(runs: list[PolicyRun]) -> list[PolicyRun]:
+    """Suffix repeated run names with -2, -3, ... (the tables and seed groups key on them)."""
+    seen: dict[str, int] = {}
+    for r in runs:
+        seen[r.name] = seen.get(r.name, 0) + 1
+        if seen[r.name] > 1:
+            r.name = f"{r.name}-{seen[r.name]}"
+    return runs
 
 
 def _nearest(runs: Sequence[PolicyRun], horizon: int) -> PolicyRun:
