@@ -228,7 +228,34 @@ class ImitationTransformedEnv(TransformedEnv):
 
     def step(self, tensordict: TensorDictBase) -> TensorDictBase:
         with torch_threads(self.step_threads):
+            if self._lean_step_applies(tensordict):
+                return self._lean_step(tensordict)
             return super().step(tensordict)
+
+    def _lean_step_applies(self, tensordict: TensorDictBase) -> bool:
+        """TorchRL's step reduces to :meth:`_lean_step` here: known transforms (none with an inverse),
+        no partial step ("_step"), no preset "next", the env's batch size."""
+        return (
+            self.fast_reset_merge
+            and tensordict.batch_size == self.batch_size
+            and "_step" not in tensordict.keys()
+            and "next" not in tensordict.keys()
+            and self._row_resets() is not None
+        )
+
+    def _lean_step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """TorchRL's EnvBase.step + TransformedEnv._step for this env, without their generic cases.
+
+        The base env steps a shallow copy of the input (as TransformedEnv's no-op inverse gives it),
+        the transforms' ``_step`` fill the "next" entries, and "next" is set on the input (returned).
+        The reward is already (B, 1) and every done key is present, so TorchRL's shape and done
+        completion are no-ops here (the k-row reset test compares every key with TorchRL's path).
+        """
+        tensordict_in = tensordict.copy()
+        next_tensordict = self.base_env._step(tensordict_in)
+        next_tensordict = self.transform._step(tensordict_in, next_tensordict)
+        tensordict.set("next", next_tensordict)
+        return tensordict
 
     def reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:  # noqa: ANN003
         with torch_threads(self.step_threads):
@@ -315,6 +342,8 @@ def _flat_transforms(transform: Transform) -> list[Transform]:
 def _row_reset_of(transform: Transform, env: TransformedEnv) -> Callable[[TensorDictBase], TensorDictBase] | None:
     """The reset effect of ``transform`` on a TensorDict of k reset rows (what TorchRL's reset + merge
     leaves in those rows), or None if the transform has no known k-row form (TorchRL's path is used)."""
+    if transform.in_keys_inv:  # an inverse transform: TorchRL's path
+        return None
     if hasattr(transform, "reset_rows"):  # the project's transforms (envs/transforms.py)
         return transform.reset_rows
     if type(transform) is InitTracker and list(transform.reset_keys) == ["_reset"]:
