@@ -374,15 +374,17 @@ def _write_rows(tensordict: TensorDictBase, rows: TensorDictBase, ids: torch.Ten
     in ``tensordict`` get 0 in the reset rows. The input's tensors are never written into (they
     are the last step's "next" entries).
     """
-    fresh = set(rows.keys(True, True))
     b, rows_np = tensordict.shape[0], ids.numpy()
-    for key in fresh:  # numpy copies and row writes: a fraction of torch's indexing cost for small tensors
-        value, current = rows.get(key).numpy(), tensordict.get(key, None)
+    fresh = dict(rows.items(True, True))
+    kept = {key: value for key, value in tensordict.items(True, True) if key not in fresh}
+    for key, value in fresh.items():  # numpy copies and row writes: a fraction of torch's indexing cost
+        current = tensordict.get(key, None)
+        value = value.numpy()
         merged = np.zeros((b, *value.shape[1:]), value.dtype) if current is None else current.numpy().copy()
         merged[rows_np] = value
         tensordict.set(key, torch.from_numpy(merged))
-    for key in set(tensordict.keys(True, True)) - fresh:
-        merged = tensordict.get(key).numpy().copy()
+    for key, value in kept.items():
+        merged = value.numpy().copy()
         merged[rows_np] = 0
         tensordict.set(key, torch.from_numpy(merged))
     return tensordict

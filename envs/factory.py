@@ -72,5 +72,5 @@ def make_env(
     base = ImitationEnv(physics, task, seed=seed)
     transforms = [ReferenceWindow(settings.reference.horizon, settings.reference.pad_to, settings.reference.keep_window)]
     if has_noise(settings.randomization.noise):
-        transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator))
+        transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator, in_place=True))
     return ImitationTransformedEnv(base, Compose(*transforms), step_threads=settings.env.torch_threads)

@@ -62,16 +62,19 @@ def _noise_std(noise: NoiseConfig) -> np.ndarray:
     return std
 
 
-def add_observation_noise(observation: torch.Tensor, noise: NoiseConfig, generator: torch.Generator) -> torch.Tensor:
+def add_observation_noise(
+    observation: torch.Tensor, noise: NoiseConfig, generator: torch.Generator, *, in_place: bool = False
+) -> torch.Tensor:
     """A noisy copy of observation (B, D >= 30) (CPU): Table 2's sensor noises on the robot state.
 
     q_j += N(0, joint_pos^2), dq_j += N(0, joint_vel^2), trunk angular velocity += N(0, angular_velocity^2);
     r_g is rotated by a rotation vector with i.i.d. N(0, posture^2) components (trunk frame) and
     renormalized, so it stays a unit vector and its angle error is the posture noise. One torch
     draw of (B, 30) standard normals per call (seeded by ``generator``); the arithmetic is numpy
-    (single-threaded, see :func:`assemble_observation`).
+    (single-threaded, see :func:`assemble_observation`). ``in_place``: write into ``observation``
+    (a buffer nothing else holds) instead of a copy.
     """
-    out = observation.numpy().copy()
+    out = observation.numpy() if in_place else observation.numpy().copy()
     draw = torch.randn((out.shape[0], ROBOT_STATE_DIM), generator=generator).numpy() * _noise_std(noise)
     out[:, : R_G.start] += draw[:, : R_G.start]
     if noise.posture > 0:
@@ -134,16 +137,19 @@ class ReferenceWindow(Transform):
 class ObservationNoise(Transform):
     """Table 2's observation noise on the robot-state part of keys.OBSERVATION (in place of the key).
 
-    ``generator`` is the env's ``torch_generator`` (reseeded by ``env.set_seed``).
+    ``generator`` is the env's ``torch_generator`` (reseeded by ``env.set_seed``). ``in_place``:
+    noise the step's observation in its own buffer, for use right after ReferenceWindow, whose
+    observation is a fresh buffer every call (make_env composes them so; saves a (B, 638) copy).
     """
 
-    def __init__(self, noise: NoiseConfig, generator: torch.Generator) -> None:
+    def __init__(self, noise: NoiseConfig, generator: torch.Generator, *, in_place: bool = False) -> None:
         super().__init__(in_keys=[keys.OBSERVATION], out_keys=[keys.OBSERVATION])
         self.noise = noise
         self.generator = generator
+        self.in_place = in_place
 
     def _apply_transform(self, observation: torch.Tensor) -> torch.Tensor:
-        return add_observation_noise(observation, self.noise, self.generator)
+        return add_observation_noise(observation, self.noise, self.generator, in_place=self.in_place)
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         """Noise the reset rows only: on a partial reset TorchRL keeps the other rows from the input."""
