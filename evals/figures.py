@@ -107,7 +107,7 @@ def _plot_window(ax: plt.Axes, x_ref: np.ndarray, predict: Any, n_in: int, step:
 def fig8_horizon(tables: dict[str, Any], bin_names: Sequence[str], path: Path) -> Path:
     """Fig. 8: RMSE of velocity, joints and posture against horizon, one line per bin (bars: seeds)."""
     horizons = tables["horizons"]
-    fig, axes = plt.subplots(1, len(METRICS), figsize=(13, 3.8))
+    fig, axes = plt.subplots(1, len(METRICS), figsize=(13, 3.8), layout="constrained")
     for ax, metric in zip(axes, METRICS):
         for k, name in enumerate(bin_names):
             y = np.array([_num(tables["rmse"][metric][str(h)][name]) for h in horizons])
@@ -128,7 +128,7 @@ def _num(v: float | None) -> float:
 def fig9_kick(short: ScenarioEval, long: ScenarioEval, path: Path) -> Path:
     """Fig. 9: kick with a short and a long horizon: trunk pitch and FR joint targets vs reference
     (episode 0 of the first seed of each)."""
-    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6), layout="constrained")
     ref_log = short.logs[0]
     for ev, style in ((short, "-"), (long, "--")):
         log = ev.logs[0]
@@ -178,15 +178,15 @@ def fig5_gait(ev: ScenarioEval, path: Path) -> Path:
 
 def fig6_learning(curves: dict[str, list[dict[str, float]]], skills: Sequence[str], path: Path) -> Path:
     """Fig. 6: learning curves (per-skill episode return, or mean reward) against frames, per run."""
-    fig, axes = plt.subplots(1, len(skills), figsize=(4.5 * len(skills), 3.5), squeeze=False)
+    fig, axes = plt.subplots(1, len(skills), figsize=(4.5 * len(skills), 3.5), squeeze=False, layout="constrained")
     for ax, skill in zip(axes[0], skills):
-        for run, rows in curves.items():
+        for i, (run, rows) in enumerate(curves.items()):  # one colour per run in every panel
             key = f"{skill}/episode_return"
             pts = [(r["frames"], r[key]) for r in rows if key in r and "frames" in r]
             if not pts:
                 continue
             x, y = np.array(pts).T
-            ax.plot(x, _smooth(y), label=run)
+            ax.plot(x, _smooth(y), label=run, color=f"C{i % 10}")
         ax.set(xlabel="frames", ylabel="episode return", title=skill)
         ax.grid(alpha=0.3)
         if ax.lines:

@@ -258,8 +258,8 @@ def make_figures(
     if any(ev.study for ev in evals):
         tables = horizon_tables(evals, pcfg.edges, pcfg.bin_names)
         images["fig8_horizon"] = figures.fig8_horizon(tables, pcfg.bin_names, out / "fig8_horizon.png")
-    longest = max(runs, key=lambda r: (r.horizon, r.name))
-    gait = _eval_of(evals, longest.name, ecfg.fig5_scenario)
+    gaits = [e for e in evals if e.scenario == ecfg.fig5_scenario]
+    gait = max(gaits, key=lambda e: (e.horizon, e.policy)) if gaits else None
     if gait is not None:
         images["fig5_gait"] = figures.fig5_gait(gait, out / "fig5_gait.png")
     short, long = (_eval_of(evals, _nearest(runs, h).name, ecfg.fig9_scenario) for h in ecfg.fig9_horizons)
