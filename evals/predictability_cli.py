@@ -74,3 +74,26 @@ def reference_predictability(
         "plot_path": str(plot),
         "model": {"val_rmse": fit.get("val_rmse"), "cached": fit.get("cached"), "windows": fit.get("windows")},
     }
+
+
+#: The documented search (evals/README.md): width x depth x learning rate.
+SEARCH_GRID: tuple[dict[str, Any], ...] = (
+    {"hidden": 256, "depth": 2, "lr": 2e-3},
+    {"hidden": 512, "depth": 2, "lr": 1e-3},
+    {"hidden": 256, "depth": 3, "lr": 1e-3},
+)
+
+
+def search(cfg: DictConfig, *, library: Path | None) -> list[dict[str, Any]]:
+    """Fit every SEARCH_GRID point on the library (the rest of the config as given); one row each
+    with the validation RMSE and the fit's figures, best first."""
+    ecfg = EvaluateConfig.from_cfg(cfg)
+    if library is not None:
+        ecfg = dataclasses.replace(ecfg, library=str(library))
+    base = PredictabilityConfig.from_mapping(cfg.get("predictability"))
+    sequences = library_sequences(load_motion_library(ecfg, []))
+    rows = []
+    for point in SEARCH_GRID:
+        _, fit = load_or_fit(sequences, dataclasses.replace(base, **point), Path(ecfg.cache_dir), progress=ecfg.progress)
+        rows.append({**point, **{k: fit[k] for k in ("val_rmse", "train_rmse", "epochs", "seconds")}})
+    return sorted(rows, key=lambda r: r["val_rmse"])

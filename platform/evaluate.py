@@ -4,6 +4,8 @@
         the report (Hydra overrides of conf/evaluate.yaml): report.md, report.html, report.json, PNGs
     python -m platform.evaluate predictability REF.npz [--library LIB] [--out DIR]
         per-step prediction errors and bins of one reference; last line JSON
+    python -m platform.evaluate predictability-search [--library LIB] [key=value ...]
+        the documented width x depth x lr search of the predictability MLP; last line JSON
 """
 
 from __future__ import annotations
@@ -62,6 +64,21 @@ def predictability(argv: Sequence[str]) -> dict[str, Any]:
     return result
 
 
+def predictability_search(argv: Sequence[str]) -> list[dict[str, Any]]:
+    """Fit the search grid of the predictability MLP (cached per point); prints a JSON last line."""
+    parser = argparse.ArgumentParser(prog="python -m platform.evaluate predictability-search")
+    parser.add_argument("--library", type=Path, default=None, help="motion library (default: the default library)")
+    parser.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. predictability.max_epochs=50")
+    args = parser.parse_intermixed_args(list(argv))
+    from evals.predictability_cli import search
+
+    rows = search(compose(args.overrides), library=args.library)
+    for r in rows:
+        print(f"{r['hidden']} x {r['depth']}, lr {r['lr']}: val RMSE {r['val_rmse']:.4f} ({r['epochs']} epochs, {r['seconds']} s)")
+    print(json.dumps(rows))
+    return rows
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in ("-h", "--help"):
@@ -69,6 +86,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     if argv and argv[0] == "predictability":
         predictability(argv[1:])
+    elif argv and argv[0] == "predictability-search":
+        predictability_search(argv[1:])
     else:
         report(argv)
     return 0
