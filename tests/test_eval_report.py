@@ -111,3 +111,20 @@ def test_predictability_command(setup: dict[str, Path], capsys: pytest.CaptureFi
     errors = np.array([float(r.split(",")[2]) for r in rows[1:]])
     assert result["mean_error"] == pytest.approx(np.nanmean(errors), rel=1e-4)
     assert np.all(np.isnan(errors[-30:])) and result["scored_steps"] == frames - 30  # no full future: unscored
+
+
+def test_scenario_episodes_outlast_the_training_time_limit(setup: dict[str, Path]) -> None:
+    import dataclasses
+
+    from evals.closed_loop import PolicyRun, _long_enough
+
+    run = PolicyRun.load(setup["runs"][0])
+    stand = next(c for c in demo_clips() if c.name == "stand")
+    frames = 1500  # a 15 s reference, longer than the 10 s training episodes
+    long_ref = dataclasses.replace(
+        stand, loop=False, base_pos=np.resize(stand.base_pos, (frames, 3)),
+        base_quat=np.resize(stand.base_quat, (frames, 4)), joint_pos=np.resize(stand.joint_pos, (frames, 12)),
+    )
+    assert float(run.loaded.cfg.task.episode_seconds) == 10.0
+    assert float(_long_enough(run.loaded, long_ref).cfg.task.episode_seconds) == pytest.approx(16.0)
+    assert float(run.loaded.cfg.task.episode_seconds) == 10.0  # the run's own config is not mutated
