@@ -45,9 +45,8 @@ class PPO:
             normalize_advantage=cfg.normalize_advantage,
             functional=False,
         )
-        self.loss.set_keys(
-            action=keys.ACTION,
-            sample_log_prob=keys.SAMPLE_LOG_PROB,
+        # the keys the loss and GAE share (TorchRL's set_keys), named once
+        value_keys = dict(
             value=keys.STATE_VALUE,
             advantage=keys.ADVANTAGE,
             value_target=keys.VALUE_TARGET,
@@ -55,15 +54,9 @@ class PPO:
             done=keys.DONE,
             terminated=keys.TERMINATED,
         )
+        self.loss.set_keys(action=keys.ACTION, sample_log_prob=keys.SAMPLE_LOG_PROB, **value_keys)
         self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None, vectorized=False)
-        self.gae.set_keys(
-            value=keys.STATE_VALUE,
-            advantage=keys.ADVANTAGE,
-            value_target=keys.VALUE_TARGET,
-            reward=keys.REWARD,
-            done=keys.DONE,
-            terminated=keys.TERMINATED,
-        )
+        self.gae.set_keys(**value_keys)
         self.optimizer = torch.optim.Adam(ac.modules().parameters(), lr=cfg.lr)
         self.lr = cfg.lr
 
