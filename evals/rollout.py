@@ -9,22 +9,32 @@ values are what the robot did on that step, e.g. the fall itself).
 Time alignment: entry ``t`` holds the ``("next", ...)`` values of step ``t``: the robot state after
 the action of step ``t`` and the reference frame x_ref that this step's reward compared it against
 (``keys.REFERENCE``), so ``velocity[:, t]`` and ``velocity_ref[:, t]`` belong together.
+
+Body pose: where the env exposes its physics (``env.base_env.physics``, envs.physics.BatchedPhysics),
+every step also records the trunk's world position and quaternion and the four feet's heights, read
+from the physics state after the step and BEFORE the auto-reset overwrites a done row (step, read,
+then maybe_reset), so the last step of an episode (a fall, the landing) is the robot's own. Foot
+height = the foot sphere's lowest point above the ground, z = 0 (centre from the leg kinematics of
+the simulated joint angles, minus the env's own, possibly randomized, sphere radius), as
+``python -m platform.motion stats`` reports a clip's ``max_foot_height_m``. Envs without physics
+leave these arrays NaN.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 from tqdm import trange
 
 from platform import keys
 from platform.motion.clip import QJ_HAT, RG_HAT, V_HAT
+from platform.motion.kinematics import feet_in_world
 
 #: Robot state layout (DESIGN.md): q_j (12), dq_j (12), trunk angular velocity (3), r_g (3).
 STATE_QJ = slice(0, 12)
@@ -55,6 +65,9 @@ class TrackingLog:
     alive: np.ndarray  # (B, T) bool
     clip_index: np.ndarray  # (B, T) int64 (-1 where the env does not report it)
     clip_time: np.ndarray  # (B, T) int64 frame on the clip (-1 where the env does not report it)
+    trunk_pos: np.ndarray  # (B, T, 3) trunk position, world frame (m); NaN where the env has no physics
+    trunk_quat: np.ndarray  # (B, T, 4) trunk orientation, world frame (w x y z); NaN likewise
+    foot_height: np.ndarray  # (B, T, 4) foot sphere's lowest point above z = 0 (m), FR FL RR RL; NaN likewise
 
     @property
     def num_envs(self) -> int:
@@ -90,6 +103,11 @@ class TrackingLog:
         return self.reference[..., RG_HAT]
 
     @property
+    def trunk_pitch(self) -> np.ndarray:
+        """(B, T) trunk pitch (rad), nose up positive: ``pitch_up_rad`` of the robot's r_g."""
+        return pitch_up_rad(self.r_g)
+
+    @property
     def fell(self) -> np.ndarray:
         """(B,) bool: the episode ended by termination (fall or drift from the reference)."""
         return np.any(self.terminated & self.alive, axis=1)
@@ -103,10 +121,12 @@ class TrackingLog:
 def pitch_up_rad(r_g: np.ndarray) -> np.ndarray:
     """Trunk pitch, nose up positive (rad), from the gravity direction in the trunk frame (..., 3).
 
-    Pitching the nose up by theta gives r_g = (-sin theta, 0, -cos theta) (x forward, z up), so
-    theta = atan2(-r_g_x, -r_g_z).
+    The elevation of the trunk's x axis above the horizontal (the ZYX Euler pitch, and what
+    ``python -m platform.motion stats`` calls ``max_pitch_deg``): pitching the nose up by theta
+    gives r_g = (-sin theta, ., .), so theta = arcsin(-r_g_x). Unlike atan2(-r_g_x, -r_g_z) it does
+    not grow with roll (a 34 degree pitch with 20 degrees of roll stays 34, not 35.7).
     """
-    return np.arctan2(-r_g[..., 0], -r_g[..., 2])
+    return np.arcsin(np.clip(-r_g[..., 0], -1.0, 1.0))
 
 
 _RECORDED = {  # TrackingLog field -> (key in the step's "next" tensordict, trailing shape, dtype)
@@ -123,6 +143,40 @@ _RECORDED = {  # TrackingLog field -> (key in the step's "next" tensordict, trai
 _OPTIONAL = ("clip_index", "clip_time")
 
 
+_BODY = {"trunk_pos": (3,), "trunk_quat": (4,), "foot_height": (4,)}  # TrackingLog field -> trailing shape
+
+
+class BodyReader:
+    """Reads the trunk pose and foot heights of all B envs from envs.physics.BatchedPhysics.
+
+    Call it right after a step, before any reset: the physics' live qpos then holds the state
+    after the step. Feet: leg kinematics (platform.motion.kinematics, the MJCF's geometry) of the
+    simulated joint angles; the sphere radius is each env's own (randomization scales sizes).
+    """
+
+    def __init__(self, physics: Any) -> None:
+        index = physics.index
+        self.physics = physics
+        self.root_pos, self.root_quat = index.root_qpos[:3], index.root_qpos[3:7]
+        self.joint_qpos = index.joint_qpos
+        self.foot_geoms = index.foot_geoms
+
+    def __call__(self) -> dict[str, np.ndarray]:
+        """{"trunk_pos": (B, 3) m, "trunk_quat": (B, 4) w x y z, "foot_height": (B, 4) m}."""
+        qpos = self.physics.qpos
+        pos, quat = qpos[:, self.root_pos], qpos[:, self.root_quat]
+        feet = feet_in_world(pos, quat, qpos[:, self.joint_qpos])  # (B, 4, 3) sphere centres
+        radius = self.physics.geom_size[:, self.foot_geoms, 0]  # (B, 4)
+        return {"trunk_pos": pos, "trunk_quat": quat, "foot_height": feet[..., 2] - radius}
+
+
+def body_reader(env: EnvBase) -> BodyReader | None:
+    """A BodyReader over ``env``'s physics (``env.base_env.physics`` or ``env.physics``), or None."""
+    physics = getattr(getattr(env, "base_env", env), "physics", None)
+    needed = ("qpos", "geom_size", "index")
+    return BodyReader(physics) if physics is not None and all(hasattr(physics, n) for n in needed) else None
+
+
 def _buffers(num_steps: int, batch: int) -> dict[str, torch.Tensor]:
     """Preallocated (T, B, ...) buffers, filled with ``copy_`` during the rollout."""
     out = {
@@ -130,6 +184,8 @@ def _buffers(num_steps: int, batch: int) -> dict[str, torch.Tensor]:
     }
     for name in _OPTIONAL:
         out[name].fill_(-1)
+    for name, shape in _BODY.items():
+        out[name] = torch.full((num_steps, batch, *shape), float("nan"), dtype=torch.float64)
     out["action"] = torch.zeros((num_steps, batch, 12))
     out["alive"] = torch.zeros((num_steps, batch), dtype=torch.bool)
     return out
@@ -196,18 +252,30 @@ def run_tracking(
         torch.set_num_threads(previous)
 
 
+def _step_read_reset(env: EnvBase, td: TensorDictBase, read: BodyReader | None) -> tuple[TensorDictBase, TensorDictBase, dict[str, np.ndarray] | None]:
+    """TorchRL's step_and_maybe_reset (step, step_mdp, maybe_reset) with the body read in between."""
+    step = env.step(td)
+    body = None if read is None else read()  # the post-step state, before a done row is reset
+    nxt = step_mdp(step, keep_other=True, exclude_reward=True, exclude_done=False, exclude_action=False,
+                   reward_keys=env.reward_keys, done_keys=env.done_keys, action_keys=env.action_keys)
+    return step, env.maybe_reset(nxt), body
+
+
 def _run(env: EnvBase, actor: Actor, num_steps: int, progress: bool, dt: float, stop_when_all_done: bool) -> TrackingLog:
     batch = int(env.batch_size[0]) if len(env.batch_size) else 1
     buf = _buffers(num_steps, batch)
     alive = torch.ones(batch, dtype=torch.bool)
     present: dict[str, bool] | None = None
+    read = body_reader(env)
     with torch.inference_mode(), set_exploration_type(ExplorationType.DETERMINISTIC):
         td = env.reset()
         for t in trange(num_steps, desc="tracking", disable=not progress, leave=False):
             td = actor(td)
-            step, td = env.step_and_maybe_reset(td)
+            step, td, body = _step_read_reset(env, td, read)
             present = present or _check_keys(step)
             _record(buf, t, step, present)
+            for name, value in (body or {}).items():
+                buf[name][t].copy_(torch.from_numpy(value))
             buf["alive"][t].copy_(alive)
             alive &= ~step.get((keys.NEXT, keys.DONE)).reshape(batch)
             if stop_when_all_done and not bool(alive.any()):
