@@ -1,0 +1,261 @@
+"""Skill success as the training issue defines it: the high kick and the forward jump, per trial.
+
+One trial = one episode of one environment, from stand through the skill's scenario
+(``stand:1,kick,stand:1`` / ``stand:1,jump,stand:1``, conf/scenario/{kick,jump}.yaml), the
+deterministic policy, the ``paper`` randomization (masses, sizes, friction, observation noise,
+pushes). With the thresholds of ``SkillCriteria`` (conf/evaluate.yaml ``skills``):
+
+- kick: success iff the episode has no fall (no termination) AND the trunk's pitch (nose up,
+  ``evals.rollout.pitch_up_rad``: the x axis's elevation above the horizontal) reaches at least
+  ``kick_pitch_deg`` AND the kicking foot (the foot the reference lifts highest) reaches at least
+  ``kick_foot_height_m`` (the sphere's lowest point above the ground, as ``platform.motion stats``);
+- jump: success iff the episode has no fall AND the trunk's forward displacement from the take-off
+  stand to the landing stand, along the heading (yaw) at take-off, is at least ``jump_forward_m``.
+  Take-off = the log step whose state is the reference's first frame labelled with the skill (the
+  end of the first stand); landing = the episode's last step (the end of the landing stand).
+
+A skill passes when at least ``required_rate`` of its trials succeed (the issue: 90 of 100). The
+measured quantities of every trial (falls included: a fallen trial's maximum up to its fall, its
+displacement up to its last step) are summarized by their median and 10th percentile, next to the
+reference's own values, measured by the same functions on the reference clip.
+
+Time alignment (evals.rollout): log step t holds the state after action t, which tracks the
+reference's frame t + 1 (the episode starts at frame 0).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from envs.go1 import constants as go1
+from evals.rollout import TrackingLog, pitch_up_rad
+from platform.motion.clip import Clip
+from platform.motion.kinematics import feet_in_world
+from platform.motion.rotations import gravity_in_body, yaw_of
+
+SKILLS = ("kick", "jump")
+
+
+@dataclasses.dataclass(frozen=True)
+class SkillCriteria:
+    """Success thresholds (conf/evaluate.yaml ``skills``; defaults: the issue's numbers)."""
+
+    kick_pitch_deg: float = 35.0
+    kick_foot_height_m: float = 0.45
+    jump_forward_m: float = 0.40
+    required_rate: float = 0.90  # a skill passes with at least this fraction of successful trials
+    scenarios: Mapping[str, str] = dataclasses.field(default_factory=lambda: {"kick": "kick", "jump": "jump"})
+
+    def __post_init__(self) -> None:
+        for name in ("kick_pitch_deg", "kick_foot_height_m", "jump_forward_m"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"skills.{name} = {getattr(self, name)}: must be > 0")
+        if not 0.0 < float(self.required_rate) <= 1.0:
+            raise ValueError(f"skills.required_rate = {self.required_rate}: must lie in (0, 1]")
+        unknown = sorted(set(self.scenarios) - set(SKILLS))
+        if unknown:
+            raise ValueError(f"skills.scenarios: unknown skill(s) {unknown}; allowed: {list(SKILLS)}")
+
+    @classmethod
+    def from_mapping(cls, node: Mapping[str, Any] | None) -> "SkillCriteria":
+        """From a config node; an unknown key is an error naming it and the allowed keys."""
+        node = dict(node or {})
+        allowed = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(node) - allowed)
+        if unknown:
+            raise KeyError(f"skills: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+        if "scenarios" in node:
+            node["scenarios"] = {**cls().scenarios, **dict(node["scenarios"] or {})}
+        return cls(**node)
+
+
+@dataclasses.dataclass
+class SkillTrials:
+    """Per-trial outcome of one skill: B trials (one episode each).
+
+    success, fell: (B,) bool; measures: name -> (B,) (e.g. ``pitch_deg``, ``foot_height_m``,
+    ``forward_m``); reference: the same names -> the reference clip's own value; detail: extra
+    labels (e.g. ``foot``: the kicking foot's name).
+    """
+
+    skill: str
+    success: np.ndarray
+    fell: np.ndarray
+    measures: dict[str, np.ndarray]
+    reference: dict[str, float]
+    detail: dict[str, Any] = dataclasses.field(default_factory=dict)
+
+    @property
+    def trials(self) -> int:
+        return int(self.success.shape[0])
+
+
+# --- per-step series -> per-trial measures ---------------------------------------------------------
+
+
+def masked_max(values: np.ndarray, alive: np.ndarray) -> np.ndarray:
+    """(B,) maximum of (B, T) ``values`` over the alive steps; NaN where no step is alive."""
+    out = np.max(np.where(alive, values, -np.inf), axis=1)
+    return np.where(np.isfinite(out), out, np.nan)
+
+
+def last_alive_step(alive: np.ndarray) -> np.ndarray:
+    """(B,) index of each row's last alive step (0 where none is)."""
+    t = alive.shape[1]
+    return np.where(alive.any(axis=1), t - 1 - np.argmax(alive[:, ::-1], axis=1), 0)
+
+
+def kick_measures(pitch_rad: np.ndarray, foot_height: np.ndarray, alive: np.ndarray, foot: int) -> dict[str, np.ndarray]:
+    """Per trial: the largest nose-up pitch (deg) and the kicking foot's largest height (m).
+
+    Args:
+        pitch_rad: (B, T) trunk pitch, nose up positive (rad).
+        foot_height: (B, T, 4) feet's lowest points above the ground (m), FR FL RR RL.
+        alive: (B, T) bool, the steps of each trial's episode.
+        foot: index of the kicking foot (0..3).
+    """
+    return {
+        "pitch_deg": np.degrees(masked_max(pitch_rad, alive)),
+        "foot_height_m": masked_max(foot_height[..., foot], alive),
+    }
+
+
+def jump_forward(trunk_pos: np.ndarray, trunk_quat: np.ndarray, alive: np.ndarray, takeoff_step: int) -> np.ndarray:
+    """(B,) forward displacement (m) of the trunk from take-off to the episode's last step, along
+    the heading at take-off (the take-off yaw frame's x axis).
+
+    Args:
+        trunk_pos: (B, T, 3) world position (m); trunk_quat: (B, T, 4) world orientation (w x y z).
+        alive: (B, T) bool; takeoff_step: log step of the take-off (clamped to each episode's end).
+    """
+    b = np.arange(trunk_pos.shape[0])
+    land = last_alive_step(alive)
+    start = np.minimum(int(takeoff_step), land)
+    yaw0 = yaw_of(trunk_quat[b, start])
+    heading = np.stack([np.cos(yaw0), np.sin(yaw0)], axis=-1)  # (B, 2)
+    return np.sum((trunk_pos[b, land, :2] - trunk_pos[b, start, :2]) * heading, axis=-1)
+
+
+def kick_success(measures: Mapping[str, np.ndarray], fell: np.ndarray, criteria: SkillCriteria) -> np.ndarray:
+    """(B,) bool: no fall, pitch >= kick_pitch_deg and kicking foot >= kick_foot_height_m."""
+    return (
+        ~fell
+        & (np.nan_to_num(measures["pitch_deg"], nan=-np.inf) >= criteria.kick_pitch_deg)
+        & (np.nan_to_num(measures["foot_height_m"], nan=-np.inf) >= criteria.kick_foot_height_m)
+    )
+
+
+def jump_success(forward_m: np.ndarray, fell: np.ndarray, criteria: SkillCriteria) -> np.ndarray:
+    """(B,) bool: no fall and forward displacement >= jump_forward_m."""
+    return ~fell & (np.nan_to_num(forward_m, nan=-np.inf) >= criteria.jump_forward_m)
+
+
+# --- the reference's own series ----------------------------------------------------------------------
+
+
+@dataclasses.dataclass
+class Series:
+    """What the skill measures read, (B, T, ...) aligned with a TrackingLog's steps."""
+
+    pitch_rad: np.ndarray  # (B, T)
+    foot_height: np.ndarray  # (B, T, 4)
+    trunk_pos: np.ndarray  # (B, T, 3)
+    trunk_quat: np.ndarray  # (B, T, 4)
+    alive: np.ndarray  # (B, T) bool
+    fell: np.ndarray  # (B,) bool
+
+    @classmethod
+    def of_log(cls, log: TrackingLog) -> "Series":
+        """A rollout's series; a log without body pose (env without physics) is an error."""
+        if np.isnan(log.trunk_pos[log.alive]).any() or np.isnan(log.foot_height[log.alive]).any():
+            raise ValueError("skill metrics need the trunk pose and foot heights: run the rollout in an env with physics "
+                             "(envs.factory.make_env), whose TrackingLog then records them")
+        return cls(log.trunk_pitch, log.foot_height, log.trunk_pos, log.trunk_quat, log.alive, log.fell)
+
+    @classmethod
+    def of_reference(cls, reference: Clip) -> "Series":
+        """The reference replayed exactly: step t = frame t + 1 (as a rollout from frame 0), no fall."""
+        pos, quat = reference.base_pos[1:], reference.base_quat[1:]
+        feet = feet_in_world(pos, quat, reference.joint_pos[1:])[..., 2] - go1.FOOT_RADIUS
+        alive = np.ones((1, len(pos)), dtype=bool)
+        return cls(pitch_up_rad(gravity_in_body(quat))[None], feet[None], pos[None], quat[None], alive, np.zeros(1, bool))
+
+
+def kicking_foot(reference: Clip) -> int:
+    """Index (FR FL RR RL) of the foot the reference lifts highest."""
+    return int(np.argmax(np.max(Series.of_reference(reference).foot_height[0], axis=0)))
+
+
+def skill_start_step(reference: Clip, skill: str) -> int:
+    """Log step of the reference's first frame labelled ``skill`` (frame f: step f - 1); 0 without labels."""
+    labels = (getattr(reference, "labels", None) or {}).get("label")
+    if labels is None:
+        return 0
+    frames = np.flatnonzero(np.asarray(labels).astype(str) == skill)
+    return max(int(frames[0]) - 1, 0) if frames.size else 0
+
+
+# --- per skill ---------------------------------------------------------------------------------------
+
+
+def kick_trials(series: Series, reference: Clip, criteria: SkillCriteria) -> SkillTrials:
+    """The kick's per-trial outcome (``series``: the rollout's; ``reference``: the scenario clip)."""
+    foot = kicking_foot(reference)
+    measures = kick_measures(series.pitch_rad, series.foot_height, series.alive, foot)
+    ref_series = Series.of_reference(reference)
+    ref = kick_measures(ref_series.pitch_rad, ref_series.foot_height, ref_series.alive, foot)
+    return SkillTrials("kick", kick_success(measures, series.fell, criteria), series.fell, measures,
+                       {k: float(v[0]) for k, v in ref.items()}, {"foot": go1.LEGS[foot]})
+
+
+def jump_trials(series: Series, reference: Clip, criteria: SkillCriteria) -> SkillTrials:
+    """The jump's per-trial outcome (``series``: the rollout's; ``reference``: the scenario clip)."""
+    takeoff = skill_start_step(reference, "jump")
+    forward = jump_forward(series.trunk_pos, series.trunk_quat, series.alive, takeoff)
+    ref_series = Series.of_reference(reference)
+    ref = jump_forward(ref_series.trunk_pos, ref_series.trunk_quat, ref_series.alive, takeoff)
+    return SkillTrials("jump", jump_success(forward, series.fell, criteria), series.fell, {"forward_m": forward},
+                       {"forward_m": float(ref[0])}, {"takeoff_step": takeoff})
+
+
+TRIALS: dict[str, Callable[[Series, Clip, SkillCriteria], SkillTrials]] = {"kick": kick_trials, "jump": jump_trials}
+
+
+def skill_trials(skill: str, log: TrackingLog, reference: Clip, criteria: SkillCriteria) -> SkillTrials:
+    """Per-trial outcome of ``skill`` ("kick" or "jump") from a rollout of its scenario."""
+    if skill not in TRIALS:
+        raise ValueError(f"skill {skill!r} has no success criterion; known: {sorted(TRIALS)}")
+    return TRIALS[skill](Series.of_log(log), reference, criteria)
+
+
+def summarize(trials: SkillTrials, criteria: SkillCriteria) -> dict[str, Any]:
+    """Flat figures ``<skill>_<name>``: success (count), trials, success_rate, fall_rate, pass
+    (success_rate >= required_rate), and per measure ``<m>_median``, ``<m>_p10``, ``ref_<m>``."""
+    s, n = trials.skill, trials.trials
+    out: dict[str, Any] = {
+        f"{s}_success": int(trials.success.sum()),
+        f"{s}_trials": n,
+        f"{s}_success_rate": float(trials.success.mean()) if n else float("nan"),
+        f"{s}_fall_rate": float(trials.fell.mean()) if n else float("nan"),
+        f"{s}_pass": bool(n and trials.success.mean() >= criteria.required_rate),
+    }
+    for name, values in trials.measures.items():
+        finite = values[np.isfinite(values)]
+        out[f"{s}_{name}_median"] = float(np.median(finite)) if finite.size else float("nan")
+        out[f"{s}_{name}_p10"] = float(np.percentile(finite, 10)) if finite.size else float("nan")
+        out[f"{s}_ref_{name}"] = trials.reference[name]
+    out.update({f"{s}_{k}": v for k, v in trials.detail.items()})
+    return out
+
+
+def thresholds(criteria: SkillCriteria) -> dict[str, float]:
+    """The criteria as report fields."""
+    return {
+        "kick_pitch_deg_min": criteria.kick_pitch_deg,
+        "kick_foot_height_m_min": criteria.kick_foot_height_m,
+        "jump_forward_m_min": criteria.jump_forward_m,
+        "required_rate": criteria.required_rate,
+    }
