@@ -69,7 +69,7 @@ class EvaluateConfig:
     @classmethod
     def from_cfg(cls, cfg: DictConfig | dict) -> "EvaluateConfig":
         node = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
-        node = {k: v for k, v in node.items() if k not in ("predictability", "hydra")}
+        node = {k: v for k, v in node.items() if k not in ("predictability", "skills", "hydra")}
         allowed = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(node) - allowed)
         if unknown:

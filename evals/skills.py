@@ -13,6 +13,9 @@ pushes). With the thresholds of ``SkillCriteria`` (conf/evaluate.yaml ``skills``
   stand to the landing stand, along the heading (yaw) at take-off, is at least ``jump_forward_m``.
   Take-off = the log step whose state is the reference's first frame labelled with the skill (the
   end of the first stand); landing = the episode's last step (the end of the landing stand).
+  Reported too, not a criterion: ``flight_s``, the longest time with no foot on the ground (the
+  env's touch sensors; the reference's contacts of ``clip.derive``), which tells a leap from a
+  shuffle.
 
 A skill passes when at least ``required_rate`` of its trials succeed (the issue: 90 of 100). The
 measured quantities of every trial (falls included: a fallen trial's maximum up to its fall, its
@@ -32,7 +35,7 @@ import numpy as np
 
 from envs.go1 import constants as go1
 from evals.rollout import TrackingLog, pitch_up_rad
-from platform.motion.clip import Clip
+from platform.motion.clip import Clip, derive
 from platform.motion.kinematics import feet_in_world
 from platform.motion.rotations import gravity_in_body, yaw_of
 
@@ -123,6 +126,18 @@ def kick_measures(pitch_rad: np.ndarray, foot_height: np.ndarray, alive: np.ndar
     }
 
 
+def longest_flight_s(foot_contact: np.ndarray, alive: np.ndarray, dt: float) -> np.ndarray:
+    """(B,) longest run (s) of alive steps on which no foot touches the ground.
+
+    Args:
+        foot_contact: (B, T, 4) bool; alive: (B, T) bool; dt: seconds per step.
+    """
+    airborne = alive & ~foot_contact.any(axis=-1)
+    steps = np.arange(airborne.shape[1])
+    last_grounded = np.maximum.accumulate(np.where(airborne, -1, steps), axis=1)  # (B, T)
+    return (steps - last_grounded).max(axis=1, initial=0) * dt
+
+
 def jump_forward(trunk_pos: np.ndarray, trunk_quat: np.ndarray, alive: np.ndarray, takeoff_step: int) -> np.ndarray:
     """(B,) forward displacement (m) of the trunk from take-off to the episode's last step, along
     the heading at take-off (the take-off yaw frame's x axis).
@@ -164,8 +179,10 @@ class Series:
     foot_height: np.ndarray  # (B, T, 4)
     trunk_pos: np.ndarray  # (B, T, 3)
     trunk_quat: np.ndarray  # (B, T, 4)
+    foot_contact: np.ndarray  # (B, T, 4) bool
     alive: np.ndarray  # (B, T) bool
     fell: np.ndarray  # (B,) bool
+    dt: float  # seconds per step
 
     @classmethod
     def of_log(cls, log: TrackingLog) -> "Series":
@@ -173,15 +190,18 @@ class Series:
         if np.isnan(log.trunk_pos[log.alive]).any() or np.isnan(log.foot_height[log.alive]).any():
             raise ValueError("skill metrics need the trunk pose and foot heights: run the rollout in an env with physics "
                              "(envs.factory.make_env), whose TrackingLog then records them")
-        return cls(log.trunk_pitch, log.foot_height, log.trunk_pos, log.trunk_quat, log.alive, log.fell)
+        return cls(log.trunk_pitch, log.foot_height, log.trunk_pos, log.trunk_quat, log.foot_contact, log.alive,
+                   log.fell, log.dt)
 
     @classmethod
     def of_reference(cls, reference: Clip) -> "Series":
         """The reference replayed exactly: step t = frame t + 1 (as a rollout from frame 0), no fall."""
         pos, quat = reference.base_pos[1:], reference.base_quat[1:]
         feet = feet_in_world(pos, quat, reference.joint_pos[1:])[..., 2] - go1.FOOT_RADIUS
+        contact = derive(reference).foot_contact[1:]
         alive = np.ones((1, len(pos)), dtype=bool)
-        return cls(pitch_up_rad(gravity_in_body(quat))[None], feet[None], pos[None], quat[None], alive, np.zeros(1, bool))
+        return cls(pitch_up_rad(gravity_in_body(quat))[None], feet[None], pos[None], quat[None], contact[None], alive,
+                   np.zeros(1, bool), 1.0 / reference.fps)
 
 
 def kicking_foot(reference: Clip) -> int:
@@ -214,11 +234,14 @@ def kick_trials(series: Series, reference: Clip, criteria: SkillCriteria) -> Ski
 def jump_trials(series: Series, reference: Clip, criteria: SkillCriteria) -> SkillTrials:
     """The jump's per-trial outcome (``series``: the rollout's; ``reference``: the scenario clip)."""
     takeoff = skill_start_step(reference, "jump")
-    forward = jump_forward(series.trunk_pos, series.trunk_quat, series.alive, takeoff)
-    ref_series = Series.of_reference(reference)
-    ref = jump_forward(ref_series.trunk_pos, ref_series.trunk_quat, ref_series.alive, takeoff)
-    return SkillTrials("jump", jump_success(forward, series.fell, criteria), series.fell, {"forward_m": forward},
-                       {"forward_m": float(ref[0])}, {"takeoff_step": takeoff})
+
+    def measures(x: Series) -> dict[str, np.ndarray]:
+        return {"forward_m": jump_forward(x.trunk_pos, x.trunk_quat, x.alive, takeoff),
+                "flight_s": longest_flight_s(x.foot_contact, x.alive, x.dt)}
+
+    got, ref = measures(series), measures(Series.of_reference(reference))
+    return SkillTrials("jump", jump_success(got["forward_m"], series.fell, criteria), series.fell, got,
+                       {k: float(v[0]) for k, v in ref.items()}, {"takeoff_step": takeoff})
 
 
 TRIALS: dict[str, Callable[[Series, Clip, SkillCriteria], SkillTrials]] = {"kick": kick_trials, "jump": jump_trials}

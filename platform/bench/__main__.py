@@ -9,6 +9,7 @@ SUITES = {
     "env": "platform.bench.env",  # batched env vs raw mujoco.rollout stepping
     "train": "platform.bench.train",  # training frames/s vs env-only frames/s
     "learn": "platform.bench.learn",  # train for M minutes, then evaluate tracking
+    "skills": "platform.bench.skills",  # kick and jump success rates of a trained run (training issue 4)
 }
 
 

@@ -1,0 +1,127 @@
+"""`python -m platform.bench skills --run RUN_DIR [--trials 100] [--seed S]`: kick and jump success.
+
+Runs ``--trials`` episodes (one env each, in one batch) of the run's deterministic policy on each
+skill's scenario (conf/evaluate.yaml ``skills.scenarios``: ``stand:1,kick,stand:1``,
+``stand:1,jump,stand:1``), randomization ``paper``, and scores them with evals/skills.py against the
+thresholds of conf/evaluate.yaml ``skills`` (overridable: ``skills.kick_pitch_deg=30``). Evaluates
+the skills the run trained on (trainer.skill_weights; empty = every skill), or those of
+``--skills``; a skill the run did not train is an error. Writes RUN_DIR/bench_skills.json (whole:
+temp file + rename); the last line printed is the same JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from evals.skills import SKILLS, SkillCriteria, SkillTrials, skill_trials, summarize, thresholds
+
+
+def _parse(argv: Sequence[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="python -m platform.bench skills", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", type=Path, required=True, help="a training run folder (holds checkpoints/)")
+    p.add_argument("--trials", type=int, default=100, help="episodes per skill (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="env seed: randomization draws, noise, pushes")
+    p.add_argument("--which", default="last", help="checkpoint: 'last' or an iteration number")
+    p.add_argument("--skills", default=None, help="comma-separated subset of kick,jump (default: those the run trained)")
+    p.add_argument("--randomization", default="paper", help="conf/randomization preset (default paper)")
+    p.add_argument("--library", type=Path, default=None, help="motion library folder (default: the run's)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. skills.kick_pitch_deg=30")
+    args = p.parse_intermixed_args(list(argv))
+    if args.trials < 1:
+        p.error(f"--trials must be >= 1, got {args.trials}")
+    return args
+
+
+def chosen_skills(run: Any, requested: str | None) -> list[str]:
+    """The skills to evaluate: ``requested`` (each must be known and trained) or the trained ones."""
+    weights = dict((run.loaded.cfg.get("trainer") or {}).get("skill_weights") or {})
+    if requested is None:
+        skills = [s for s in SKILLS if run.trained_on(s)]
+        if not skills:
+            raise SystemExit(f"bench skills: run {run.path} did not train kick or jump "
+                             f"(trainer.skill_weights = {weights}); train e.g. +exp=multi_skill, +exp=kick or +exp=jump")
+        return skills
+    skills = [s.strip() for s in requested.split(",") if s.strip()]
+    unknown = sorted(set(skills) - set(SKILLS))
+    if unknown or not skills:
+        raise SystemExit(f"bench skills: --skills {requested!r}: unknown {unknown or 'empty'}; allowed: {','.join(SKILLS)}")
+    untrained = [s for s in skills if not run.trained_on(s)]
+    if untrained:
+        raise SystemExit(f"bench skills: run {run.path} did not train {untrained} (trainer.skill_weights = {weights})")
+    return skills
+
+
+def skill_reference(lib: Any, skill: str, criteria: SkillCriteria, seed: int) -> Any:
+    """The skill's scenario reference (state machine from stand and back), with its frame labels."""
+    from evals.scenarios import load_scenario, synthesize_reference
+
+    if skill not in lib.clips:
+        raise SystemExit(f"bench skills: the motion library {getattr(lib, 'root', '')} has no {skill!r} clip; "
+                         f"it has skills {sorted(getattr(lib, 'skills', {}) or [])}")
+    return synthesize_reference(lib, load_scenario(criteria.scenarios[skill]), seed)
+
+
+def run_skill(run: Any, skill: str, reference: Any, criteria: SkillCriteria, *, trials: int, seed: int,
+              randomization: str, progress: bool) -> SkillTrials:
+    """``trials`` episodes of the run's policy on the skill's scenario, scored."""
+    from evals.closed_loop import track_reference
+
+    log = track_reference(run, reference, num_envs=trials, seed=seed, randomization=randomization, progress=progress)
+    return skill_trials(skill, log, reference, criteria)
+
+
+def _write_json(path: Path, payload: dict[str, Any]) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(payload, f, indent=1)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _line(summary: dict[str, Any], skill: str) -> str:
+    measures = [k[len(skill) + 1 : -len("_median")] for k in summary if k.startswith(skill) and k.endswith("_median")]
+    parts = [f"{m} median {summary[f'{skill}_{m}_median']:.3f} (p10 {summary[f'{skill}_{m}_p10']:.3f}, "
+             f"reference {summary[f'{skill}_ref_{m}']:.3f})" for m in measures]
+    verdict = "PASS" if summary[f"{skill}_pass"] else "fail"
+    return (f"{skill}: {summary[f'{skill}_success']}/{summary[f'{skill}_trials']} successes ({verdict}), "
+            f"fall rate {summary[f'{skill}_fall_rate']:.2f}; " + "; ".join(parts))
+
+
+def main(argv: Sequence[str]) -> dict[str, Any]:
+    from evals.closed_loop import PolicyRun
+    from evals.report import EvaluateConfig, load_motion_library
+    from platform.evaluate import compose
+
+    args = _parse(argv)
+    start = time.perf_counter()
+    cfg = compose(args.overrides)
+    criteria = SkillCriteria.from_mapping(cfg.get("skills"))
+    run = PolicyRun.load(args.run, args.which)
+    skills = chosen_skills(run, args.skills)
+    lib = load_motion_library(EvaluateConfig(library=str(args.library) if args.library else None,
+                                             progress=not args.no_progress), [run])
+    result: dict[str, Any] = {"run": str(args.run), "frames": run.loaded.frames, "iteration": run.loaded.iteration,
+                              "trials": args.trials, "seed": args.seed, "randomization": args.randomization,
+                              **thresholds(criteria)}
+    for skill in skills:
+        reference = skill_reference(lib, skill, criteria, int(cfg.get("scenario_seed", 0)))
+        trials = run_skill(run, skill, reference, criteria, trials=args.trials, seed=args.seed,
+                           randomization=args.randomization, progress=not args.no_progress)
+        summary = summarize(trials, criteria)
+        print(_line(summary, skill), flush=True)
+        result.update(summary)
+    result["seconds"] = round(time.perf_counter() - start, 1)
+    _write_json(Path(args.run) / "bench_skills.json", result)
+    print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}))
+    return result
