@@ -27,7 +27,9 @@ from evals.closed_loop import PolicyRun, ScenarioEval, evaluate_scenarios, sweep
 from evals.horizon_study import horizon_tables, reference_fractions, scenario_summary
 from evals.metrics import METRICS
 from evals.predictability import PredictabilityConfig, PredictabilityModel, ReferenceSequence, load_or_fit, per_step_error
+from evals.rollout import concat_logs
 from evals.scenarios import SCENARIO_DIR, Scenario, load_scenarios, synthesize_reference
+from evals.skills import SKILLS, SkillCriteria, skill_trials, summarize, thresholds
 from platform.motion.clip import Clip, derive
 
 log = logging.getLogger(__name__)
@@ -151,6 +153,7 @@ def build_report(cfg: DictConfig) -> dict[str, Any]:
     start = time.perf_counter()
     ecfg = EvaluateConfig.from_cfg(cfg)
     pcfg = PredictabilityConfig.from_mapping(cfg.get("predictability"))
+    criteria = SkillCriteria.from_mapping(cfg.get("skills"))
     out = Path(ecfg.out)
     out.mkdir(parents=True, exist_ok=True)
     run_dirs = [Path(r) for r in ecfg.runs] + [r for sweep in ecfg.sweep for r in sweep_runs(sweep)]
@@ -164,6 +167,8 @@ def build_report(cfg: DictConfig) -> dict[str, Any]:
         runs, study_refs, num_envs=ecfg.num_envs, seeds=ecfg.seeds, randomization=ecfg.randomization_preset, progress=ecfg.progress
     )
     report = assemble(ecfg, pcfg, fit_summary, refs, runs, evals)
+    report["skills"] = skill_rows(evals, refs, criteria)
+    report["skill_criteria"] = thresholds(criteria)
     images = make_figures(ecfg, pcfg, model, refs, runs, evals, out)
     report["figures"] = {k: p.name for k, p in images.items()}
     report["seconds"] = round(time.perf_counter() - start, 1)
@@ -216,6 +221,39 @@ def assemble(
             "checkpoint": ecfg.which,
         },
     }
+
+
+def skill_rows(evals: Sequence[ScenarioEval], refs: References, criteria: SkillCriteria) -> list[dict[str, Any]]:
+    """One row per (policy, kick/jump scenario): evals/skills.py's figures over every seed's episodes,
+    the ``<skill>_`` prefix dropped (success, trials, success_rate, fall_rate, pass, <m>_median, ...)."""
+    skill_of = {s.name: s.skill for s in refs.scenarios}
+    rows = []
+    for ev in evals:
+        skill = skill_of.get(ev.scenario)
+        if skill not in SKILLS:
+            continue
+        summary = summarize(skill_trials(skill, concat_logs(ev.logs), ev.reference, criteria), criteria)
+        figures_ = {k[len(skill) + 1 :]: v for k, v in summary.items()}
+        rows.append({"policy": ev.policy, "horizon": ev.horizon, "scenario": ev.scenario, "skill": skill, **figures_})
+    return rows
+
+
+def skill_markdown(rows: Sequence[dict[str, Any]], criteria: dict[str, float]) -> list[str]:
+    """The skill success table (Markdown lines); empty without kick/jump rows."""
+    if not rows:
+        return []
+    lines = ["## Skill success (training issue 4)", "",
+             f"Success: no fall and, kick: pitch >= {criteria['kick_pitch_deg_min']} deg and kicking foot >= "
+             f"{criteria['kick_foot_height_m_min']} m; jump: forward >= {criteria['jump_forward_m_min']} m. "
+             f"A skill passes with >= {criteria['required_rate']:.0%} of its trials. Measures: median (10th percentile) "
+             "[reference].", ""]
+    lines += ["| policy | N | skill | success / trials | pass | fall rate | measures |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        names = [k[: -len("_median")] for k in r if k.endswith("_median")]
+        measures = "; ".join(f"{m} {_fmt(r[m + '_median'])} ({_fmt(r[m + '_p10'])}) [{_fmt(r['ref_' + m])}]" for m in names)
+        lines.append(f"| {r['policy']} | {r['horizon']} | {r['skill']} | {r['success']} / {r['trials']} | "
+                     f"{'yes' if r['pass'] else 'no'} | {_fmt(r['fall_rate'])} | {measures} |")
+    return lines + [""]
 
 
 def _unique_names(runs: list[PolicyRun]) -> list[PolicyRun]:
@@ -345,6 +383,7 @@ def markdown_tables(report: dict[str, Any]) -> str:
         for row in report["summary"]:
             lines.append(f"| {row['policy']} | {row['horizon']} | {row['scenario']} | " + " | ".join(_fmt(row[c]) for c in cols) + " |")
         lines.append("")
+    lines += skill_markdown(report.get("skills") or [], report.get("skill_criteria") or thresholds(SkillCriteria()))
     return "\n".join(lines)
 
 
@@ -424,6 +463,9 @@ def log_to_wandb(report: dict[str, Any], images: dict[str, Path], ecfg: Evaluate
         if report["summary"]:
             cols = list(report["summary"][0].keys())
             run.log({"summary": wandb.Table(columns=cols, data=[[r[c] for c in cols] for r in report["summary"]])})
+        if report.get("skills"):
+            cols = list(report["skills"][0].keys())
+            run.log({"skills": wandb.Table(columns=cols, data=[[r.get(c) for c in cols] for r in report["skills"]])})
         run.log({f"figures/{k}": wandb.Image(str(p)) for k, p in images.items()})
         run.summary["fraction_per_bin"] = report["fraction_per_bin"]
     finally:
