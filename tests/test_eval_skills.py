@@ -1,0 +1,245 @@
+"""Skill success (evals/skills.py) on hand-made logs with hand-worked numbers, the rollout's body-pose
+fields on a real env, and `python -m platform.bench skills` end to end on a tiny run and library."""
+
+from __future__ import annotations
+
+import json
+import math
+import types
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from tensordict.nn import TensorDictModule
+
+from envs.demo_clips import demo_clips, stand_height
+from envs.go1 import constants as go1
+from evals.rollout import BodyReader, TrackingLog, run_tracking
+from evals.skills import (
+    SkillCriteria,
+    kicking_foot,
+    longest_flight_s,
+    skill_start_step,
+    skill_trials,
+    summarize,
+)
+from platform import keys
+from platform.motion import clip as clip_format
+from platform.motion.clip import Clip
+from platform.motion.state_machine import Reference
+
+REPO = Path(__file__).resolve().parents[1]
+CRITERIA = SkillCriteria()
+
+
+def hand_log(pitch_deg: np.ndarray, foot_height: np.ndarray | None = None, *, fell_at: list[int] | None = None,
+             trunk_pos: np.ndarray | None = None, trunk_quat: np.ndarray | None = None) -> TrackingLog:
+    """A TrackingLog of B trials x T steps: pitch (B, T) in degrees (pure pitch: r_g = (-sin, 0, -cos));
+    trial b terminates on its step fell_at[b] (1-based, 0 = never) and is masked after it."""
+    b, t = pitch_deg.shape
+    theta = np.radians(pitch_deg)
+    state = np.zeros((b, t, 30))
+    state[..., 27], state[..., 29] = -np.sin(theta), -np.cos(theta)
+    fell_at = fell_at or [0] * b
+    steps = np.arange(1, t + 1)[None, :]
+    ends = np.array([f if f > 0 else t for f in fell_at])[:, None]
+    terminated = (steps == ends) & (np.array(fell_at)[:, None] > 0)
+    quat = np.tile([1.0, 0, 0, 0], (b, t, 1)) if trunk_quat is None else trunk_quat
+    return TrackingLog(
+        dt=0.01, velocity=np.zeros((b, t, 3)), reference=np.zeros((b, t, 19)), robot_state=state,
+        action=np.zeros((b, t, 12)), foot_contact=np.ones((b, t, 4), bool), reward=np.zeros((b, t)),
+        terminated=terminated, truncated=(steps == t) & ~terminated, alive=steps <= ends,
+        clip_index=np.zeros((b, t), np.int64), clip_time=np.broadcast_to(steps, (b, t)).copy(),
+        trunk_pos=np.zeros((b, t, 3)) if trunk_pos is None else trunk_pos, trunk_quat=quat,
+        foot_height=np.zeros((b, t, 4)) if foot_height is None else foot_height,
+    )
+
+
+def kick_clip() -> Clip:
+    """Stand pose, then the FR leg swung forward and up (thigh 0.9 -> -0.5 rad, calf -1.8 -> -1.0 rad)."""
+    stand = next(c for c in demo_clips() if c.name == "stand")
+    n = 60
+    joints = np.tile(stand.joint_pos[0], (n, 1))
+    s = np.sin(np.linspace(0, np.pi, n))  # up and back down
+    joints[:, 1] = 0.9 - 1.4 * s
+    joints[:, 2] = -1.8 + 0.8 * s
+    return Clip("kick", "sketch", 100.0, False, stand.base_pos[:1].repeat(n, 0), stand.base_quat[:1].repeat(n, 0),
+                joints, skill="kick").validate("test kick")
+
+
+def test_criteria_defaults_are_the_issue_numbers() -> None:
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("evaluate")
+    c = SkillCriteria.from_mapping(cfg.skills)
+    assert (c.kick_pitch_deg, c.kick_foot_height_m, c.jump_forward_m, c.required_rate) == (35.0, 0.45, 0.40, 0.9)
+    assert dict(c.scenarios) == {"kick": "kick", "jump": "jump"}
+    with pytest.raises(KeyError, match="kick_pitch"):
+        SkillCriteria.from_mapping({"kick_pitch": 30})
+    with pytest.raises(ValueError, match="required_rate"):
+        SkillCriteria.from_mapping({"required_rate": 1.5})
+
+
+def test_kick_pitch_36_passes_34_fails_and_a_fall_fails() -> None:
+    ref = kick_clip()
+    assert kicking_foot(ref) == go1.LEGS.index("FR")
+    # Trial 0 pitches up to 36 deg, trial 1 to 34 deg, trial 2 to 36 deg but falls on its step 4.
+    pitch = np.array([[0, 20, 36, 30, 0], [0, 20, 34, 30, 0], [0, 20, 36, 30, 0]], float)
+    feet = np.zeros((3, 5, 4))
+    feet[:, 2, 0] = 0.46  # the FR foot reaches 0.46 m (>= 0.45) in every trial
+    feet[:, 3, 1] = 0.9  # FL is not the kicking foot: its height does not count
+    trials = skill_trials("kick", hand_log(pitch, feet, fell_at=[0, 0, 4]), ref, CRITERIA)
+    np.testing.assert_array_equal(trials.success, [True, False, False])
+    np.testing.assert_allclose(trials.measures["pitch_deg"], [36, 34, 36], atol=1e-9)
+    np.testing.assert_allclose(trials.measures["foot_height_m"], [0.46, 0.46, 0.46])
+    # the height alone decides too: 0.44 m with a 40 deg pitch fails
+    feet[0, 2, 0] = 0.44
+    pitch[0, 2] = 40
+    assert not skill_trials("kick", hand_log(pitch[:1], feet[:1]), ref, CRITERIA).success[0]
+
+
+def test_kick_pitch_is_the_x_axis_elevation_not_inflated_by_roll() -> None:
+    # 34 deg of pitch and 20 deg of roll: r_g = (-sin 34, -cos 34 sin 20 ... ) gives 34 deg (atan2 would give 35.7).
+    from platform.motion.rotations import gravity_in_body, quat_from_euler
+
+    r_g = gravity_in_body(quat_from_euler(np.radians(20.0), np.radians(-34.0), 0.0))
+    log = hand_log(np.zeros((1, 3)), np.full((1, 3, 4), 0.5))
+    log.robot_state[0, 1, 27:30] = r_g
+    assert math.degrees(float(log.trunk_pitch[0, 1])) == pytest.approx(34.0, abs=1e-6)
+    assert not skill_trials("kick", log, kick_clip(), CRITERIA).success[0]
+
+
+def test_jump_forward_in_the_takeoff_yaw_frame_facing_plus_y() -> None:
+    # Three trials facing +y (yaw 90 deg). Take-off at step 2. Trial 0 ends 0.42 m further along +y
+    # (and 0.03 m along x: lateral, ignored): forward 0.42 >= 0.40 passes. Trial 1 moves 0.42 m
+    # along +x: sideways for a robot facing +y, forward 0.0 fails. Trial 2 moves like trial 0 but
+    # falls on its last step: fails. Rows after an episode's end (trial 3: ends on step 4) are not read.
+    t = 6
+    quat = np.tile([math.cos(math.pi / 4), 0, 0, math.sin(math.pi / 4)], (4, t, 1))
+    pos = np.zeros((4, t, 3))
+    pos[..., :2] = [1.0, 2.0]
+    pos[[0, 2, 3], 3:, 0] += 0.03
+    pos[[0, 2, 3], 3:, 1] += 0.42
+    pos[1, 3:, 0] += 0.42
+    pos[3, 4:, :2] = 0.0  # auto-reset rows after trial 3's end (masked)
+    ref = Reference(**{f: getattr(next(c for c in demo_clips() if c.name == "stand"), f) for f in
+                       ("name", "source", "fps", "loop", "base_pos", "base_quat", "joint_pos")},
+                    labels={"label": np.array(["stand"] * 3 + ["jump"] * 4 + ["stand"] * 93)})
+    assert skill_start_step(ref, "jump") == 2  # first "jump" frame 3 is the state after step 2
+    log = hand_log(np.zeros((4, t)), fell_at=[0, 0, t, 4], trunk_pos=pos, trunk_quat=quat)
+    trials = skill_trials("jump", log, ref, CRITERIA)
+    np.testing.assert_allclose(trials.measures["forward_m"], [0.42, 0.0, 0.42, 0.42], atol=1e-12)
+    np.testing.assert_array_equal(trials.success, [True, False, False, False])
+    assert trials.reference["forward_m"] == pytest.approx(0.0)  # the stand clip does not move
+
+
+def test_longest_flight_and_summary_hand_worked() -> None:
+    contact = np.ones((2, 8, 4), bool)
+    contact[0, 2:5] = False  # 3 steps airborne
+    contact[0, 6] = False  # 1 more, apart
+    contact[1, 1:7] = False  # 6 steps airborne, but the episode ends after step 4 (alive 0..3)
+    alive = np.ones((2, 8), bool)
+    alive[1, 4:] = False
+    np.testing.assert_allclose(longest_flight_s(contact, alive, 0.01), [0.03, 0.03])
+    trials = skill_trials("kick", hand_log(np.array([[36.0] * 3] * 10), np.full((10, 3, 4), 0.5),
+                                           fell_at=[0] * 9 + [2]), kick_clip(), CRITERIA)
+    s = summarize(trials, CRITERIA)
+    # 9 of 10 succeed: 0.9 >= required 0.9 passes; one fall in ten.
+    assert (s["kick_success"], s["kick_trials"], s["kick_pass"], s["kick_fall_rate"]) == (9, 10, True, 0.1)
+    assert s["kick_pitch_deg_median"] == pytest.approx(36.0) and s["kick_foot_height_m_p10"] == pytest.approx(0.5)
+    assert s["kick_foot"] == "FR" and 0.05 < s["kick_ref_foot_height_m"] < 0.1  # the swing lifts FR about 6 cm
+
+
+def test_rollout_records_body_pose_on_a_real_env() -> None:
+    from envs.factory import make_env
+
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["env.threads=1", "task.init=start", "task.action_mode=residual",
+                                           "randomization=paper"])
+    stand = next(c for c in demo_clips() if c.name == "stand")
+    env = make_env(cfg, [stand], num_envs=3, seed=0)
+    actor = TensorDictModule(lambda o: torch.zeros(o.shape[0], 12), [keys.OBSERVATION], [keys.ACTION])
+    log = run_tracking(env, actor, 40, progress=False)
+    assert log.trunk_pos.shape == (3, 40, 3) and log.trunk_quat.shape == (3, 40, 4) and log.foot_height.shape == (3, 40, 4)
+    assert log.alive.all()
+    # Standing on the reference's stand pose: trunk at the stand height (0.28-0.30 m), feet on the
+    # ground (sphere bottom within 5 mm of z = 0: contact penetration and size randomization).
+    np.testing.assert_allclose(log.trunk_pos[..., 2], stand_height(), atol=0.02)
+    assert np.abs(log.foot_height).max() < 0.005
+    assert np.degrees(np.abs(log.trunk_pitch)).max() < 2.0
+    # The reader's kinematics equal MuJoCo's own foot-geom positions at an arbitrary pose.
+    physics = env.base_env.physics
+    model = physics.models()[1]
+    data = mujoco.MjData(model)
+    data.qpos[:] = physics.qpos[1]
+    data.qpos[physics.index.joint_qpos] += np.random.default_rng(0).normal(0.0, 0.4, 12)
+    mujoco.mj_forward(model, data)
+    view = types.SimpleNamespace(index=physics.index, qpos=data.qpos[None], geom_size=model.geom_size[None])
+    feet = physics.index.foot_geoms
+    np.testing.assert_allclose(BodyReader(view)()["foot_height"][0],
+                               data.geom_xpos[feet, 2] - model.geom_size[feet, 0], atol=1e-9)
+    env.close()
+
+
+# --- the command -----------------------------------------------------------------------------------
+
+
+def write_skill_library(root: Path) -> Path:
+    """A library folder: the demo stand state, the hand-made kick and a 'jump' that slides 0.3 m forward."""
+    stand = next(c for c in demo_clips() if c.name == "stand")
+    n = 50
+    slide = stand.base_pos[:1].repeat(n, 0) + np.linspace(0, 0.3, n)[:, None] * [1.0, 0, 0]
+    jump = Clip("jump", "trajopt", 100.0, False, slide, stand.base_quat[:1].repeat(n, 0),
+                stand.joint_pos[:1].repeat(n, 0), skill="jump").validate("test jump")
+    clips = {"stand": stand, "kick": kick_clip(), "jump": jump}
+    entries = {}
+    for name, c in clips.items():
+        entries[name] = {"file": f"clips/{name}.npz", "skill": c.skill, "source": c.source, "from_data": False,
+                         "loop": c.loop, "frames": c.num_frames}
+        clip_format.save(c, root / entries[name]["file"])
+    graph = {"version": 1, "fps": 100.0, "states": {"stand": "stand"}, "transitions": {},
+             "skills": {"kick": "kick", "jump": "jump"}, "clips": entries}
+    (root / "graph.json").write_text(json.dumps(graph))
+    return root
+
+
+def test_bench_skills_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from platform.bench.__main__ import main
+    from platform.learning.trainer import train
+
+    lib = write_skill_library(tmp_path / "library")
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=["env.num_envs=2", "env.threads=1", "trainer.total_frames=16",
+                                           "trainer.rollout_steps=8", "trainer.checkpoint_every=1",
+                                           "trainer.progress_bar=false", "reference.horizon=2", "logger=none"])
+    run = train(cfg, run_dir=tmp_path / "run", clips=list(demo_clips()))
+    main(["skills", "--run", str(run), "--trials", "2", "--library", str(lib), "--no-progress"])
+    last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    saved = json.loads((Path(run) / "bench_skills.json").read_text())
+    assert last["kick_trials"] == saved["kick_trials"] == 2 and saved["jump_trials"] == 2
+    for key in ("kick_success", "kick_pitch_deg_median", "kick_foot_height_m_median", "jump_success",
+                "jump_forward_m_median", "kick_fall_rate", "jump_fall_rate", "kick_ref_pitch_deg"):
+        assert key in saved, key
+    assert saved["jump_ref_forward_m"] == pytest.approx(0.3, abs=0.01)  # the slide's own 0.3 m
+    assert saved["kick_foot"] == "FR"
+    with pytest.raises(SystemExit, match="unknown"):
+        main(["skills", "--run", str(run), "--skills", "backflip", "--library", str(lib)])
+
+
+def test_bench_skills_names_an_untrained_skill() -> None:
+    from evals.closed_loop import PolicyRun
+    from platform.bench.skills import chosen_skills
+
+    def run_with(weights: dict[str, float]) -> PolicyRun:
+        loaded = types.SimpleNamespace(cfg=OmegaConf.create({"trainer": {"skill_weights": weights}}))
+        return PolicyRun("r", Path("runs/r"), 32, 0, loaded)
+
+    with pytest.raises(SystemExit, match=r"did not train kick or jump .*locomotion"):
+        chosen_skills(run_with({"locomotion": 1.0}), None)
+    with pytest.raises(SystemExit, match=r"did not train \['jump'\]"):
+        chosen_skills(run_with({"kick": 1.0}), "kick,jump")
+    assert chosen_skills(run_with({"locomotion": 0.6, "kick": 0.2, "jump": 0.2}), None) == ["kick", "jump"]
+    assert chosen_skills(run_with({}), None) == ["kick", "jump"]  # empty weights: every skill
