@@ -138,20 +138,27 @@ def longest_flight_s(foot_contact: np.ndarray, alive: np.ndarray, dt: float) -> 
     return (steps - last_grounded).max(axis=1, initial=0) * dt
 
 
-def jump_forward(trunk_pos: np.ndarray, trunk_quat: np.ndarray, alive: np.ndarray, takeoff_step: int) -> np.ndarray:
-    """(B,) forward displacement (m) of the trunk from take-off to the episode's last step, along
-    the heading at take-off (the take-off yaw frame's x axis).
+def forward_series(trunk_pos: np.ndarray, trunk_quat: np.ndarray, alive: np.ndarray, takeoff_step: int) -> np.ndarray:
+    """(B, T) forward displacement (m) of the trunk at every step from its take-off position, along
+    the heading (yaw) at take-off (the take-off yaw frame's x axis); NaN after each episode's end.
 
     Args:
         trunk_pos: (B, T, 3) world position (m); trunk_quat: (B, T, 4) world orientation (w x y z).
         alive: (B, T) bool; takeoff_step: log step of the take-off (clamped to each episode's end).
     """
     b = np.arange(trunk_pos.shape[0])
-    land = last_alive_step(alive)
-    start = np.minimum(int(takeoff_step), land)
+    start = np.minimum(int(takeoff_step), last_alive_step(alive))
     yaw0 = yaw_of(trunk_quat[b, start])
     heading = np.stack([np.cos(yaw0), np.sin(yaw0)], axis=-1)  # (B, 2)
-    return np.sum((trunk_pos[b, land, :2] - trunk_pos[b, start, :2]) * heading, axis=-1)
+    forward = np.einsum("btk,bk->bt", trunk_pos[..., :2] - trunk_pos[b, start, None, :2], heading)
+    return np.where(alive, forward, np.nan)
+
+
+def jump_forward(trunk_pos: np.ndarray, trunk_quat: np.ndarray, alive: np.ndarray, takeoff_step: int) -> np.ndarray:
+    """(B,) forward displacement (m) from take-off to the episode's last step (the landing stand's
+    end), along the heading at take-off: ``forward_series`` at each episode's last step."""
+    series = forward_series(trunk_pos, trunk_quat, alive, takeoff_step)
+    return series[np.arange(series.shape[0]), last_alive_step(alive)]
 
 
 def kick_success(measures: Mapping[str, np.ndarray], fell: np.ndarray, criteria: SkillCriteria) -> np.ndarray:

@@ -6,7 +6,9 @@ skill's scenario (conf/evaluate.yaml ``skills.scenarios``: ``stand:1,kick,stand:
 thresholds of conf/evaluate.yaml ``skills`` (overridable: ``skills.kick_pitch_deg=30``). Evaluates
 the skills the run trained on (trainer.skill_weights; empty = every skill), or those of
 ``--skills``; a skill the run did not train is an error. Writes RUN_DIR/bench_skills.json (whole:
-temp file + rename); the last line printed is the same JSON object.
+temp file + rename) and RUN_DIR/bench_skills.png (each skill's measured quantities over time:
+median and 10-90 % band of the trials, the reference, the threshold); the last line printed is
+the same JSON object.
 """
 
 from __future__ import annotations
@@ -16,10 +18,25 @@ import json
 import os
 import tempfile
 import time
+import warnings
 from pathlib import Path
 from typing import Any, Sequence
 
-from evals.skills import SKILLS, SkillCriteria, SkillTrials, skill_trials, summarize, thresholds
+import numpy as np
+
+from evals.rollout import TrackingLog
+from evals.skills import (
+    SKILLS,
+    Series,
+    SkillCriteria,
+    SkillTrials,
+    forward_series,
+    kicking_foot,
+    skill_start_step,
+    skill_trials,
+    summarize,
+    thresholds,
+)
 
 
 def _parse(argv: Sequence[str]) -> argparse.Namespace:
@@ -70,19 +87,71 @@ def skill_reference(lib: Any, skill: str, criteria: SkillCriteria, seed: int) ->
 
 
 def run_skill(run: Any, skill: str, reference: Any, criteria: SkillCriteria, *, trials: int, seed: int,
-              randomization: str, progress: bool) -> SkillTrials:
-    """``trials`` episodes of the run's policy on the skill's scenario, scored."""
+              randomization: str, progress: bool) -> tuple[SkillTrials, TrackingLog]:
+    """``trials`` episodes of the run's policy on the skill's scenario: the scored trials and the log."""
     from evals.closed_loop import track_reference
 
     log = track_reference(run, reference, num_envs=trials, seed=seed, randomization=randomization, progress=progress)
-    return skill_trials(skill, log, reference, criteria)
+    return skill_trials(skill, log, reference, criteria), log
+
+
+def skill_curves(skill: str, series: Series, reference: Any) -> dict[str, np.ndarray]:
+    """(B, T) curves per plotted quantity (NaN after each episode's end): kick pitch (deg) and
+    kicking-foot height (m); jump forward displacement (m) and trunk height (m)."""
+    if skill == "kick":
+        masked = np.where(series.alive, np.degrees(series.pitch_rad), np.nan)
+        foot = np.where(series.alive, series.foot_height[..., kicking_foot(reference)], np.nan)
+        return {"trunk pitch (deg)": masked, "kicking foot height (m)": foot}
+    takeoff = skill_start_step(reference, skill)
+    return {"forward from take-off (m)": forward_series(series.trunk_pos, series.trunk_quat, series.alive, takeoff),
+            "trunk height (m)": np.where(series.alive, series.trunk_pos[..., 2], np.nan)}
+
+
+THRESHOLD_OF = {"trunk pitch (deg)": "kick_pitch_deg", "kicking foot height (m)": "kick_foot_height_m",
+                "forward from take-off (m)": "jump_forward_m"}
+
+
+def plot_skills(logs: dict[str, tuple[TrackingLog, Any]], criteria: SkillCriteria, path: Path) -> Path:
+    """One row per skill: its curves over time, median and 10-90 % band of the trials, the reference
+    (dashed) and the success threshold (dotted); written whole to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(logs), 2, figsize=(11, 3.2 * len(logs)), squeeze=False)
+    for row, (skill, (log, reference)) in zip(axes, logs.items()):
+        got, ref = skill_curves(skill, Series.of_log(log), reference), skill_curves(skill, Series.of_reference(reference), reference)
+        for ax, name in zip(row, got):
+            t = np.arange(got[name].shape[1]) * log.dt
+            with warnings.catch_warnings():  # steps after every episode ended are all NaN
+                warnings.simplefilter("ignore", RuntimeWarning)
+                lo, mid, hi = np.nanpercentile(got[name], [10, 50, 90], axis=0)
+            ax.fill_between(t, lo, hi, alpha=0.3, label=f"10-90 % of {log.num_envs} trials")
+            ax.plot(t, mid, label="median")
+            ax.plot(np.arange(ref[name].shape[1]) * log.dt, ref[name][0], "k--", label="reference")
+            if name in THRESHOLD_OF:
+                ax.axhline(getattr(criteria, THRESHOLD_OF[name]), color="r", ls=":", label="threshold")
+            ax.set(title=f"{skill}: {name}", xlabel="time (s)")
+            ax.grid(alpha=0.3)
+        row[0].legend(fontsize=8)
+    fig.tight_layout()
+    tmp = path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
 
 
 def _write_json(path: Path, payload: dict[str, Any]) -> None:
+    """Write ``path`` whole (temp file in the same folder, then rename), with the umask's permissions."""
     fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
     try:
         with os.fdopen(fd, "w") as f:
             json.dump(payload, f, indent=1)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -114,14 +183,17 @@ def main(argv: Sequence[str]) -> dict[str, Any]:
     result: dict[str, Any] = {"run": str(args.run), "frames": run.loaded.frames, "iteration": run.loaded.iteration,
                               "trials": args.trials, "seed": args.seed, "randomization": args.randomization,
                               **thresholds(criteria)}
+    logs = {}
     for skill in skills:
         reference = skill_reference(lib, skill, criteria, int(cfg.get("scenario_seed", 0)))
-        trials = run_skill(run, skill, reference, criteria, trials=args.trials, seed=args.seed,
-                           randomization=args.randomization, progress=not args.no_progress)
+        trials, log = run_skill(run, skill, reference, criteria, trials=args.trials, seed=args.seed,
+                                randomization=args.randomization, progress=not args.no_progress)
+        logs[skill] = (log, reference)
         summary = summarize(trials, criteria)
         print(_line(summary, skill), flush=True)
         result.update(summary)
     result["seconds"] = round(time.perf_counter() - start, 1)
+    plot_skills(logs, criteria, Path(args.run) / "bench_skills.png")
     _write_json(Path(args.run) / "bench_skills.json", result)
     print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}))
     return result
