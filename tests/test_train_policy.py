@@ -22,7 +22,7 @@ IS_INIT[0, 3] = IS_INIT[2, 1] = IS_INIT[2, 4] = True
 
 def _ac():
     torch.manual_seed(0)
-    ac = build_actor_critic(ModelConfig(), obs_dim=OBS, action_dim=2)
+    ac = build_actor_critic(ModelConfig(precision="fp32"), obs_dim=OBS, action_dim=2)  # exact comparisons
     ac.obs_norm.update(torch.randn(100, OBS))
     return ac
 

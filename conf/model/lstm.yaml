@@ -9,4 +9,5 @@ std_init: 1.0
 std_final: 0.1
 std_schedule: exponential  # exponential | linear
 normalize_observations: true
-recurrent_backend: pad  # pad | scan (TorchRL LSTMModule, training mode)
+recurrent_backend: segments  # segments (one unpacked nn.LSTM call, platform/learning/segments.py) | pad | scan (TorchRL)
+precision: bf16  # bf16 | fp32: the training-mode LSTM under CPU bf16 autocast where the CPU has it (platform/learning/README.md)

@@ -8,4 +8,4 @@ std_init: 1.0
 std_final: 0.1
 std_schedule: exponential
 normalize_observations: true
-recurrent_backend: pad
+recurrent_backend: segments

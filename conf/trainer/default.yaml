@@ -7,7 +7,8 @@ keep_checkpoints: 3
 eval_every: 50  # iterations between evaluation episodes (0: never)
 eval_envs: 16
 eval_steps: 500
-torch_threads: 1  # torch intra-op threads; 1 is 10-40x faster than 2 on a busy 2-core machine (0: env.threads)
+torch_threads: 1  # torch intra-op threads while collecting; 1 is 10-40x faster than 2 on a busy 2-core machine (0: env.threads)
+update_threads: 1  # torch threads during the PPO update (0: env.threads); 2 only pays on an otherwise idle machine (README)
 progress_bar: true
 auto_resume: true  # a run dir that already holds checkpoints is resumed, not overwritten (SLURM requeue)
 skill_weights: {}  # {locomotion: w, kick: w, jump: w}; empty: equal shares

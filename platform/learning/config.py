@@ -31,7 +31,8 @@ class ModelConfig:
     std_final: float = 0.1  # ... and ends at 0.1
     std_schedule: str = "exponential"  # exponential | linear: ceiling on the std over training progress
     normalize_observations: bool = True  # running mean/var normalizer, saved with the policy
-    recurrent_backend: str = "pad"  # TorchRL LSTMModule backend in recurrent (training) mode
+    recurrent_backend: str = "segments"  # recurrent (training) mode: segments (ours) | pad | scan (TorchRL's)
+    precision: str = "bf16"  # bf16 | fp32: the training-mode LSTM under CPU bf16 autocast (segments only)
 
 
 @dataclass
@@ -84,6 +85,7 @@ class TrainerConfig:
     eval_envs: int = 16
     eval_steps: int = 500
     torch_threads: int = 1  # 0: same as env.threads
+    update_threads: int = 1  # torch threads during the PPO update (the env is idle then); 0: env.threads
     progress_bar: bool = True
     auto_resume: bool = True  # a run dir that already holds checkpoints is resumed (SLURM requeue)
     skill_weights: dict[str, float] = field(default_factory=dict)  # per-skill clip weights; empty: equal
@@ -100,7 +102,8 @@ _CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("model", "name"): ("lstm", "mlp"),
     ("model", "critic"): ("lstm", "mlp"),
     ("model", "std_schedule"): ("exponential", "linear"),
-    ("model", "recurrent_backend"): ("pad", "scan"),
+    ("model", "recurrent_backend"): ("segments", "pad", "scan"),
+    ("model", "precision"): ("fp32", "bf16"),
     ("algo", "name"): ("ppo",),
     ("algo", "lr_schedule"): ("adaptive", "linear", "constant"),
     ("algo", "loss_critic_type"): ("l2", "l1", "smooth_l1"),

@@ -17,7 +17,9 @@ and training runs the LSTMs in recurrent mode over whole env trajectories.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import warnings
 from dataclasses import dataclass
 
 import torch
@@ -34,6 +36,7 @@ from torchrl.modules import MLP, IndependentNormal, LSTMModule
 
 from platform import keys
 from platform.learning.config import ModelConfig
+from platform.learning.segments import SegmentLSTMModule
 
 
 class RunningNorm(nn.Module):
@@ -69,6 +72,19 @@ class RunningNorm(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return ((x - self.mean) / torch.sqrt(self.var + self.eps)).clamp(-self.clip, self.clip)
+
+
+class NormModule(TensorDictModule):
+    """TensorDictModule(RunningNorm) in_key -> out_key that, while ``reuse`` is set, keeps an out_key
+    already in the tensordict (the PPO update normalizes a whole batch once: the normalizer is frozen
+    during an iteration, so re-normalizing every minibatch for actor AND critic is wasted work)."""
+
+    reuse: bool = False
+
+    def forward(self, tensordict, *args, **kwargs):  # noqa: ANN001, ANN201
+        if self.reuse and self.out_keys[0] in tensordict.keys():
+            return tensordict
+        return super().forward(tensordict, *args, **kwargs)
 
 
 def std_ceiling(progress: float, std_init: float, std_final: float, schedule: str) -> float:
@@ -124,9 +140,26 @@ class ActorCritic:
         primers = [m.make_tensordict_primer() for m in _lstms(self.actor) + _lstms(self.critic)]
         return Compose(*primers) if primers else None
 
+    @contextlib.contextmanager
+    def normalized_once(self, batch, dtype: torch.dtype = torch.float32):  # noqa: ANN001
+        """Within the block, actor and critic read batch's normalized inputs, computed here once
+        (as ``dtype``: bfloat16 halves the gathers of a bf16 update) instead of in every call."""
+        with torch.no_grad():
+            batch.set(keys.OBSERVATION_NORM, self.obs_norm(batch.get(keys.OBSERVATION)).to(dtype))
+            if self.priv_norm is not None:
+                batch.set(keys.PRIVILEGED_NORM, self.priv_norm(batch.get(keys.PRIVILEGED)))
+        mods = [m for m in self.modules().modules() if isinstance(m, NormModule)]
+        for m in mods:
+            m.reuse = True
+        try:
+            yield batch
+        finally:
+            for m in mods:
+                m.reuse = False
+
     @torch.no_grad()
     def update_normalizers(self, td) -> None:
-        """Fold one step's observations (B, obs_dim) (and privileged state) into the statistics."""
+        """Fold observations (N, obs_dim) (and privileged state) into the statistics (N: a batch's frames)."""
         if not self.normalize:
             return
         self.obs_norm.update(td.get(keys.OBSERVATION))
@@ -145,14 +178,16 @@ def _lstms(module: nn.Module) -> list[LSTMModule]:
 def _trunk(kind: str, cfg: ModelConfig, in_key: str, out_key: str, hidden: tuple, in_dim: int) -> TensorDictModule:
     """LSTMModule (num_layers x hidden_size) or an MLP of the same widths, in_key -> out_key."""
     if kind == "lstm":
-        return LSTMModule(
+        common = dict(
             input_size=in_dim,
             hidden_size=cfg.hidden_size,
             num_layers=cfg.num_layers,
             in_keys=[in_key, hidden[0], hidden[1], keys.IS_INIT],
             out_keys=[out_key, (keys.NEXT, *hidden[0]), (keys.NEXT, *hidden[1])],
-            recurrent_backend=cfg.recurrent_backend,
         )
+        if cfg.recurrent_backend == "segments":
+            return SegmentLSTMModule(**common, autocast_dtype=torch.bfloat16 if use_bf16(cfg) else None)
+        return LSTMModule(**common, recurrent_backend=cfg.recurrent_backend)
     mlp = MLP(
         in_features=in_dim,
         out_features=cfg.hidden_size,
@@ -161,6 +196,22 @@ def _trunk(kind: str, cfg: ModelConfig, in_key: str, out_key: str, hidden: tuple
         activate_last_layer=True,
     )
     return TensorDictModule(mlp, in_keys=[in_key], out_keys=[out_key])
+
+
+def use_bf16(cfg: ModelConfig) -> bool:
+    """model.precision=bf16 where the CPU has native bf16 (AVX-512-BF16 / AMX); else float32, said once."""
+    if cfg.precision != "bf16":
+        return False
+    if torch.ops.mkldnn._is_mkldnn_bf16_supported():
+        return True
+    global _BF16_WARNED
+    if not _BF16_WARNED:
+        warnings.warn("model.precision=bf16: this CPU has no native bf16 (AVX-512-BF16/AMX); training in float32")
+        _BF16_WARNED = True
+    return False
+
+
+_BF16_WARNED = False
 
 
 def _linear(in_dim: int, out_dim: int, gain: float) -> nn.Linear:
@@ -177,7 +228,7 @@ def _critic_input(obs_norm_td: torch.Tensor, priv_norm_td: torch.Tensor) -> torc
 def build_actor_critic(cfg: ModelConfig, obs_dim: int, action_dim: int, privileged_dim: int = 0) -> ActorCritic:
     """The policy and value network for observations (B, obs_dim) and actions (B, action_dim)."""
     obs_norm = RunningNorm(obs_dim)
-    norm = TensorDictModule(obs_norm, in_keys=[keys.OBSERVATION], out_keys=[keys.OBSERVATION_NORM])
+    norm = NormModule(obs_norm, in_keys=[keys.OBSERVATION], out_keys=[keys.OBSERVATION_NORM])
     std_head = GaussianStd(action_dim, cfg.std_init, cfg.std_final)
     actor = ProbabilisticTensorDictSequential(
         norm,
@@ -198,7 +249,7 @@ def build_actor_critic(cfg: ModelConfig, obs_dim: int, action_dim: int, privileg
     critic_in, critic_dim = keys.OBSERVATION_NORM, obs_dim
     if priv_norm is not None:
         critic_parts += [
-            TensorDictModule(priv_norm, in_keys=[keys.PRIVILEGED], out_keys=[keys.PRIVILEGED_NORM]),
+            NormModule(priv_norm, in_keys=[keys.PRIVILEGED], out_keys=[keys.PRIVILEGED_NORM]),
             TensorDictModule(_critic_input, in_keys=[keys.OBSERVATION_NORM, keys.PRIVILEGED_NORM], out_keys=[keys.CRITIC_INPUT]),
         ]
         critic_in, critic_dim = keys.CRITIC_INPUT, obs_dim + privileged_dim

@@ -27,6 +27,10 @@ from platform.learning.config import AlgoConfig
 from platform.learning.policy import ActorCritic
 
 LOSS_KEYS = ("loss_objective", "loss_critic", "loss_entropy")
+# what the loss reads once advantages are computed and inputs normalized (a minibatch copies only these)
+LOSS_INPUTS = (keys.OBSERVATION_NORM, keys.PRIVILEGED_NORM, keys.IS_INIT, keys.POLICY_HIDDEN, keys.POLICY_CELL,
+               keys.CRITIC_HIDDEN, keys.CRITIC_CELL, keys.ACTION, keys.SAMPLE_LOG_PROB, keys.ADVANTAGE,
+               keys.VALUE_TARGET, keys.STATE_VALUE)
 
 
 class PPO:
@@ -57,7 +61,8 @@ class PPO:
         self.loss.set_keys(action=keys.ACTION, sample_log_prob=keys.SAMPLE_LOG_PROB, **value_keys)
         self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None, vectorized=False)
         self.gae.set_keys(**value_keys)
-        self.optimizer = torch.optim.Adam(ac.modules().parameters(), lr=cfg.lr)
+        self.optimizer = torch.optim.Adam(ac.modules().parameters(), lr=cfg.lr, fused=True)
+        self.input_dtype = torch.float32  # the trainer sets bfloat16 under model.precision=bf16
         self.lr = cfg.lr
 
     @torch.no_grad()
@@ -89,6 +94,19 @@ class PPO:
         stats["grad_norm"] = grad_norm.detach()
         return stats
 
+    @torch.no_grad()
+    def _behaviour_log_prob(self, batch: TensorDictBase) -> None:
+        """SAMPLE_LOG_PROB re-evaluated by the training-mode (bf16) actor on the whole batch.
+
+        The rollout's actor runs in float32; under model.precision=bf16 the loss's actor differs from
+        it by bf16 rounding (log-ratio rms 0.029 at std 0.15 before any update: platform/learning/
+        README.md), which would read as policy change. Taking the behaviour log-prob from the same
+        arithmetic as the loss makes the ratio 1 (up to minibatch composition) before the first step.
+        """
+        with set_recurrent_mode(self.ac.recurrent):
+            dist = self.ac.actor.get_dist(batch)
+            batch.set(keys.SAMPLE_LOG_PROB, dist.log_prob(batch.get(keys.ACTION)).reshape(batch.get(keys.SAMPLE_LOG_PROB).shape))
+
     def update(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> dict[str, float]:
         """cfg.epochs passes over batch (B, T), each in cfg.minibatches random groups of envs.
 
@@ -98,15 +116,19 @@ class PPO:
         mb_envs = max(1, num_envs // self.cfg.minibatches)
         sums: dict[str, torch.Tensor] = {}
         steps = 0
-        for _ in range(self.cfg.epochs):
-            perm = torch.randperm(num_envs, generator=generator)
-            for start in range(0, num_envs - mb_envs + 1, mb_envs):
-                stats = self._minibatch_step(batch[perm[start : start + mb_envs]])
-                if self.cfg.lr_schedule == "adaptive":
-                    self._adapt_lr(float(stats["kl_approx"]))
-                for k, v in stats.items():
-                    sums[k] = sums.get(k, 0.0) + v
-                steps += 1
+        with self.ac.normalized_once(batch, self.input_dtype):
+            if self.input_dtype != torch.float32:
+                self._behaviour_log_prob(batch)
+            inputs = batch.select(*LOSS_INPUTS, strict=False)
+            for _ in range(self.cfg.epochs):
+                perm = torch.randperm(num_envs, generator=generator)
+                for start in range(0, num_envs - mb_envs + 1, mb_envs):
+                    stats = self._minibatch_step(inputs[perm[start : start + mb_envs]])
+                    if self.cfg.lr_schedule == "adaptive":
+                        self._adapt_lr(float(stats["kl_approx"]))
+                    for k, v in stats.items():
+                        sums[k] = sums.get(k, 0.0) + v
+                    steps += 1
         result = {k: float(v) / steps for k, v in sums.items()}
         result.update(lr=self.lr, gradient_steps=steps)
         return result

@@ -1,8 +1,9 @@
 """Collection: T policy steps over the batched env, recorded as one (B, T) TensorDict.
 
 A plain loop over ``env.step_and_maybe_reset`` (what TorchRL's Collector (SyncDataCollector) does inside,
-without its per-batch bookkeeping; `bench train` measures both). Per step: fold the observation
-into the running normalizer, actor and critic in sequential mode, step (+ partial auto-reset),
+without its per-batch bookkeeping; `bench train` measures both). Per step: actor and critic in
+sequential mode (the observation normalizer is frozen during a rollout; the trainer folds the whole
+batch into it after the PPO update, so collection and update see the same normalizer), step (+ partial auto-reset),
 then, for GAE, V(s_{t+1}): the next recorded value, or for a truncated env V(final observation)
 (computed on those envs only), and V(s_T) once per rollout.
 """
@@ -125,7 +126,6 @@ class Rollout:
             self.reset()
         td, frames, finals = self.td, [], []
         for _ in range(self.steps):
-            self.ac.update_normalizers(td)
             self.ac.actor(td)
             self.ac.critic(td)
             step, td = self.env.step_and_maybe_reset(td)

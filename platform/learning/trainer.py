@@ -26,7 +26,7 @@ from platform.learning import checkpoint as ckpt
 from platform.learning.config import ConfigError, validate_learning_config
 from platform.learning.evaluation import Evaluator
 from platform.learning.logging import MetricsLogger
-from platform.learning.policy import build_actor_critic, std_ceiling
+from platform.learning.policy import build_actor_critic, std_ceiling, use_bf16
 from platform.learning.ppo import PPO
 from platform.learning.rollout import EpisodeStats, Rollout
 from platform.learning.sampler import load_training_clips, skill_weighted_clips
@@ -71,7 +71,9 @@ class Trainer:
         self.tr, self.mcfg, self.acfg = self.typed["trainer"], self.typed["model"], self.typed["algo"]
         self.seed = int(cfg.seed)
         self.env_factory = env_factory or default_env_factory
-        torch.set_num_threads(int(self.tr.torch_threads or cfg.env.get("threads", 1) or 1))
+        self.collect_threads = int(self.tr.torch_threads or cfg.env.get("threads", 1) or 1)
+        self.update_threads = int(self.tr.update_threads or cfg.env.get("threads", 1) or 1)
+        torch.set_num_threads(self.collect_threads)
         self._seed_all(self.seed)
         all_clips = list(clips) if clips is not None else load_training_clips(cfg)
         self.clips, self.clip_weights = skill_weighted_clips(all_clips, self.tr.skill_weights)
@@ -81,6 +83,9 @@ class Trainer:
         self.ac = build_actor_critic(self.mcfg, **self.dims)
         ckpt.policy_transforms(self.env, self.ac)
         self.ppo = PPO(self.acfg, self.ac)
+        if use_bf16(self.mcfg) and self.mcfg.name == "lstm" and self.mcfg.critic == "lstm":
+            # every reader of the normalized observation is a bf16 LSTM: hand it bf16 directly
+            self.ppo.input_dtype = torch.bfloat16
         self.skills = skill_names(self.clips)
         self.stats = EpisodeStats(self.num_envs, len(self.skills))
         self.rollout = Rollout(self.env, self.ac, self.tr.rollout_steps, self.stats)
@@ -152,7 +157,13 @@ class Trainer:
         batch = self.rollout.collect()
         t1 = time.perf_counter()
         self.ppo.compute_advantages(batch)
-        losses = self.ppo.update(batch, generator=self.generator)
+        torch.set_num_threads(self.update_threads)
+        try:
+            losses = self.ppo.update(batch, generator=self.generator)
+        finally:
+            torch.set_num_threads(self.collect_threads)
+        # after the update: the next rollout and its update share the normalizer (ratio 1 at epoch 0)
+        self.ac.update_normalizers(batch.reshape(-1))
         t2 = time.perf_counter()
         frames = batch.numel()
         self.iteration += 1
