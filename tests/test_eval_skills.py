@@ -243,3 +243,32 @@ def test_bench_skills_names_an_untrained_skill() -> None:
         chosen_skills(run_with({"kick": 1.0}), "kick,jump")
     assert chosen_skills(run_with({"locomotion": 0.6, "kick": 0.2, "jump": 0.2}), None) == ["kick", "jump"]
     assert chosen_skills(run_with({}), None) == ["kick", "jump"]  # empty weights: every skill
+
+
+def test_report_skill_table_from_scenario_evals() -> None:
+    from evals.closed_loop import ScenarioEval
+    from evals.report import References, markdown_tables, skill_markdown, skill_rows
+    from evals.scenarios import Scenario
+    from evals.skills import thresholds
+
+    ref = kick_clip()
+    feet = np.zeros((2, 4, 4))
+    feet[:, 1, 0] = 0.47
+    pitch = np.array([[0, 37, 10, 0]], float)
+    logs = [hand_log(pitch, feet[:1]), hand_log(pitch, feet[1:], fell_at=[3])]
+    ev = ScenarioEval("p", 16, "kick", False, [0, 1], logs, np.zeros(ref.num_frames), ref)
+    loco = ScenarioEval("p", 16, "trot", True, [0], logs[:1], np.zeros(ref.num_frames), ref)
+    scenarios = [Scenario("kick", commands="stand:1,kick,stand:1", study=False, skill="kick"),
+                 Scenario("trot", commands="slow:2")]
+    refs = References(scenarios, {"kick": ref, "trot": ref}, {}, {})
+    rows = skill_rows([ev, loco], refs, CRITERIA)  # the locomotion scenario gives no row
+    assert len(rows) == 1
+    # two seeds pooled: seed 0's trial succeeds (37 deg, 0.47 m), seed 1's falls on step 3
+    row = rows[0]
+    assert (row["skill"], row["success"], row["trials"], row["pass"], row["fall_rate"]) == ("kick", 1, 2, False, 0.5)
+    md = "\n".join(skill_markdown(rows, thresholds(CRITERIA)))
+    assert "| p | 16 | kick | 1 / 2 | no | 0.500 | pitch_deg 37.000" in md
+    report = {"bins": {"names": [], "edges": [0.0]}, "fraction_per_bin": {"beyond": 0}, "reference_counts": {"beyond": 0},
+              "predictability": {"fit": {}}, "horizons": [], "summary": [], "skills": rows,
+              "skill_criteria": thresholds(CRITERIA)}
+    assert "## Skill success" in markdown_tables(report)
