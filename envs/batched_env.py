@@ -262,8 +262,19 @@ class ImitationTransformedEnv(TransformedEnv):
             return super().reset(tensordict, **kwargs)
 
     def step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
+        """TorchRL's step_and_maybe_reset; on the lean path without its generic cases (device moves,
+        post-step_mdp hooks, native auto-reset, compilation), which do not apply here."""
         with torch_threads(self.step_threads):
-            return super().step_and_maybe_reset(tensordict)
+            if (
+                tensordict.device != self.device
+                or self._post_step_mdp_hooks is not None
+                or self.__dict__.get("_torchrl_native_autoreset", False)
+                or self.__dict__.get("_compiled_step_and_maybe_reset") is not None
+                or not self._lean_step_applies(tensordict)
+            ):
+                return super().step_and_maybe_reset(tensordict)
+            tensordict = self._lean_step(tensordict)
+            return tensordict, self.maybe_reset(self._step_mdp(tensordict))
 
     def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Reset the done envs of ``tensordict`` (a step_mdp output), in one k-row pass when possible.
@@ -368,23 +379,40 @@ def _row_reset_of(transform: Transform, env: TransformedEnv) -> Callable[[Tensor
 
 
 def _write_rows(tensordict: TensorDictBase, rows: TensorDictBase, ids: torch.Tensor) -> TensorDictBase:
-    """Rebind every entry of ``tensordict`` (B rows) to a copy with rows ``ids`` (k,) taken from ``rows`` (k rows).
+    """A copy of ``tensordict`` (B rows) whose rows ``ids`` (k,) are taken from ``rows`` (k rows).
 
     TorchRL's partial-reset merge: entries only in ``rows`` get 0 in the other rows, entries only
     in ``tensordict`` get 0 in the reset rows. The input's tensors are never written into (they
-    are the last step's "next" entries).
+    are the last step's "next" entries). One pass over the keys, numpy copies and row writes (a
+    fraction of torch's indexing cost), and one unchecked TensorDict per level.
     """
-    b, rows_np = tensordict.shape[0], ids.numpy()
-    fresh = dict(rows.items(True, True))
-    kept = {key: value for key, value in tensordict.items(True, True) if key not in fresh}
-    for key, value in fresh.items():  # numpy copies and row writes: a fraction of torch's indexing cost
-        current = tensordict.get(key, None)
-        value = value.numpy()
-        merged = np.zeros((b, *value.shape[1:]), value.dtype) if current is None else current.numpy().copy()
-        merged[rows_np] = value
-        tensordict.set(key, torch.from_numpy(merged))
-    for key, value in kept.items():
-        merged = value.numpy().copy()
-        merged[rows_np] = 0
-        tensordict.set(key, torch.from_numpy(merged))
-    return tensordict
+    return _merged_rows(tensordict, rows, ids.numpy(), tensordict.batch_size)
+
+
+def _merged_rows(td: TensorDictBase, rows: TensorDictBase | None, ids: np.ndarray, batch_size: torch.Size) -> TensorDictBase:
+    source = {}
+    for key, value in td.items():
+        fresh = None if rows is None else rows.get(key, None)
+        if isinstance(value, TensorDictBase):
+            source[key] = _merged_rows(value, fresh, ids, value.batch_size)
+        else:
+            source[key] = _merged_leaf(value, fresh, ids)
+    for key, fresh in ({} if rows is None else rows.items()):
+        if key not in source:  # only in the reset rows: the kept rows get 0
+            zeros = lambda x: x.new_zeros((batch_size[0], *x.shape[1:]))  # noqa: E731
+            if isinstance(fresh, TensorDictBase):
+                source[key] = _merged_rows(fresh.apply(zeros, batch_size=batch_size), fresh, ids, batch_size)
+            else:
+                source[key] = _merged_leaf(zeros(fresh), fresh, ids)
+    return TensorDict._new_unsafe(source, batch_size=batch_size, device=td.device)
+
+
+def _merged_leaf(value: torch.Tensor, fresh: torch.Tensor | None, ids: np.ndarray) -> torch.Tensor:
+    """A copy of value (B, ...) with rows ids set to fresh (k, ...), or to 0 where fresh is None."""
+    if value.requires_grad or (fresh is not None and fresh.requires_grad):  # no numpy view: torch
+        merged = value.detach().clone()
+        merged[torch.from_numpy(ids)] = 0 if fresh is None else fresh.detach().to(merged.dtype)
+        return merged
+    merged = value.numpy().copy()
+    merged[ids] = 0 if fresh is None else fresh.numpy()
+    return torch.from_numpy(merged)

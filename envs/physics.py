@@ -31,9 +31,10 @@ from envs.go1.robot import RobotConfig, RobotIndex, load_model
 _WARNING_NUMBER = 1  # column of mjWarningStat.number in Batch.warning (nsim, mjNWARNING, 2)
 _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
 _AABB_HALF = slice(3, 6)  # geom_aabb rows: centre (3), half sizes (3)
-#: Reset-time batch calls on at most this many envs run one env per call, on the calling thread:
-#: waking the pool costs about 0.1-0.3 ms on a busy 2-core machine, one env's mj_forward 0.04 ms.
-_SMALL_CALL = 4
+#: Reset-time batch calls on at most this many envs run one env per call, on the calling thread.
+#: Waking the pool cost 0.1-0.3 ms on a 2-core machine busy with five other processes; on a quiet
+#: one, one call on 3 envs beats 3 calls (set_const 49 vs 92 us, forward 41 vs 63 us), so 1.
+_SMALL_CALL = 1
 
 
 def _env_ids(env_ids: np.ndarray, num_envs: int) -> tuple[np.ndarray, np.ndarray | slice]:

@@ -17,6 +17,7 @@ import dataclasses
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 from platform.motion.clip import Clip, ClipError, derive, resample
 
@@ -49,6 +50,8 @@ class ClipBank:
     lengths: np.ndarray
     loop: np.ndarray
     skill_index: np.ndarray
+    #: horizon -> :meth:`_windows` (built on first use; the bank's arrays never change)
+    _window_cache: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
     @property
     def num_clips(self) -> int:
@@ -65,11 +68,44 @@ class ClipBank:
         local = np.where(self.loop[clip_index][lead], clip_time % length, np.minimum(clip_time, length - 1))
         return self.offsets[clip_index][lead] + local
 
+    def local_time(self, clip_index: np.ndarray, clip_time: np.ndarray) -> np.ndarray:
+        """The end-of-clip rule on local times (B,): t mod L (looping) or min(t, L - 1), int64."""
+        length = self.lengths[clip_index]
+        return np.where(self.loop[clip_index], clip_time % length, np.minimum(clip_time, length - 1))
+
     def window(self, clip_index: np.ndarray, clip_time: np.ndarray, horizon: int) -> np.ndarray:
-        """Reference window x_ref at t+1 .. t+N: (B, N, 19) float32 for clip_time t (B,)."""
-        steps = np.arange(1, horizon + 1)
-        # np.take: ~2x faster than x_ref[index] here; torch.index_select is slower still on a busy CPU
-        return np.take(self.x_ref, self.frame_index(clip_index, clip_time[:, None] + steps), axis=0)
+        """Reference window x_ref at t+1 .. t+N: (B, N, 19) float32 for clip_time t (B,).
+
+        One gather of B contiguous runs of N frames from :meth:`_windows` (index work on (B,)
+        only, not (B, N)): the same frames as ``x_ref[frame_index(clip_index, t + 1 .. t + N)]``.
+        """
+        return self.window_at(clip_index, self.local_time(clip_index, clip_time), horizon)
+
+    def window_at(self, clip_index: np.ndarray, local_time: np.ndarray, horizon: int) -> np.ndarray:
+        """:meth:`window` for local times (B,) already under the end-of-clip rule (:meth:`local_time`)."""
+        windows, starts = self._windows(horizon)
+        return windows[starts[clip_index] + local_time]
+
+    def _windows(self, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+        """Every clip's frames extended by ``horizon`` frames under the end-of-clip rule, as a
+        read-only strided view (E - N, N, 19) whose row starts[c] + t' + 1 ... is the window of
+        local time t' of clip c (rows overlap in memory: no copy), and the (C,) row offsets ``starts``
+        shifted by one (the window begins at t' + 1)."""
+        if horizon in self._window_cache:
+            return self._window_cache[horizon]
+        blocks, starts, offset = [], [], 0
+        for c in range(self.num_clips):
+            length = int(self.lengths[c])
+            u = np.arange(length + horizon)
+            local = u % length if self.loop[c] else np.minimum(u, length - 1)
+            blocks.append(self.x_ref[self.offsets[c] + local])
+            starts.append(offset + 1)
+            offset += length + horizon
+        ext = np.ascontiguousarray(np.concatenate(blocks, axis=0))
+        row, col = ext.strides
+        view = as_strided(ext, shape=(ext.shape[0] - horizon + 1, horizon, ext.shape[1]), strides=(row, row, col), writeable=False)
+        self._window_cache[horizon] = view, np.asarray(starts, dtype=np.int64)
+        return self._window_cache[horizon]
 
     def last_frame(self, clip_index: np.ndarray) -> np.ndarray:
         """Local index of each clip's last frame, L - 1: (B,) int64."""

@@ -36,23 +36,29 @@ def assemble_observation(robot_state: torch.Tensor, window: torch.Tensor, pad_to
     view into the observation's last 19 * pad_to numbers (no copy).
     """
     b, n, _ = window.shape
-    observation = np.zeros((b, ROBOT_STATE_DIM + X_REF_DIM * pad_to), dtype=np.float32)
+    observation = np.empty((b, ROBOT_STATE_DIM + X_REF_DIM * pad_to), dtype=np.float32)
     observation[:, :ROBOT_STATE_DIM] = robot_state.numpy()
     observation[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * n] = window.numpy().reshape(b, n * X_REF_DIM)
+    observation[:, ROBOT_STATE_DIM + X_REF_DIM * n :] = 0.0  # the padded frames (none at horizon = pad_to)
     observation = torch.from_numpy(observation)
     return observation[:, ROBOT_STATE_DIM:].view(b, pad_to, X_REF_DIM), observation
 
 
+_CROSS_A = np.array([1, 2, 0])  # (a x b)_i = a_{i+1} b_{i+2} - a_{i+2} b_{i+1}
+_CROSS_B = np.array([2, 0, 1])
+
+
 def _rotate(v: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
-    """Rotate vectors v (B, 3) by rotation vectors (B, 3) (Rodrigues), numpy."""
+    """Rotate vectors v (B, 3) by rotation vectors (B, 3) (Rodrigues), numpy.
+
+    v cos(a) + (k x v) sin(a) + k (k . v)(1 - cos(a)), k the unit axis and a the angle.
+    """
     angle = np.sqrt(np.einsum("bi,bi->b", rotvec, rotvec))[:, None]
     axis = rotvec / np.maximum(angle, 1e-12)
-    cos, sin = np.cos(angle), np.sin(angle)
-    ax, ay, az = axis.T
-    vx, vy, vz = v.T
-    cross = np.stack([ay * vz - az * vy, az * vx - ax * vz, ax * vy - ay * vx], axis=-1)
+    cos = np.cos(angle)
+    cross = axis[:, _CROSS_A] * v[:, _CROSS_B] - axis[:, _CROSS_B] * v[:, _CROSS_A]
     dot = np.einsum("bi,bi->b", axis, v)[:, None]
-    return v * cos + cross * sin + axis * dot * (1.0 - cos)
+    return v * cos + cross * np.sin(angle) + axis * (dot * (1.0 - cos))
 
 
 def _noise_std(noise: NoiseConfig) -> np.ndarray:
@@ -60,6 +66,17 @@ def _noise_std(noise: NoiseConfig) -> np.ndarray:
     std = np.empty(ROBOT_STATE_DIM)
     std[Q_J], std[DQ_J], std[OMEGA], std[R_G] = noise.joint_pos, noise.joint_vel, noise.angular_velocity, noise.posture
     return std
+
+
+def _noise_scale(noise: NoiseConfig) -> np.ndarray:
+    """:func:`_noise_std` as float32 (the draw's dtype), built once per noise setting."""
+    key = (noise.joint_pos, noise.joint_vel, noise.angular_velocity, noise.posture)
+    if key not in _NOISE_SCALES:
+        _NOISE_SCALES[key] = _noise_std(noise).astype(np.float32)
+    return _NOISE_SCALES[key]
+
+
+_NOISE_SCALES: dict[tuple[float, ...], np.ndarray] = {}
 
 
 def add_observation_noise(
@@ -75,10 +92,11 @@ def add_observation_noise(
     (a buffer nothing else holds) instead of a copy.
     """
     out = observation.numpy() if in_place else observation.numpy().copy()
-    draw = torch.randn((out.shape[0], ROBOT_STATE_DIM), generator=generator).numpy() * _noise_std(noise)
+    draw = torch.randn((out.shape[0], ROBOT_STATE_DIM), generator=generator).numpy()
+    draw *= _noise_scale(noise)
     out[:, : R_G.start] += draw[:, : R_G.start]
     if noise.posture > 0:
-        r_g = _rotate(out[:, R_G].astype(np.float64), draw[:, R_G])
+        r_g = _rotate(out[:, R_G].astype(np.float64), draw[:, R_G].astype(np.float64))
         out[:, R_G] = r_g / np.maximum(np.sqrt(np.einsum("bi,bi->b", r_g, r_g)), 1e-12)[:, None]
     return torch.from_numpy(out)
 
@@ -150,6 +168,11 @@ class ObservationNoise(Transform):
 
     def _apply_transform(self, observation: torch.Tensor) -> torch.Tensor:
         return add_observation_noise(observation, self.noise, self.generator, in_place=self.in_place)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        """Transform._call for the one key, without its generic key loop."""
+        observation = next_tensordict.get(keys.OBSERVATION)
+        return next_tensordict.set(keys.OBSERVATION, self._apply_transform(observation))
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         """Noise the reset rows only: on a partial reset TorchRL keeps the other rows from the input."""

@@ -88,6 +88,36 @@ def velocity_in_yaw_frame(quat: np.ndarray, lin_vel_world: np.ndarray, omega: np
     return np.stack([c * vx + s * vy, -s * vx + c * vy, yaw_rate], axis=-1)
 
 
+def _quat_to_matrix_coefficients() -> np.ndarray:
+    """(16, 9) C such that R(q).ravel() = (q q^T).ravel() @ C + I.ravel() for a unit quaternion (w x y z)."""
+    c = np.zeros((4, 4, 3, 3))
+    w, x, y, z = range(4)
+    for (a, b), entries in {
+        (y, y): {(0, 0): -2, (2, 2): -2},
+        (z, z): {(0, 0): -2, (1, 1): -2},
+        (x, x): {(1, 1): -2, (2, 2): -2},
+        (x, y): {(0, 1): 2, (1, 0): 2},
+        (w, z): {(0, 1): -2, (1, 0): 2},
+        (x, z): {(0, 2): 2, (2, 0): 2},
+        (w, y): {(0, 2): 2, (2, 0): -2},
+        (y, z): {(1, 2): 2, (2, 1): 2},
+        (w, x): {(1, 2): -2, (2, 1): 2},
+    }.items():
+        for (i, j), value in entries.items():
+            c[a, b, i, j] = value
+    return c.reshape(16, 9)
+
+
+_QUAT_TO_MATRIX = _quat_to_matrix_coefficients()
+_EYE9 = np.eye(3).ravel()
+
+
+def rotation_matrices(quat: np.ndarray) -> np.ndarray:
+    """R(q) (B, 3, 3) of unit quaternions (B, 4) (w x y z), body to world: three numpy calls for all B."""
+    qq = np.einsum("bi,bj->bij", quat, quat).reshape(-1, 16)
+    return (np.matmul(qq, _QUAT_TO_MATRIX) + _EYE9).reshape(-1, 3, 3)
+
+
 def as_slice(index: np.ndarray) -> slice | np.ndarray:
     """A contiguous ascending index array as a slice (a view instead of a gather), else unchanged."""
     index = np.asarray(index)
@@ -186,6 +216,17 @@ class Imitation:
 
     reward_terms: tuple[str, ...] = tuple(TERMS)
 
+    @property
+    def clip_probs(self) -> np.ndarray:
+        """Per-clip sampling probabilities (C,) of later resets."""
+        return self._clip_probs
+
+    @clip_probs.setter
+    def clip_probs(self, probs: np.ndarray) -> None:
+        self._clip_probs = probs
+        self._clip_cdf = probs.cumsum()
+        self._clip_cdf /= self._clip_cdf[-1]
+
     def set_clip_weights(self, clip_weights: np.ndarray | None) -> None:
         """Change the per-clip sampling weights (C,) used by later resets."""
         self.clip_probs = normalize_weights(clip_weights, self.bank.num_clips)
@@ -200,12 +241,15 @@ class Imitation:
         self._fixed_geoms = np.arange(index.ngeom) == index.floor_geom
         self._diverged = np.zeros(physics.num_envs, dtype=bool)
         self._cols = StateColumns.from_index(index)
+        # touch columns of the 4 feet (joint order), then the trunk's: one comparison per measurement
+        self._touch = np.concatenate([np.asarray(index.foot_touch).reshape(-1), np.asarray(index.trunk_touch).reshape(-1)])
 
     def initialize_episode(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
         """Reset env_ids (k,): sample the domain, a clip and a start frame, and set the robot there."""
         s = self._state
         self._randomize_domain(physics, env_ids, rng)
-        clips = rng.choice(self.bank.num_clips, size=env_ids.shape[0], p=self.clip_probs)
+        # exactly rng.choice(C, size=k, p=clip_probs) (numpy's own recipe: the same draws), without its checks
+        clips = self._clip_cdf.searchsorted(rng.random(env_ids.shape[0]), side="right")
         s.clip_index[env_ids] = clips
         s.clip_time[env_ids] = self.bank.sample_start(clips, rng, random_time=self.cfg.init == "random")
         s.step_count[env_ids] = 0
@@ -287,39 +331,61 @@ class Imitation:
         self._stale = False
 
     def _measure(self, physics, prev_tau: np.ndarray | None = None, rows: np.ndarray | None = None) -> RobotMeasurement:  # noqa: ANN001
-        """Read the robot (all B envs, or ``rows`` (k,)); dtau = tau - prev_tau, 0 where fresh or prev_tau is None."""
-        col, s = self._cols, self._state
-        qpos, qvel, sensors = physics.qpos, physics.qvel, physics.sensordata
-        if rows is not None:
-            qpos, qvel, sensors = qpos[rows], qvel[rows], sensors[rows]
-        quat, lin_vel, omega = qpos[:, col.quat], qvel[:, col.lin_vel], qvel[:, col.omega]
+        """Read the robot (all B envs, or ``rows`` (k,)); dtau = tau - prev_tau, 0 where fresh or prev_tau is None.
+
+        One copy of each state array (the physics' live views change on the next reset), and one
+        rotation matrix per env for r_g, the trunk-frame velocity and the yaw-frame velocity
+        (the same quantities as :func:`gravity_in_trunk`, :func:`world_to_trunk` and
+        :func:`velocity_in_yaw_frame`, in fewer numpy calls).
+        """
+        col = self._cols
+        if rows is None:
+            qpos, qvel, sensors = physics.qpos.copy(), physics.qvel.copy(), physics.sensordata
+        else:
+            qpos, qvel, sensors = physics.qpos[rows], physics.qvel[rows], physics.sensordata[rows]
+        lin_vel, omega = qvel[:, col.lin_vel], qvel[:, col.omega]
         tau = sensors[:, col.tau].copy()
-        dtau = np.zeros_like(tau) if prev_tau is None else np.where(s.fresh[:, None], 0.0, tau - prev_tau)
-        contact = physics.foot_contact(), physics.trunk_contact()
-        if rows is not None:
-            contact = contact[0][rows], contact[1][rows]
-        r_g = gravity_in_trunk(quat)
+        if prev_tau is None:
+            dtau = np.zeros_like(tau)
+        else:
+            dtau = tau - prev_tau
+            dtau[self._state.fresh] = 0.0
+        touch = sensors[:, self._touch] > 0.0
+        rot = rotation_matrices(qpos[:, col.quat])
+        r_g = -rot[:, 2]
+        hx, hy = rot[:, 0, 0], rot[:, 1, 0]  # heading: the horizontal part of the trunk x axis
+        norm = np.maximum(np.hypot(hx, hy), 1e-12)  # 0 only with the trunk x axis vertical
+        c, s = hx / norm, hy / norm
+        vx, vy = lin_vel[:, 0], lin_vel[:, 1]
+        v = np.stack([c * vx + s * vy, c * vy - s * vx, np.einsum("bi,bi->b", rot[:, 2], omega)], axis=-1)
         return RobotMeasurement(
-            q_j=qpos[:, col.q_j].copy(),
-            dq_j=qvel[:, col.dq_j].copy(),
-            omega=omega.copy(),
+            q_j=qpos[:, col.q_j],
+            dq_j=qvel[:, col.dq_j],
+            omega=omega,
             r_g=r_g,
-            height=qpos[:, col.base_z].copy(),
-            v=velocity_in_yaw_frame(quat, lin_vel, omega),
-            lin_vel_trunk=world_to_trunk(quat, lin_vel),
+            height=qpos[:, col.base_z],
+            v=v,
+            lin_vel_trunk=np.einsum("bji,bj->bi", rot, lin_vel),
             tau=tau,
             dtau=dtau,
-            foot_contact=contact[0],
-            trunk_contact=contact[1],
+            foot_contact=touch[:, :4],
+            trunk_contact=touch[:, 4],
         )
 
     # --- outputs ----------------------------------------------------------------------------------------
-    def target(self) -> ReferenceTarget:
-        """The reference at the current clip time: x_ref (B, 19) and dq_j_hat (B, 12) (cached per step)."""
+    def _frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """(local clip time, global frame) (B,) of every env at its current clip time (cached per step)."""
         if self._target is None:
             s = self._state
-            g = self.bank.frame_index(s.clip_index, s.clip_time)
+            local = self.bank.local_time(s.clip_index, s.clip_time)
+            g = self.bank.offsets[s.clip_index] + local
             self._target = ReferenceTarget(self.bank.x_ref[g].astype(np.float64), self.bank.joint_vel[g])
+            self._local_frame = local, g
+        return self._local_frame
+
+    def target(self) -> ReferenceTarget:
+        """The reference at the current clip time: x_ref (B, 19) and dq_j_hat (B, 12) (cached per step)."""
+        self._frames()
         return self._target
 
     def get_observation(self, physics, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:  # noqa: ANN001
@@ -327,27 +393,34 @@ class Imitation:
 
         rows: observe only these envs (k,) (each entry then has k rows), e.g. the envs just reset.
         """
-        if self._stale and rows is None:  # after a partial reset, observing everyone: re-measure
-            self._m, self._stale = self._measure(physics), False
-        m = self._m if rows is None else self._measure(physics, rows=rows)
-        s = self._state if rows is None else self._state.select(rows)
-        diverged = self._diverged if rows is None else self._diverged[rows]
-        robot_state = np.concatenate([m.q_j, m.dq_j, m.omega, m.r_g], axis=1)
-        privileged = np.concatenate(
-            [m.lin_vel_trunk, m.height[:, None], s.friction[:, None], s.trunk_mass_scale[:, None], m.foot_contact], axis=1
-        )
+        st, bank = self._state, self.bank
+        if rows is None:
+            if self._stale:  # after a partial reset, observing everyone: re-measure
+                self._m, self._stale = self._measure(physics), False
+            m, (local, g) = self._m, self._frames()
+            clip_index, clip_time, step_count = st.clip_index.copy(), st.clip_time.copy(), st.step_count.copy()
+            friction, mass_scale, diverged = st.friction, st.trunk_mass_scale, self._diverged.copy()
+        else:
+            m = self._measure(physics, rows=rows)
+            clip_index, clip_time, step_count = st.clip_index[rows], st.clip_time[rows], st.step_count[rows]
+            friction, mass_scale, diverged = st.friction[rows], st.trunk_mass_scale[rows], self._diverged[rows]
+            local = bank.local_time(clip_index, clip_time)
+            g = bank.offsets[clip_index] + local
+        f32 = {"axis": 1, "dtype": np.float32, "casting": "same_kind"}
         return {
-            "robot_state": robot_state.astype(np.float32),
-            "reference_window": self.bank.window(s.clip_index, s.clip_time, self.horizon),
-            "privileged": privileged.astype(np.float32),
-            "reference": self.bank.x_ref[self.bank.frame_index(s.clip_index, s.clip_time)],
+            "robot_state": np.concatenate([m.q_j, m.dq_j, m.omega, m.r_g], **f32),
+            "reference_window": bank.window_at(clip_index, local, self.horizon),
+            "privileged": np.concatenate(
+                [m.lin_vel_trunk, m.height[:, None], friction[:, None], mass_scale[:, None], m.foot_contact], **f32
+            ),
+            "reference": bank.x_ref[g],
             "base_velocity": m.v.astype(np.float32),
             "foot_contact": m.foot_contact,
-            "clip_index": s.clip_index.copy(),
-            "clip_time": s.clip_time.copy(),
-            "skill_index": self.bank.skill_index[s.clip_index],
-            "step_count": s.step_count[:, None].copy(),
-            "diverged": diverged[:, None].copy(),
+            "clip_index": clip_index,
+            "clip_time": clip_time,
+            "skill_index": bank.skill_index[clip_index],
+            "step_count": step_count[:, None],
+            "diverged": diverged[:, None],
         }
 
     def get_reward(self, physics) -> tuple[np.ndarray, dict[str, np.ndarray]]:  # noqa: ANN001, ARG002
@@ -366,11 +439,11 @@ class Imitation:
         fall = (m.height < c.min_height) | (-m.r_g[:, 2] < np.cos(c.max_tilt))
         if c.trunk_contact:
             fall |= m.trunk_contact
-        joint_rms = np.sqrt(np.mean((m.q_j - x_ref[:, QJ_HAT]) ** 2, axis=1))
+        joint_err, posture_err = m.q_j - x_ref[:, QJ_HAT], m.r_g - x_ref[:, RG_HAT]
         drift = (
             (np.abs(m.height - x_ref[:, H_HAT.start]) > c.max_height_error)
-            | (np.linalg.norm(m.r_g - x_ref[:, RG_HAT], axis=1) > c.max_posture_error)
-            | (joint_rms > c.max_joint_error)
+            | (np.einsum("bi,bi->b", posture_err, posture_err) > c.max_posture_error**2)  # |error| > max
+            | (np.einsum("bi,bi->b", joint_err, joint_err) > joint_err.shape[1] * c.max_joint_error**2)  # rms > max
         )
         terminated = fall | drift | self._diverged
         clip_end = ~self.bank.loop[s.clip_index] & (s.clip_time >= self.bank.last_frame(s.clip_index))
