@@ -37,6 +37,8 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--run-dir", type=Path, default=None, help="where the run goes (default runs/bench_learn/<time>)")
     p.add_argument("--eval-only", type=Path, default=None, help="evaluate this existing run instead of training")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--eval-skill", default=None,
+                   help="evaluate on this skill's training clips only (e.g. locomotion for a multi_skill run)")
     p.add_argument("overrides", nargs="*", help="extra Hydra overrides for training")
     return p.parse_args(argv)
 
@@ -50,37 +52,56 @@ def _train(args: argparse.Namespace) -> Path:
     return train(cfg, run_dir=run_dir)
 
 
-def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int) -> dict[str, float]:
-    """Tracking metrics of the run's last checkpoint: ``episodes`` RSI episodes on its training clips."""
+def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str | None = None) -> dict[str, float]:
+    """Tracking metrics of the run's last checkpoint: ``episodes`` RSI episodes on its training clips
+    (only those of ``skill`` when given: the locomotion figures of a multi-skill run)."""
     from evals.metrics import tracking_metrics
     from evals.rollout import run_tracking
 
     run = load_run(run_dir)
     torch.set_num_threads(int(run.cfg.trainer.get("torch_threads", 1) or 1))  # see README: threads
-    clips, weights = skill_weighted_clips(load_training_clips(run.cfg), run.cfg.trainer.skill_weights)
+    skill_weights = {skill: 1.0} if skill else run.cfg.trainer.skill_weights
+    clips, weights = skill_weighted_clips(load_training_clips(run.cfg), skill_weights)
     env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=weights)
     log = run_tracking(env, run.actor, int(round(seconds * 100)), progress=True)
     metrics = tracking_metrics(log)
     return {"frames": run.frames, **{k: metrics[k] for k in ("fall_rate", "velocity_rmse_mps", "joint_rmse_rad",
                                                              "posture_rmse_rad", "mean_reward")},
             "yaw_rate_rmse_radps": metrics["yaw_rate_rmse_radps"], "mean_episode_s": metrics["mean_episode_s"],
-            "episodes": metrics["episodes"], "iteration": run.iteration}
+            "episodes": metrics["episodes"], "iteration": run.iteration, "eval_skill": skill or "training clips"}
+
+
+def _skills_in(rows: list[dict]) -> list[str]:
+    """Skill names with per-skill reward terms in the metrics (e.g. locomotion, kick, jump)."""
+    return sorted({k.split("/")[0] for m in rows for k in m if k.endswith("/reward/r_j") and k.count("/") == 2})
 
 
 def plot_curve(run_dir: Path) -> Path:
-    """<run_dir>/learning_curve.png: training reward, tracking terms and eval figures vs frames."""
+    """<run_dir>/learning_curve.png: training reward, tracking terms and eval figures vs frames,
+    plus, for a multi-skill run, each skill's episode return and joint-tracking term r_j."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     rows = read_metrics(run_dir)
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
-    for ax, key in zip(axes.flat, CURVE_KEYS):
-        pts = [(m["frames"], m[key]) for m in rows if key in m]
-        if pts:
-            ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="." if key.startswith("eval/") else None)
-        ax.set_title(key)
+    skills = _skills_in(rows)
+    nrows = 3 if len(skills) > 1 else 2
+    fig, axes = plt.subplots(nrows, 3, figsize=(13, 3.25 * nrows))
+    panels = [[(key, key)] for key in CURVE_KEYS]
+    if nrows == 3:
+        panels += [[(f"{s}/episode_return", s) for s in skills], [(f"{s}/reward/r_j", s) for s in skills],
+                   [(f"{s}/episode_length", s) for s in skills]]
+    titles = list(CURVE_KEYS) + ["episode return per skill", "r_j per skill", "episode length per skill"]
+    for ax, series, title in zip(axes.flat, panels, titles):
+        for key, label in series:
+            pts = [(m["frames"], m[key]) for m in rows if key in m]
+            if pts:
+                ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="." if key.startswith("eval/") else None,
+                        label=label if len(series) > 1 else None)
+        if len(series) > 1:
+            ax.legend(fontsize=8)
+        ax.set_title(title)
         ax.set_xlabel("frames")
         ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -95,8 +116,11 @@ def plot_curve(run_dir: Path) -> Path:
 def main(argv: list[str]) -> None:
     args = _parse(argv)
     run_dir = args.eval_only if args.eval_only is not None else _train(args)
-    result = evaluate(Path(run_dir), args.episodes, args.seconds, args.seed)
+    result = evaluate(Path(run_dir), args.episodes, args.seconds, args.seed, args.eval_skill)
     plot_curve(Path(run_dir))
-    (Path(run_dir) / "bench_learn.json").write_text(json.dumps(result, indent=1))
+    name = f"bench_learn_{args.eval_skill}.json" if args.eval_skill else "bench_learn.json"
+    tmp = Path(run_dir) / (name + ".tmp")
+    tmp.write_text(json.dumps(result, indent=1))
+    os.replace(tmp, Path(run_dir) / name)
     print(f"run: {run_dir}", flush=True)
     print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}))
