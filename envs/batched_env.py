@@ -267,14 +267,14 @@ class ImitationTransformedEnv(TransformedEnv):
         with torch_threads(self.step_threads):
             if (
                 tensordict.device != self.device
-                or self._post_step_mdp_hooks is not None
                 or self.__dict__.get("_torchrl_native_autoreset", False)
                 or self.__dict__.get("_compiled_step_and_maybe_reset") is not None
                 or not self._lean_step_applies(tensordict)
             ):
                 return super().step_and_maybe_reset(tensordict)
             tensordict = self._lean_step(tensordict)
-            return tensordict, self.maybe_reset(self._step_mdp(tensordict))
+            tensordict, tensordict_ = self._post_step_mdp_hooks(tensordict, self._step_mdp(tensordict))
+            return tensordict, self.maybe_reset(tensordict_)
 
     def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Reset the done envs of ``tensordict`` (a step_mdp output), in one k-row pass when possible.

@@ -32,9 +32,11 @@ _WARNING_NUMBER = 1  # column of mjWarningStat.number in Batch.warning (nsim, mj
 _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
 _AABB_HALF = slice(3, 6)  # geom_aabb rows: centre (3), half sizes (3)
 #: Reset-time batch calls on at most this many envs run one env per call, on the calling thread.
-#: Waking the pool cost 0.1-0.3 ms on a 2-core machine busy with five other processes; on a quiet
-#: one, one call on 3 envs beats 3 calls (set_const 49 vs 92 us, forward 41 vs 63 us), so 1.
-_SMALL_CALL = 1
+#: Waking the pool costs 0.1-0.3 ms on a busy 2-core machine, one env's mj_forward 0.02-0.04 ms.
+#: Measured on 3 envs (us; quiet machine / machine busy with other processes): one pool call
+#: set_const 49 / 153, forward 41 / 150; three calls set_const 92 / 95, forward 63 / 61. The
+#: pool wins by 0.05 ms when quiet and loses by 0.15 ms under load: env by env is the safe choice.
+_SMALL_CALL = 4
 
 
 def _env_ids(env_ids: np.ndarray, num_envs: int) -> tuple[np.ndarray, np.ndarray | slice]:
