@@ -153,13 +153,24 @@ class BatchedPhysics:
         return row
 
     def _call(self, method: str, ids: np.ndarray) -> None:
-        """Run batch call ``method`` (forward, set_const) on sorted ids; small calls env by env."""
-        call = getattr(self._batch, method)
-        if ids.size > _SMALL_CALL:
-            call(ids)
+        """Run batch call ``method`` (forward, set_const) on sorted unique ids; small calls env by env.
+
+        The ids are checked by the caller (:func:`_env_ids`), so the binding is called directly
+        (``Batch._b``, MuJoCo 4's pybind object), without ``Batch``'s per-call id validation
+        (about 12 us a call, 6 calls per reset); errors still raise ``SimulationError``.
+        """
+        raw = getattr(self._batch, "_b", None)
+        if raw is None:  # another MuJoCo: the public, validating call
+            call = getattr(self._batch, method)
+            chunks = [ids] if ids.size > _SMALL_CALL else [ids[i : i + 1] for i in range(ids.size)]
+            for chunk in chunks:
+                call(chunk)
             return
-        for i in range(ids.size):
-            call(ids[i : i + 1])
+        call, ids32 = getattr(raw, method), ids.astype(np.int32)
+        extra = (int(mujoco.mjtStage.mjSTAGE_ACC.value),) if method == "forward" else ()
+        chunks = [ids32] if ids.size > _SMALL_CALL else [ids32[i : i + 1] for i in range(ids.size)]
+        for chunk in chunks:
+            self._batch._check(chunk, call(chunk, *extra))
 
     # --- stepping --------------------------------------------------------------------------------
     def step(self, q_des: np.ndarray, xfrc_trunk: np.ndarray | None = None) -> np.ndarray:
