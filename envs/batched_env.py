@@ -140,8 +140,10 @@ class ImitationEnv(EnvBase):
         zeros = torch.zeros((k, 1), dtype=torch.bool)
         source[keys.DONE], source[keys.TERMINATED], source[keys.TRUNCATED] = zeros, zeros.clone(), zeros.clone()
         terms = torch.zeros((k, 1))
-        source[keys.REWARD_TERMS] = TensorDict._new_unsafe({n: terms.clone() for n in self.task.reward_terms}, batch_size=(k,))
-        return TensorDict._new_unsafe(source, batch_size=(k,))
+        source[keys.REWARD_TERMS] = TensorDict._new_unsafe(
+            {n: terms.clone() for n in self.task.reward_terms}, batch_size=(k,), device=self.device
+        )
+        return TensorDict._new_unsafe(source, batch_size=(k,), device=self.device)
 
     def _outputs_after_partial_reset(self, ids: np.ndarray) -> TensorDictBase:
         """Outputs with rows ``ids`` observed afresh and the other rows as of the last step (copies).
@@ -180,14 +182,16 @@ class ImitationEnv(EnvBase):
     def _wrap(self, obs: dict[str, np.ndarray], terms: dict[str, torch.Tensor] | None = None, extra: dict[str, torch.Tensor] | None = None) -> TensorDictBase:
         """One (B,) TensorDict of the observation entries, REWARD_TERMS (``terms``, or empty) and ``extra``.
 
-        Built with TensorDict's unchecked constructor: every shape here is the env's own.
+        Built with TensorDict's unchecked constructor: every shape here is the env's own. The
+        device is the env's, so that setting it as "next" moves nothing (a device-less TensorDict
+        would be copied by ``set``'s device check: about 0.1 ms a step).
         """
         self._last_obs = obs  # fresh arrays each step: never written in place afterwards
         source = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
-        source[keys.REWARD_TERMS] = TensorDict._new_unsafe(terms or {}, batch_size=self.batch_size)
+        source[keys.REWARD_TERMS] = TensorDict._new_unsafe(terms or {}, batch_size=self.batch_size, device=self.device)
         if extra:
             source.update(extra)
-        return TensorDict._new_unsafe(source, batch_size=self.batch_size)
+        return TensorDict._new_unsafe(source, batch_size=self.batch_size, device=self.device)
 
     def render(self, env_index: int = 0, width: int = 640, height: int = 480, camera: str = "track") -> np.ndarray:
         """(H, W, 3) uint8 frame of environment ``env_index``."""
@@ -246,14 +250,16 @@ class ImitationTransformedEnv(TransformedEnv):
     def _lean_step(self, tensordict: TensorDictBase) -> TensorDictBase:
         """TorchRL's EnvBase.step + TransformedEnv._step for this env, without their generic cases.
 
-        The base env steps a shallow copy of the input (as TransformedEnv's no-op inverse gives it),
-        the transforms' ``_step`` fill the "next" entries, and "next" is set on the input (returned).
-        The reward is already (B, 1) and every done key is present, so TorchRL's shape and done
-        completion are no-ops here (the k-row reset test compares every key with TorchRL's path).
+        The base env steps the input, the transforms' ``_step`` fill the "next" entries, and "next"
+        is set on the input (returned). TorchRL hands both a shallow copy (the output of the
+        inverse transforms); here no transform has an inverse and none writes into the root in
+        ``_step`` (ReferenceWindow, ObservationNoise, InitTracker, StepCounter and
+        TensorDictPrimer only read it), nor does the base env, so the copy is skipped. The reward
+        is already (B, 1) and every done key is present, so TorchRL's shape and done completion
+        are no-ops here (the k-row reset tests compare every key with TorchRL's path).
         """
-        tensordict_in = tensordict.copy()
-        next_tensordict = self.base_env._step(tensordict_in)
-        next_tensordict = self.transform._step(tensordict_in, next_tensordict)
+        next_tensordict = self.base_env._step(tensordict)
+        next_tensordict = self.transform._step(tensordict, next_tensordict)
         tensordict.set("next", next_tensordict)
         return tensordict
 

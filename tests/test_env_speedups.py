@@ -99,15 +99,16 @@ def test_row_merge_follows_torchrls_rules_by_hand() -> None:
 
 
 def test_steady_state_steps_take_the_lean_path(monkeypatch: pytest.MonkeyPatch) -> None:
-    """After the first step (whose input comes from reset, without a device), every
-    step_and_maybe_reset runs the env's own lean path, not TorchRL's generic one."""
+    """Every step_and_maybe_reset from a reset on runs the env's own lean path, not TorchRL's generic
+    one (its outputs carry the env's device, so no step needs TorchRL's device move)."""
     generic = []
     original = EnvBase._step_and_maybe_reset
     monkeypatch.setattr(EnvBase, "_step_and_maybe_reset", lambda self, td: generic.append(1) or original(self, td))
     env = make_env(compose_config(["env.threads=1", "randomization=paper"]), demo_clips.demo_clips(), num_envs=8, seed=0)
     td = env.reset()
+    assert td.device == torch.device("cpu")
     for _ in range(10):
         td.set(keys.ACTION, 1.5 * torch.randn(8, 12))
         _, td = env.step_and_maybe_reset(td)
-    assert len(generic) == 1
+    assert len(generic) == 0
     assert td.device == torch.device("cpu")
