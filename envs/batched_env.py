@@ -134,16 +134,22 @@ class ImitationEnv(EnvBase):
         What :meth:`_reset` gives for these rows (observations, done flags and reward terms 0),
         without the other B - k rows: the lean partial reset of ImitationTransformedEnv merges them.
         """
+        entries = self.reset_row_entries(ids)
+        k = ids.shape[0]
+        terms = {key[1]: entries.pop(key) for key in [key for key in entries if isinstance(key, tuple)]}
+        entries[keys.REWARD_TERMS] = TensorDict._new_unsafe(terms, batch_size=(k,), device=self.device)
+        return TensorDict._new_unsafe(entries, batch_size=(k,), device=self.device)
+
+    def reset_row_entries(self, ids: np.ndarray) -> dict:
+        """:meth:`reset_rows` as a flat dict {key: (k, ...) tensor}; reward terms under (REWARD_TERMS, name)."""
         self.task.initialize_episode(self.physics, ids, self._np_rng)
         k = ids.shape[0]
-        source = {OBSERVATION_KEYS[n]: torch.from_numpy(v) for n, v in self.task.get_observation(self.physics, rows=ids).items()}
-        zeros = torch.zeros((k, 1), dtype=torch.bool)
-        source[keys.DONE], source[keys.TERMINATED], source[keys.TRUNCATED] = zeros, zeros.clone(), zeros.clone()
-        terms = torch.zeros((k, 1))
-        source[keys.REWARD_TERMS] = TensorDict._new_unsafe(
-            {n: terms.clone() for n in self.task.reward_terms}, batch_size=(k,), device=self.device
-        )
-        return TensorDict._new_unsafe(source, batch_size=(k,), device=self.device)
+        entries = {OBSERVATION_KEYS[n]: torch.from_numpy(v) for n, v in self.task.get_observation(self.physics, rows=ids).items()}
+        zeros = np.zeros((3, k, 1), dtype=bool)
+        entries[keys.DONE], entries[keys.TERMINATED], entries[keys.TRUNCATED] = torch.from_numpy(zeros).unbind(0)
+        terms = torch.zeros((len(self.task.reward_terms), k, 1)).unbind(0)
+        entries.update({(keys.REWARD_TERMS, name): term for name, term in zip(self.task.reward_terms, terms)})
+        return entries
 
     def _outputs_after_partial_reset(self, ids: np.ndarray) -> TensorDictBase:
         """Outputs with rows ``ids`` observed afresh and the other rows as of the last step (copies).
@@ -302,13 +308,14 @@ class ImitationTransformedEnv(TransformedEnv):
             return tensordict
         if k == self.base_env.num_envs:
             return super().maybe_reset(tensordict)
-        rows = self.base_env.reset_rows(ids.numpy())
+        rows = self.base_env.reset_row_entries(ids.numpy())
         for reset_rows in row_resets:
             rows = reset_rows(rows)
         return _write_rows(tensordict, rows, ids)
 
-    def _row_resets(self) -> list[Callable[[TensorDictBase], TensorDictBase]] | None:
-        """Each transform's reset effect on k reset rows, in order; None if one has no known k-row form."""
+    def _row_resets(self) -> list[Callable[[dict], dict]] | None:
+        """Each transform's reset effect on the k reset rows (a flat dict {key: (k, ...) tensor}, see
+        :meth:`ImitationEnv.reset_row_entries`), in order; None if one has no known k-row form."""
         key = tuple(id(t) for t in _flat_transforms(self.transform))
         cache = self.__dict__.get("_row_resets_cache")
         if cache is None or cache[0] != key:
@@ -356,61 +363,77 @@ def _flat_transforms(transform: Transform) -> list[Transform]:
     return [transform]
 
 
-def _row_reset_of(transform: Transform, env: TransformedEnv) -> Callable[[TensorDictBase], TensorDictBase] | None:
-    """The reset effect of ``transform`` on a TensorDict of k reset rows (what TorchRL's reset + merge
-    leaves in those rows), or None if the transform has no known k-row form (TorchRL's path is used)."""
+def _rows_of(rows: dict) -> int:
+    """k, the number of reset rows of a flat row dict (its done flag is always there)."""
+    return rows[keys.DONE].shape[0]
+
+
+def _row_reset_of(transform: Transform, env: TransformedEnv) -> Callable[[dict], dict] | None:
+    """The reset effect of ``transform`` on the k reset rows, a flat dict {key: (k, ...) tensor} (what
+    TorchRL's reset + merge leaves in those rows), or None if the transform has no known k-row form
+    (TorchRL's path is used)."""
     if transform.in_keys_inv:  # an inverse transform: TorchRL's path
         return None
     if hasattr(transform, "reset_rows"):  # the project's transforms (envs/transforms.py)
         return transform.reset_rows
     if type(transform) is InitTracker and list(transform.reset_keys) == ["_reset"]:
         init_key = transform.init_keys[0]
-        return lambda rows: rows.set(init_key, torch.ones((rows.shape[0], 1), dtype=torch.bool))
+        return lambda rows: {**rows, init_key: torch.ones((_rows_of(rows), 1), dtype=torch.bool)}
     if type(transform) is StepCounter and transform.max_steps is None and list(transform.reset_keys) == ["_reset"]:
         count_key = transform.step_count_keys[0]
-        return lambda rows: rows.set(count_key, torch.zeros((rows.shape[0], 1), dtype=torch.int64))
+        return lambda rows: {**rows, count_key: torch.zeros((_rows_of(rows), 1), dtype=torch.int64)}
     if type(transform) is TensorDictPrimer and not transform.random and not transform.call_before_env_reset:
         defaults = transform.default_value
         if callable(defaults) or not all(isinstance(v, (int, float)) for v in defaults.values()):
             return None
         specs = {key: env.observation_spec[key] for key in transform.primers.keys(True, True)}
 
-        def primed(rows: TensorDictBase) -> TensorDictBase:
-            for key, spec in specs.items():
-                rows.set(key, torch.full((rows.shape[0], *spec.shape[1:]), defaults[key], dtype=spec.dtype))
-            return rows
+        def primed(rows: dict) -> dict:
+            k = _rows_of(rows)
+            return {**rows, **{key: torch.full((k, *spec.shape[1:]), defaults[key], dtype=spec.dtype) for key, spec in specs.items()}}
 
         return primed
     return None
 
 
-def _write_rows(tensordict: TensorDictBase, rows: TensorDictBase, ids: torch.Tensor) -> TensorDictBase:
-    """A copy of ``tensordict`` (B rows) whose rows ``ids`` (k,) are taken from ``rows`` (k rows).
+def _write_rows(tensordict: TensorDictBase, rows: TensorDictBase | dict, ids: torch.Tensor) -> TensorDictBase:
+    """A copy of ``tensordict`` (B rows) whose rows ``ids`` (k,) are taken from ``rows`` (k rows: a
+    TensorDict, or a flat dict {key: tensor} with nested keys as tuples).
 
     TorchRL's partial-reset merge: entries only in ``rows`` get 0 in the other rows, entries only
     in ``tensordict`` get 0 in the reset rows. The input's tensors are never written into (they
     are the last step's "next" entries). One pass over the keys, numpy copies and row writes (a
     fraction of torch's indexing cost), and one unchecked TensorDict per level.
     """
-    return _merged_rows(tensordict, rows, ids.numpy(), tensordict.batch_size)
+    flat = dict(rows.items(True, True)) if isinstance(rows, TensorDictBase) else dict(rows)
+    fresh = {(key,) if isinstance(key, str) else tuple(key): value for key, value in flat.items()}
+    out = _merged_rows(tensordict, fresh, ids.numpy(), ())
+    for key, value in fresh.items():  # only in the reset rows: the kept rows get 0
+        zeros = value.new_zeros((tensordict.shape[0], *value.shape[1:]))
+        _nested_set(out, key, _merged_leaf(zeros, value, ids.numpy()))
+    return out
 
 
-def _merged_rows(td: TensorDictBase, rows: TensorDictBase | None, ids: np.ndarray, batch_size: torch.Size) -> TensorDictBase:
+def _merged_rows(td: TensorDictBase, fresh: dict, ids: np.ndarray, prefix: tuple) -> TensorDictBase:
+    """td with rows ids merged from ``fresh`` (popping the keys it uses), recursively."""
     source = {}
     for key, value in td.items():
-        fresh = None if rows is None else rows.get(key, None)
         if isinstance(value, TensorDictBase):
-            source[key] = _merged_rows(value, fresh, ids, value.batch_size)
+            source[key] = _merged_rows(value, fresh, ids, (*prefix, key))
         else:
-            source[key] = _merged_leaf(value, fresh, ids)
-    for key, fresh in ({} if rows is None else rows.items()):
-        if key not in source:  # only in the reset rows: the kept rows get 0
-            zeros = lambda x: x.new_zeros((batch_size[0], *x.shape[1:]))  # noqa: E731
-            if isinstance(fresh, TensorDictBase):
-                source[key] = _merged_rows(fresh.apply(zeros, batch_size=batch_size), fresh, ids, batch_size)
-            else:
-                source[key] = _merged_leaf(zeros(fresh), fresh, ids)
-    return TensorDict._new_unsafe(source, batch_size=batch_size, device=td.device)
+            source[key] = _merged_leaf(value, fresh.pop((*prefix, key), None), ids)
+    return TensorDict._new_unsafe(source, batch_size=td.batch_size, device=td.device)
+
+
+def _nested_set(td: TensorDictBase, key: tuple, value: torch.Tensor) -> None:
+    """Set a leaf at a nested key, making unchecked sub-TensorDicts on the way."""
+    for name in key[:-1]:
+        sub = td.get(name, None)
+        if sub is None:
+            sub = TensorDict._new_unsafe({}, batch_size=td.batch_size[:1], device=td.device)
+            td.set(name, sub)
+        td = sub
+    td.set(key[-1], value)
 
 
 def _merged_leaf(value: torch.Tensor, fresh: torch.Tensor | None, ids: np.ndarray) -> torch.Tensor:

@@ -138,9 +138,17 @@ class ReferenceWindow(Transform):
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
         return self._call(tensordict_reset)
 
-    def reset_rows(self, rows: TensorDictBase) -> TensorDictBase:
-        """The reset effect on a TensorDict of just the k reset rows (ImitationTransformedEnv's lean reset)."""
-        return self._call(rows)
+    def reset_rows(self, rows: dict) -> dict:
+        """The reset effect on just the k reset rows, a flat dict {key: (k, ...) tensor} (or a
+        TensorDict): ImitationTransformedEnv's lean reset. The same numbers as :meth:`_call`."""
+        window = rows[keys.REFERENCE_WINDOW]
+        padded, observation = assemble_observation(rows[keys.ROBOT_STATE], window, self.pad_to)
+        if self.keep_window:
+            rows[keys.REFERENCE_WINDOW] = padded
+        else:
+            del rows[keys.REFERENCE_WINDOW]
+        rows[keys.OBSERVATION] = observation
+        return rows
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         batch = observation_spec.shape
@@ -185,9 +193,10 @@ class ObservationNoise(Transform):
         tensordict_reset.set(keys.OBSERVATION, observation)
         return tensordict_reset
 
-    def reset_rows(self, rows: TensorDictBase) -> TensorDictBase:
-        """Noise a TensorDict of just the k reset rows: the same (k, 30) draw as :meth:`_reset` makes."""
-        rows.set(keys.OBSERVATION, add_observation_noise(rows.get(keys.OBSERVATION), self.noise, self.generator))
+    def reset_rows(self, rows: dict) -> dict:
+        """Noise just the k reset rows (a flat dict {key: (k, ...) tensor}, or a TensorDict): the same
+        (k, 30) draw as :meth:`_reset` makes."""
+        rows[keys.OBSERVATION] = add_observation_noise(rows[keys.OBSERVATION], self.noise, self.generator, in_place=self.in_place)
         return rows
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
