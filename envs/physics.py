@@ -203,8 +203,10 @@ class BatchedPhysics:
         diverged = warnings > self._warnings_seen
         self._warnings_seen = warnings
         diverged |= failed
-        # NaN/inf anywhere in an env's state makes its sum non-finite (so does a sum past 1e308)
-        diverged |= ~np.isfinite(self._qpos.sum(axis=1) + self._qvel.sum(axis=1))
+        # NaN/inf anywhere in an env's state makes its sum non-finite (so does a sum past 1e308);
+        # one total first: the per-env sums only when it is not finite (the same flags, fewer calls)
+        if not np.isfinite(self._qpos.sum() + self._qvel.sum()):
+            diverged |= ~np.isfinite(self._qpos.sum(axis=1) + self._qvel.sum(axis=1))
         return diverged
 
     def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
