@@ -244,12 +244,12 @@ class ImitationTransformedEnv(TransformedEnv):
 
     def _lean_step_applies(self, tensordict: TensorDictBase) -> bool:
         """TorchRL's step reduces to :meth:`_lean_step` here: known transforms (none with an inverse),
-        no partial step ("_step"), no preset "next", the env's batch size."""
+        no partial step ("_step"), the env's batch size (a preset "next", as an LSTM policy writes
+        its next recurrent state, is merged as TorchRL merges it)."""
         return (
             self.fast_reset_merge
             and tensordict.batch_size == self.batch_size
             and "_step" not in tensordict.keys()
-            and "next" not in tensordict.keys()
             and self._row_resets() is not None
         )
 
@@ -264,8 +264,13 @@ class ImitationTransformedEnv(TransformedEnv):
         is already (B, 1) and every done key is present, so TorchRL's shape and done completion
         are no-ops here (the k-row reset tests compare every key with TorchRL's path).
         """
+        next_preset = tensordict.get("next", None)  # e.g. an LSTM's next recurrent state
         next_tensordict = self.base_env._step(tensordict)
+        if next_preset is not None:  # TorchRL: merged before the transforms, env outputs first
+            next_tensordict.update(next_preset.exclude(*next_tensordict.keys(True, True)))
         next_tensordict = self.transform._step(tensordict, next_tensordict)
+        if next_preset is not None:  # and again after them (EnvBase.step)
+            next_tensordict.update(next_preset.exclude(*next_tensordict.keys(True, True)))
         tensordict.set("next", next_tensordict)
         return tensordict
 

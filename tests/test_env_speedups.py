@@ -112,3 +112,37 @@ def test_steady_state_steps_take_the_lean_path(monkeypatch: pytest.MonkeyPatch) 
         _, td = env.step_and_maybe_reset(td)
     assert len(generic) == 0
     assert td.device == torch.device("cpu")
+
+
+def test_lean_path_with_an_lstm_policy_equals_torchrls_path() -> None:
+    """A real LSTMModule policy (it writes its next recurrent state into "next" before the step, as
+    the trainer's actor does) through the lean step and reset gives TorchRL's generic path, key by key."""
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+    from torchrl.envs import InitTracker
+    from torchrl.modules import LSTMModule
+
+    runs = []
+    for lean in (True, False):
+        torch.manual_seed(0)
+        lstm = LSTMModule(input_size=30, hidden_size=8, in_key=keys.ROBOT_STATE, out_key="features")
+        head = TensorDictModule(torch.nn.Linear(8, 12), in_keys=["features"], out_keys=["raw"])
+        wild = TensorDictModule(lambda x: 3.0 * torch.tanh(x), in_keys=["raw"], out_keys=[keys.ACTION])  # falls
+        policy = TensorDictSequential(lstm, head, wild)  # sequential (step by step) by default
+        env = make_env(compose_config(["env.threads=1", "randomization=paper"]), [demo_clips.crouch(seconds=0.15), demo_clips.trot()], num_envs=8, seed=11)
+        env.append_transform(InitTracker(init_key=keys.IS_INIT))
+        env.append_transform(lstm.make_tensordict_primer())
+        env.fast_reset_merge = lean
+        td, out = env.reset(), []
+        with torch.no_grad():
+            for _ in range(30):
+                policy(td)
+                assert "next" in td.keys()  # the preset next the lean step must merge
+                step, td = env.step_and_maybe_reset(td)
+                out += [step.clone(), td.clone()]
+        runs.append(out)
+    resets = [int(s["next", keys.DONE].sum()) for s in runs[0][::2]]
+    assert sum(0 < r < 8 for r in resets) > 3  # partial resets happened
+    for a, b in zip(*runs):
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
+        for key in a.keys(True, True):
+            assert torch.equal(a[key], b[key]), key
