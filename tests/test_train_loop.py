@@ -108,3 +108,19 @@ def test_model_options_train(model: list[str], tmp_path: Path) -> None:
     run = load_run(run_dir)
     assert run.ac.recurrent == (model != ["model=mlp"])
     assert (run.ac.priv_norm is not None) == (model == ["model.privileged_critic=true"])
+
+
+def test_bench_learn_eval_only_with_the_replay_baseline(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    from platform.bench import learn
+
+    run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
+    learn.main(["--eval-only", str(run_dir), "--episodes", "3", "--seconds", "0.3", "--replay-baseline",
+                "--eval-skill", "locomotion"])
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["frames"] == 64 and result["episodes"] == 3 and result["eval_skill"] == "locomotion"
+    for key in ("fall_rate", "velocity_rmse_mps", "joint_rmse_rad"):
+        assert 0.0 <= result[key] < 10.0 and 0.0 <= result[f"replay_{key}"] < 10.0
+    saved = json.loads((run_dir / "bench_learn_locomotion.json").read_text())  # full precision; printed: 4 digits
+    assert saved.keys() == result.keys()
+    assert all(saved[k] == pytest.approx(v, abs=1e-4) for k, v in result.items() if isinstance(v, float))
+    assert (run_dir / "learning_curve.png").stat().st_size > 0

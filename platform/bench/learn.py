@@ -20,6 +20,7 @@ from pathlib import Path
 import torch
 from hydra import compose, initialize_config_dir
 
+from platform import keys
 from platform.learning.checkpoint import load_run, make_policy_env
 from platform.learning.sampler import load_training_clips, skill_weighted_clips
 from platform.learning.trainer import read_metrics, train
@@ -37,6 +38,8 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--run-dir", type=Path, default=None, help="where the run goes (default runs/bench_learn/<time>)")
     p.add_argument("--eval-only", type=Path, default=None, help="evaluate this existing run instead of training")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--replay-baseline", action="store_true",
+                   help="also evaluate the zero residual (the reference replayed through the PD loop), same episodes")
     p.add_argument("--eval-skill", default=None,
                    help="evaluate on this skill's training clips only (e.g. locomotion for a multi_skill run)")
     p.add_argument("overrides", nargs="*", help="extra Hydra overrides for training")
@@ -52,9 +55,22 @@ def _train(args: argparse.Namespace) -> Path:
     return train(cfg, run_dir=run_dir)
 
 
-def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str | None = None) -> dict[str, float]:
+METRICS = ("fall_rate", "velocity_rmse_mps", "joint_rmse_rad", "posture_rmse_rad", "mean_reward")
+
+
+def _zero_action(td):  # noqa: ANN001, ANN202
+    """The replay baseline's actor: action 0 (residual mode: q_des = the reference's next joints)."""
+    td.set(keys.ACTION, torch.zeros(*td.batch_size, 12))
+    return td
+
+
+def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str | None = None,
+             replay_baseline: bool = False) -> dict[str, float]:
     """Tracking metrics of the run's last checkpoint: ``episodes`` RSI episodes on its training clips
-    (only those of ``skill`` when given: the locomotion figures of a multi-skill run)."""
+    (only those of ``skill`` when given: the locomotion figures of a multi-skill run). With
+    ``replay_baseline`` the same episodes (same seed) again with action 0, as ``replay_<metric>``:
+    in residual action mode that is the reference replayed through the PD loop, the bar a policy
+    has to beat."""
     from evals.metrics import tracking_metrics
     from evals.rollout import run_tracking
 
@@ -65,10 +81,16 @@ def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str
     env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=weights)
     log = run_tracking(env, run.actor, int(round(seconds * 100)), progress=True)
     metrics = tracking_metrics(log)
-    return {"frames": run.frames, **{k: metrics[k] for k in ("fall_rate", "velocity_rmse_mps", "joint_rmse_rad",
-                                                             "posture_rmse_rad", "mean_reward")},
+    extra: dict[str, float] = {}
+    if replay_baseline:
+        if run.cfg.task.action_mode != "residual":
+            raise ValueError(f"--replay-baseline needs task.action_mode=residual (this run: {run.cfg.task.action_mode})")
+        env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=weights)
+        base = tracking_metrics(run_tracking(env, _zero_action, int(round(seconds * 100)), progress=True))
+        extra = {f"replay_{k}": base[k] for k in (*METRICS, "yaw_rate_rmse_radps")}
+    return {"frames": run.frames, **{k: metrics[k] for k in METRICS},
             "yaw_rate_rmse_radps": metrics["yaw_rate_rmse_radps"], "mean_episode_s": metrics["mean_episode_s"],
-            "episodes": metrics["episodes"], "iteration": run.iteration, "eval_skill": skill or "training clips"}
+            "episodes": metrics["episodes"], "iteration": run.iteration, "eval_skill": skill or "training clips", **extra}
 
 
 def _skills_in(rows: list[dict]) -> list[str]:
@@ -116,7 +138,7 @@ def plot_curve(run_dir: Path) -> Path:
 def main(argv: list[str]) -> None:
     args = _parse(argv)
     run_dir = args.eval_only if args.eval_only is not None else _train(args)
-    result = evaluate(Path(run_dir), args.episodes, args.seconds, args.seed, args.eval_skill)
+    result = evaluate(Path(run_dir), args.episodes, args.seconds, args.seed, args.eval_skill, args.replay_baseline)
     plot_curve(Path(run_dir))
     name = f"bench_learn_{args.eval_skill}.json" if args.eval_skill else "bench_learn.json"
     tmp = Path(run_dir) / (name + ".tmp")
