@@ -32,6 +32,19 @@ def _rollout(env, actions: torch.Tensor) -> list:  # noqa: ANN001
     return out
 
 
+def assert_same_runs(runs: list, num_envs: int, min_partial: int) -> list[int]:
+    """Two runs of [step, reset root, step, ...] TensorDicts: more than ``min_partial`` steps reset
+    some but not all envs, and every TensorDict of one equals the other's, key by key (torch.equal).
+    Returns the number of resets of each step."""
+    resets = [int(s["next", keys.DONE].sum()) for s in runs[0][::2]]
+    assert sum(0 < r < num_envs for r in resets) > min_partial  # partial resets happened
+    for a, b in zip(*runs):
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
+        for key in a.keys(True, True):
+            assert torch.equal(a[key], b[key]), key
+    return resets
+
+
 @pytest.mark.parametrize("task", sorted(TASKS))
 @pytest.mark.parametrize("preset", PRESETS)
 def test_check_env_specs_for_every_task_and_preset(task: str, preset: str) -> None:
@@ -284,12 +297,7 @@ def test_lean_partial_reset_equals_torchrl_with_the_trainers_transforms() -> Non
             step, td = env.step_and_maybe_reset(td)
             out += [step.clone(), td.clone()]  # the step (root and next) and the reset root after it
         runs.append(out)
-    resets = [int(s["next", keys.DONE].sum()) for s in runs[0][::2]]
-    assert sum(0 < r < 8 for r in resets) > 5  # partial resets happened
-    for a, b in zip(*runs):
-        assert set(a.keys(True, True)) == set(b.keys(True, True))
-        for key in a.keys(True, True):
-            assert torch.equal(a[key], b[key]), key
+    resets = assert_same_runs(runs, num_envs=8, min_partial=5)
     # a reset row's recurrent state is zeroed, a kept row keeps the policy's
     i = next(i for i, r in enumerate(resets) if 0 < r < 8)
     done = runs[0][2 * i]["next", keys.DONE].reshape(-1)

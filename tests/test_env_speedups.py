@@ -16,6 +16,7 @@ from envs.factory import make_env
 from envs.reference import build_clip_bank
 from envs.tasks.imitation import gravity_in_trunk, rotation_matrices, velocity_in_yaw_frame, world_to_trunk
 from platform import keys
+from tests.test_env_contract import assert_same_runs
 
 
 @pytest.mark.parametrize("horizon", [1, 8, 32])
@@ -140,9 +141,4 @@ def test_lean_path_with_an_lstm_policy_equals_torchrls_path() -> None:
                 step, td = env.step_and_maybe_reset(td)
                 out += [step.clone(), td.clone()]
         runs.append(out)
-    resets = [int(s["next", keys.DONE].sum()) for s in runs[0][::2]]
-    assert sum(0 < r < 8 for r in resets) > 3  # partial resets happened
-    for a, b in zip(*runs):
-        assert set(a.keys(True, True)) == set(b.keys(True, True))
-        for key in a.keys(True, True):
-            assert torch.equal(a[key], b[key]), key
+    assert_same_runs(runs, num_envs=8, min_partial=3)
