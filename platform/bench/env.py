@@ -243,18 +243,41 @@ class RawSide:
         self.rollout.close()
 
 
-def timed(step: Callable[[], None], seconds: float) -> tuple[int, float, float]:
-    """Call ``step`` for about ``seconds`` wall time; return (calls, wall seconds, CPU seconds).
+def timed(step: Callable[[], None], seconds: float) -> tuple[int, float, float, float]:
+    """Call ``step`` for about ``seconds`` wall time; return (calls, wall seconds, CPU seconds,
+    main-thread CPU seconds).
 
-    CPU seconds are the process's, summed over all its threads (time.process_time).
+    CPU seconds are the process's, summed over all its threads (time.process_time); main-thread
+    CPU is the calling thread's alone (time.thread_time).
     """
-    calls, start, cpu_start = 0, time.perf_counter(), time.process_time()
+    calls, start, cpu_start, main_start = 0, time.perf_counter(), time.process_time(), time.thread_time()
     while True:
         step()
         calls += 1
         elapsed = time.perf_counter() - start
         if elapsed >= seconds:
-            return calls, elapsed, time.process_time() - cpu_start
+            return calls, elapsed, time.process_time() - cpu_start, time.thread_time() - main_start
+
+
+class PhysicsClock:
+    """Main-thread CPU seconds spent inside ``physics.step`` (wraps the instance's step, for timing only).
+
+    The main thread's CPU outside the physics call is the env's own work (task, transforms,
+    TorchRL), the figure least disturbed by other processes on a shared machine.
+    """
+
+    def __init__(self, physics) -> None:  # noqa: ANN001 (envs.physics.BatchedPhysics)
+        self.seconds = 0.0
+        step = physics.step
+
+        def clocked(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+            start = time.thread_time()
+            try:
+                return step(*args, **kwargs)
+            finally:
+                self.seconds += time.thread_time() - start
+
+        physics.step = clocked
 
 
 def cpu_figures(totals: dict[str, list], threads: int) -> dict[str, float]:
@@ -285,18 +308,19 @@ def run(args: argparse.Namespace) -> dict:
     else:
         env = {"env": EnvSide, "physics": PhysicsSide}[args.subject](cfg, args.seed)
     raw = RawSide(env.physics)
+    clock = PhysicsClock(env.physics)
     for _ in range(WARMUP_STEPS):
         env.step()
         raw.step()
-    env.resets = 0
+    env.resets, clock.seconds = 0, 0.0
     per_side = args.seconds / (2 * args.rounds)
-    totals = {"env": [0, 0.0, 0.0], "raw": [0, 0.0, 0.0]}
+    totals = {"env": [0, 0.0, 0.0, 0.0], "raw": [0, 0.0, 0.0, 0.0]}
     progress = tqdm(range(args.rounds), desc="bench env", file=sys.stderr, unit="round")
     for _ in progress:
         for name, side in (("env", env), ("raw", raw)):
             for i, value in enumerate(timed(side.step, per_side)):
                 totals[name][i] += value
-        rates = {k: args.num_envs * c / max(t, 1e-9) for k, (c, t, _) in totals.items()}
+        rates = {k: args.num_envs * c / max(t, 1e-9) for k, (c, t, *_) in totals.items()}
         progress.set_postfix(env=f"{rates['env']:.0f}/s", raw=f"{rates['raw']:.0f}/s")
     env_rate = args.num_envs * totals["env"][0] / totals["env"][1]
     raw_rate = args.num_envs * totals["raw"][0] / totals["raw"][1]
@@ -311,6 +335,8 @@ def run(args: argparse.Namespace) -> dict:
         "rounds": args.rounds,
         "resets_per_s": round(env.resets / totals["env"][1], 1),
         **cpu_figures(totals, args.threads),
+        # the env's own work per policy step: main-thread CPU outside BatchedPhysics.step
+        "env_main_thread_ms_outside_physics": round(1e3 * (totals["env"][3] - clock.seconds) / totals["env"][0], 3),
         "substeps": env.physics.substeps,
         "subject": args.subject,
         "torch_threads": args.torch_threads,
