@@ -39,6 +39,17 @@ from platform.motion.clip import X_REF_DIM, Clip, derive
 MODEL_VERSION = "predictability-mlp-1"
 
 
+def checked_node(schema: type, node: Mapping[str, Any] | None, group: str) -> dict[str, Any]:
+    """node as a dict; a key that is no field of the dataclass ``schema`` is a KeyError naming the
+    group, the key(s) and the allowed ones."""
+    node = dict(node or {})
+    allowed = {f.name for f in dataclasses.fields(schema)}
+    unknown = sorted(set(node) - allowed)
+    if unknown:
+        raise KeyError(f"{group}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+    return node
+
+
 @dataclasses.dataclass(frozen=True)
 class PredictabilityConfig:
     """Hyper-parameters of the predictability MLP and its fit (conf/predictability/default.yaml)."""
@@ -85,11 +96,7 @@ class PredictabilityConfig:
     @classmethod
     def from_mapping(cls, node: Mapping[str, Any] | None) -> "PredictabilityConfig":
         """Build from a config node; an unknown key is an error naming it and the allowed ones."""
-        node = dict(node or {})
-        allowed = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(node) - allowed)
-        if unknown:
-            raise KeyError(f"predictability: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+        node = checked_node(cls, node, "predictability")
         for name in ("edges", "bin_names"):
             if name in node:
                 node[name] = tuple(node[name])

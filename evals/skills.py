@@ -34,6 +34,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from envs.go1 import constants as go1
+from evals.predictability import checked_node
 from evals.rollout import TrackingLog, pitch_up_rad
 from platform.motion.clip import Clip, derive
 from platform.motion.kinematics import feet_in_world
@@ -65,11 +66,7 @@ class SkillCriteria:
     @classmethod
     def from_mapping(cls, node: Mapping[str, Any] | None) -> "SkillCriteria":
         """From a config node; an unknown key is an error naming it and the allowed keys."""
-        node = dict(node or {})
-        allowed = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(node) - allowed)
-        if unknown:
-            raise KeyError(f"skills: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+        node = checked_node(cls, node, "skills")
         if "scenarios" in node:
             node["scenarios"] = {**cls().scenarios, **dict(node["scenarios"] or {})}
         return cls(**node)
