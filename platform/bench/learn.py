@@ -20,6 +20,7 @@ from pathlib import Path
 import torch
 from hydra import compose, initialize_config_dir
 
+from envs.go1 import constants as go1
 from platform import keys
 from platform.learning.checkpoint import load_run, make_policy_env
 from platform.learning.sampler import load_training_clips, skill_weighted_clips
@@ -60,7 +61,7 @@ METRICS = ("fall_rate", "velocity_rmse_mps", "joint_rmse_rad", "posture_rmse_rad
 
 def _zero_action(td):  # noqa: ANN001, ANN202
     """The replay baseline's actor: action 0 (residual mode: q_des = the reference's next joints)."""
-    td.set(keys.ACTION, torch.zeros(*td.batch_size, 12))
+    td.set(keys.ACTION, torch.zeros(*td.batch_size, go1.NUM_JOINTS))
     return td
 
 

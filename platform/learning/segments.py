@@ -8,8 +8,8 @@ RNN kernel (``mkldnn_rnn_layer`` and its backward), several times faster, and pa
 segment does not change the outputs at its valid steps (an LSTM is causal), so packing buys nothing
 when the final hidden state is not needed (training never reads it).
 
-:class:`SegmentLSTMModule` is an ``LSTMModule`` whose sequential mode (collection) is TorchRL's own and
-whose recurrent mode (the loss) does:
+:class:`SegmentLSTMModule` is an ``LSTMModule`` whose sequential mode (collection) computes what
+TorchRL's does without reshaping the tensordict, and whose recurrent mode (the loss) does:
 
 1. segments: a new segment starts at t = 0 of every row and at every ``is_init``;
 2. one gather of the inputs into a (S, L, D) tensor (L = the longest segment; the tail of a shorter
@@ -58,7 +58,8 @@ def segment_index(is_init: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, to
 
 
 class SegmentLSTMModule(LSTMModule):
-    """``LSTMModule`` with a fast recurrent mode (module docstring); sequential mode unchanged.
+    """``LSTMModule`` with a fast recurrent mode and a lean sequential step (module docstring);
+    inputs its fast paths do not cover (other batch shapes, no recurrent state) go to TorchRL's.
 
     Args:
         autocast_dtype: None (float32) or torch.bfloat16: the recurrent-mode LSTM under CPU autocast.
