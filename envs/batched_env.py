@@ -28,6 +28,7 @@ from torchrl.envs import EnvBase, InitTracker, StepCounter, TensorDictPrimer, Tr
 from torchrl.envs.transforms import Compose, Transform
 
 from envs.go1.constants import NUM_JOINTS
+from envs.transforms import mark_assembled
 from platform import keys
 
 #: task observation name -> TensorDict key (the task speaks plain names, the env the project's keys)
@@ -144,7 +145,9 @@ class ImitationEnv(EnvBase):
         """:meth:`reset_rows` as a flat dict {key: (k, ...) tensor}; reward terms under (REWARD_TERMS, name)."""
         self.task.initialize_episode(self.physics, ids, self._np_rng)
         k = ids.shape[0]
-        entries = {OBSERVATION_KEYS[n]: torch.from_numpy(v) for n, v in self.task.get_observation(self.physics, rows=ids).items()}
+        obs = self.task.get_observation(self.physics, rows=ids)
+        entries = {OBSERVATION_KEYS[n]: torch.from_numpy(v) for n, v in obs.items()}
+        self._mark_assembled(obs, entries)
         zeros = np.zeros((3, k, 1), dtype=bool)
         entries[keys.DONE], entries[keys.TERMINATED], entries[keys.TRUNCATED] = torch.from_numpy(zeros).unbind(0)
         terms = torch.zeros((len(self.task.reward_terms), k, 1)).unbind(0)
@@ -194,10 +197,20 @@ class ImitationEnv(EnvBase):
         """
         self._last_obs = obs  # fresh arrays each step: never written in place afterwards
         source = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
+        self._mark_assembled(obs, source)
         source[keys.REWARD_TERMS] = TensorDict._new_unsafe(terms or {}, batch_size=self.batch_size, device=self.device)
         if extra:
             source.update(extra)
         return TensorDict._new_unsafe(source, batch_size=self.batch_size, device=self.device)
+
+    def _mark_assembled(self, obs: dict[str, np.ndarray], tensors: dict[str, torch.Tensor]) -> None:
+        """If the task wrote this observation straight into keys.OBSERVATION's layout (the compiled task,
+        envs/tasks/compiled.py), mark the window tensor so that ReferenceWindow takes that buffer as is."""
+        find = getattr(self.task, "assembled_observation", None)
+        window = obs.get("reference_window")
+        buffer = None if find is None or window is None else find(window)
+        if buffer is not None:
+            mark_assembled(tensors[keys.REFERENCE_WINDOW], tensors[keys.ROBOT_STATE], torch.from_numpy(buffer))
 
     def render(self, env_index: int = 0, width: int = 640, height: int = 480, camera: str = "track") -> np.ndarray:
         """(H, W, 3) uint8 frame of environment ``env_index``."""

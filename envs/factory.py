@@ -31,8 +31,9 @@ def has_noise(noise: NoiseConfig) -> bool:
     return any(v > 0 for v in (noise.joint_pos, noise.joint_vel, noise.posture, noise.angular_velocity))
 
 
-def build_task(settings: EnvSettings, clips: Sequence[Clip], clip_weights: Sequence[float] | None):  # noqa: ANN201
-    """The registered task of ``settings.task.name`` over a clip bank of ``clips``."""
+def build_task(settings: EnvSettings, clips: Sequence[Clip], clip_weights: Sequence[float] | None, *, kernels: bool = True):  # noqa: ANN201
+    """The registered task of ``settings.task.name`` over a clip bank of ``clips`` (``kernels``: its compiled
+    implementation, envs/kernels.py; False: the numpy reference)."""
     bank = build_clip_bank(clips)
     weights = None if clip_weights is None else np.asarray(clip_weights, dtype=np.float64)
     return make_task(
@@ -42,6 +43,7 @@ def build_task(settings: EnvSettings, clips: Sequence[Clip], clip_weights: Seque
         randomization=settings.randomization,
         bank=bank,
         clip_weights=weights,
+        kernels=kernels,
     )
 
 
@@ -52,6 +54,7 @@ def make_env(
     *,
     num_envs: int | None = None,
     seed: int | None = None,
+    kernels: bool = True,
 ) -> ImitationTransformedEnv:
     """The batched imitation env (TorchRL, batch_size [B]) with its transforms.
 
@@ -61,16 +64,18 @@ def make_env(
         clip_weights: per-clip sampling weights (C,) for the reset distribution; None: uniform.
         num_envs: B, overriding cfg.env.num_envs.
         seed: seed of the env's generators, overriding cfg.seed.
+        kernels: the task's and the observation noise's compiled kernels (envs/kernels.py, the default);
+            False: their numpy implementations, the reference (the same outputs, about 1 ms a step slower).
     """
     settings = parse_env_settings(cfg)
     b = settings.env.num_envs if num_envs is None else num_envs
     if b < 1:
         raise ConfigError(f"num_envs must be >= 1, got {b}")
     seed = cfg.get("seed") if seed is None else seed
-    task = build_task(settings, clips, clip_weights)
+    task = build_task(settings, clips, clip_weights, kernels=kernels)
     physics = BatchedPhysics(cfg.get("robot"), b, settings.env.threads)
     base = ImitationEnv(physics, task, seed=seed)
     transforms = [ReferenceWindow(settings.reference.horizon, settings.reference.pad_to, settings.reference.keep_window)]
     if has_noise(settings.randomization.noise):
-        transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator, in_place=True))
+        transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator, in_place=True, kernels=kernels))
     return ImitationTransformedEnv(base, Compose(*transforms), step_threads=settings.env.torch_threads)

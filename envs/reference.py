@@ -50,7 +50,7 @@ class ClipBank:
     lengths: np.ndarray
     loop: np.ndarray
     skill_index: np.ndarray
-    #: horizon -> :meth:`_windows` (built on first use; the bank's arrays never change)
+    #: horizon -> :meth:`extended_frames` (built on first use; the bank's arrays never change)
     _window_cache: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -91,8 +91,16 @@ class ClipBank:
         read-only strided view (E - N, N, 19) whose row starts[c] + t' + 1 ... is the window of
         local time t' of clip c (rows overlap in memory: no copy), and the (C,) row offsets ``starts``
         shifted by one (the window begins at t' + 1)."""
+        self.extended_frames(horizon)
+        _, starts, view = self._window_cache[horizon]
+        return view, starts
+
+    def extended_frames(self, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+        """(ext (E, 19) float32, starts (C,) int64): clip c's frames under the end-of-clip rule, extended
+        by ``horizon`` frames, one block per clip; the window of local time t' of clip c is
+        ext[starts[c] + t' : starts[c] + t' + horizon] (built once per horizon, read-only)."""
         if horizon in self._window_cache:
-            return self._window_cache[horizon]
+            return self._window_cache[horizon][:2]
         blocks, starts, offset = [], [], 0
         for c in range(self.num_clips):
             length = int(self.lengths[c])
@@ -102,10 +110,12 @@ class ClipBank:
             starts.append(offset + 1)
             offset += length + horizon
         ext = np.ascontiguousarray(np.concatenate(blocks, axis=0))
+        ext.flags.writeable = False
         row, col = ext.strides
         view = as_strided(ext, shape=(ext.shape[0] - horizon + 1, horizon, ext.shape[1]), strides=(row, row, col), writeable=False)
-        self._window_cache[horizon] = view, np.asarray(starts, dtype=np.int64)
-        return self._window_cache[horizon]
+        starts = np.asarray(starts, dtype=np.int64)
+        self._window_cache[horizon] = ext, starts, view
+        return ext, starts
 
     def last_frame(self, clip_index: np.ndarray) -> np.ndarray:
         """Local index of each clip's last frame, L - 1: (B,) int64."""

@@ -22,20 +22,37 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs.transforms import Transform
 
 from envs.config import NoiseConfig
+from envs.kernels import noise_kernel
 from envs.tasks.imitation import DQ_J, OMEGA, Q_J, R_G, ROBOT_STATE_DIM
 from platform import keys
 from platform.motion.clip import X_REF_DIM
 
 
+#: attribute set on a window tensor whose observation is already assembled (:func:`mark_assembled`)
+_ASSEMBLED = "_assembled_observation"
+
+
+def mark_assembled(window: torch.Tensor, robot_state: torch.Tensor, observation: torch.Tensor) -> None:
+    """Record on ``window`` (B, N, 19) that ``observation`` (B, 30 + 19 * pad_to), a fresh buffer, already
+    holds ``robot_state`` (B, 30), then ``window`` (a view of it), then zeros: what :func:`assemble_observation`
+    would build. Its next call on this window and robot state returns that buffer instead (once)."""
+    setattr(window, _ASSEMBLED, (robot_state, observation))
+
+
 def assemble_observation(robot_state: torch.Tensor, window: torch.Tensor, pad_to: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Zero-pad window (B, N, 19) to (B, pad_to, 19) and build the observation (B, 30 + 19 * pad_to).
 
-    CPU tensors. The big buffer is made with numpy (single-threaded): torch would split a
+    A window marked by :func:`mark_assembled` (the compiled task writes the observation straight into its
+    buffer) gives that buffer, with no copy, once and only for the same robot-state tensor. CPU tensors. The big buffer is made with numpy (single-threaded): torch would split a
     (256, 638) fill over its OpenMP threads, which compete with MuJoCo's stepping threads
     (measured: 10 ms instead of 20 us on a loaded 2-core machine). The returned window is a
     view into the observation's last 19 * pad_to numbers (no copy).
     """
     b, n, _ = window.shape
+    marked = window.__dict__.pop(_ASSEMBLED, None)
+    if marked is not None and marked[0] is robot_state and marked[1].shape[1] == ROBOT_STATE_DIM + X_REF_DIM * pad_to:
+        observation = marked[1]
+        return observation[:, ROBOT_STATE_DIM:].view(b, pad_to, X_REF_DIM), observation
     observation = np.empty((b, ROBOT_STATE_DIM + X_REF_DIM * pad_to), dtype=np.float32)
     observation[:, :ROBOT_STATE_DIM] = robot_state.numpy()
     observation[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * n] = window.numpy().reshape(b, n * X_REF_DIM)
@@ -80,7 +97,7 @@ _NOISE_SCALES: dict[tuple[float, ...], np.ndarray] = {}
 
 
 def add_observation_noise(
-    observation: torch.Tensor, noise: NoiseConfig, generator: torch.Generator, *, in_place: bool = False
+    observation: torch.Tensor, noise: NoiseConfig, generator: torch.Generator, *, in_place: bool = False, kernels: bool = True
 ) -> torch.Tensor:
     """A noisy copy of observation (B, D >= 30) (CPU): Table 2's sensor noises on the robot state.
 
@@ -89,10 +106,14 @@ def add_observation_noise(
     renormalized, so it stays a unit vector and its angle error is the posture noise. One torch
     draw of (B, 30) standard normals per call (seeded by ``generator``); the arithmetic is numpy
     (single-threaded, see :func:`assemble_observation`). ``in_place``: write into ``observation``
-    (a buffer nothing else holds) instead of a copy.
+    (a buffer nothing else holds) instead of a copy. ``kernels``: the arithmetic in one compiled call
+    (envs/kernels.py noise_kernel; the same draw), else numpy (the reference).
     """
     out = observation.numpy() if in_place else observation.numpy().copy()
     draw = torch.randn((out.shape[0], ROBOT_STATE_DIM), generator=generator).numpy()
+    if kernels:
+        noise_kernel(out, draw, _noise_scale(noise), noise.posture > 0)
+        return torch.from_numpy(out)
     draw *= _noise_scale(noise)
     out[:, : R_G.start] += draw[:, : R_G.start]
     if noise.posture > 0:
@@ -163,19 +184,21 @@ class ReferenceWindow(Transform):
 class ObservationNoise(Transform):
     """Table 2's observation noise on the robot-state part of keys.OBSERVATION (in place of the key).
 
-    ``generator`` is the env's ``torch_generator`` (reseeded by ``env.set_seed``). ``in_place``:
+    ``generator`` is the env's ``torch_generator`` (reseeded by ``env.set_seed``). ``kernels``: the compiled
+    noise arithmetic (the default), else numpy. ``in_place``:
     noise the step's observation in its own buffer, for use right after ReferenceWindow, whose
     observation is a fresh buffer every call (make_env composes them so; saves a (B, 638) copy).
     """
 
-    def __init__(self, noise: NoiseConfig, generator: torch.Generator, *, in_place: bool = False) -> None:
+    def __init__(self, noise: NoiseConfig, generator: torch.Generator, *, in_place: bool = False, kernels: bool = True) -> None:
         super().__init__(in_keys=[keys.OBSERVATION], out_keys=[keys.OBSERVATION])
         self.noise = noise
         self.generator = generator
         self.in_place = in_place
+        self.kernels = kernels
 
     def _apply_transform(self, observation: torch.Tensor) -> torch.Tensor:
-        return add_observation_noise(observation, self.noise, self.generator, in_place=self.in_place)
+        return add_observation_noise(observation, self.noise, self.generator, in_place=self.in_place, kernels=self.kernels)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         """Transform._call for the one key, without its generic key loop."""
@@ -189,14 +212,16 @@ class ObservationNoise(Transform):
             return self._call(tensordict_reset)
         ids = reset.reshape(-1).nonzero().squeeze(-1)
         observation = tensordict_reset.get(keys.OBSERVATION).clone()
-        observation[ids] = add_observation_noise(observation[ids], self.noise, self.generator)
+        observation[ids] = add_observation_noise(observation[ids], self.noise, self.generator, kernels=self.kernels)
         tensordict_reset.set(keys.OBSERVATION, observation)
         return tensordict_reset
 
     def reset_rows(self, rows: dict) -> dict:
         """Noise just the k reset rows (a flat dict {key: (k, ...) tensor}, or a TensorDict): the same
         (k, 30) draw as :meth:`_reset` makes."""
-        rows[keys.OBSERVATION] = add_observation_noise(rows[keys.OBSERVATION], self.noise, self.generator, in_place=self.in_place)
+        rows[keys.OBSERVATION] = add_observation_noise(
+            rows[keys.OBSERVATION], self.noise, self.generator, in_place=self.in_place, kernels=self.kernels
+        )
         return rows
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:

@@ -316,8 +316,15 @@ class Imitation:
 
     def after_step(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
         """Advance the clip time; put diverged envs (B,) back on their reference (counted), then measure."""
-        s = self._state
         prev_tau = None if self._m is None else self._m.tau
+        self._advance(physics, diverged)
+        self._m = self._measure(physics, prev_tau=prev_tau)
+        self._state.fresh[:] = False
+        self._stale = False
+
+    def _advance(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
+        """after_step's bookkeeping: clip time and step count + 1; diverged envs (B,) back on their reference (counted)."""
+        s = self._state
         s.clip_time += 1
         s.step_count += 1
         self._target = None
@@ -326,9 +333,6 @@ class Imitation:
         if bad.size:
             self.diverged_count += int(bad.size)
             self._set_reference_state(physics, bad)
-        self._m = self._measure(physics, prev_tau=prev_tau)
-        s.fresh[:] = False
-        self._stale = False
 
     def _measure(self, physics, prev_tau: np.ndarray | None = None, rows: np.ndarray | None = None) -> RobotMeasurement:  # noqa: ANN001
         """Read the robot (all B envs, or ``rows`` (k,)); dtau = tau - prev_tau, 0 where fresh or prev_tau is None.
@@ -459,6 +463,16 @@ def imitation(
     randomization: RandomizationConfig,
     bank: ClipBank,
     clip_weights: np.ndarray | None = None,
+    kernels: bool = True,
 ) -> Imitation:
-    """The paper's imitation task (its variants: task.init, task.action_mode, ...)."""
-    return Imitation(task=task, reference=reference, randomization=randomization, bank=bank, clip_weights=clip_weights)
+    """The paper's imitation task (its variants: task.init, task.action_mode, ...).
+
+    kernels: the per-step math in compiled kernels (envs/tasks/compiled.py, the default); False: this
+    module's numpy implementation, the reference (the same outputs and draws, slower).
+    """
+    arguments = {"task": task, "reference": reference, "randomization": randomization, "bank": bank, "clip_weights": clip_weights}
+    if kernels:
+        from envs.tasks.compiled import CompiledImitation  # noqa: PLC0415 (it subclasses Imitation)
+
+        return CompiledImitation(**arguments)
+    return Imitation(**arguments)

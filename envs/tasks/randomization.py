@@ -17,6 +17,7 @@ import dataclasses
 import numpy as np
 
 from envs.config import PushConfig, RandomizationConfig
+from envs.kernels import push_schedule_kernel
 
 #: Scales are clipped to this band so that a far tail sample can never make a mass or size <= 0.
 SCALE_BAND = (0.5, 1.5)
@@ -92,7 +93,14 @@ class Pushes:
         self.left = np.maximum(self.left - 1, 0)
         self.wrench[self.left == 0] = 0.0
         self.wait -= 1
-        start = np.flatnonzero(self.wait <= 0)
+        return self._start(np.flatnonzero(self.wait <= 0), rng)
+
+    def step_compiled(self, rng: np.random.Generator) -> np.ndarray:
+        """:meth:`step` with its schedule arithmetic in one compiled call (envs/kernels.py); the same draws."""
+        return self._start(push_schedule_kernel(self.wait, self.left, self.wrench), rng)
+
+    def _start(self, start: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Start the pushes of envs ``start`` (n,) (their wrench and duration, the wait after); the wrench (B, 6)."""
         if start.size:
             self.wrench[start] = self._sample_wrench(start.size, rng)
             self.left[start] = self._steps(self.cfg.duration, start.size, rng)

@@ -1,0 +1,257 @@
+"""Compiled (numba) kernels of the env's per-step math: one call over the B envs instead of tens of numpy calls.
+
+At B = 256 each numpy call costs 1-3 us whatever it computes (envs/README.md, performance pass 3), so
+the task's ~150 calls a step cost ~2 ms of main-thread CPU. Each kernel here is one loop over the
+envs (``@njit(cache=True, nogil=True)``, compiled once per machine into ``envs/__pycache__``).
+
+The numpy implementations stay the reference (envs/tasks/imitation.py, envs/tasks/rewards.py,
+envs/transforms.py); tests/test_env_kernels.py compares every output on a rollout with resets:
+the same float64 formulas term by term (equal to ~1e-15), exactly equal flags and indices. Random
+draws stay outside (numpy's Generator and torch's), passed in, so seeding and determinism are as before.
+
+Layouts (the task's; see envs/tasks/compiled.py):
+- ``cols`` (int64, 52): base_z (1), quat (4), q_j (12), lin_vel (3), omega (3), dq_j (12), tau (12), touch (5:
+  four feet, then the trunk) as column indices into qpos, qpos, qpos, qvel, qvel, qvel, sensordata, sensordata.
+- ``params`` (float64, 22): the reward's 10 constants and 5 weights, then the termination thresholds
+  (min_height, cos(max_tilt), trunk_contact 0/1, max_height_error, max_posture_error^2, 12 max_joint_error^2)
+  and the episode length in steps (see :func:`pack_params`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from envs.config import TaskConfig
+
+ROBOT_STATE_DIM = 30
+X_REF_DIM = 19
+NUM_JOINTS = 12
+NUM_TERMS = 5  # r_v, r_h, r_b, r_tau, r_j (envs/tasks/rewards.py TERMS order)
+NUM_PARAMS = 22
+
+# column layout of ``cols``
+_Z, _QUAT, _QJ, _LV, _OM, _DQ, _TAU, _TOUCH = 0, 1, 5, 17, 20, 23, 35, 47
+NUM_COLS = 52
+
+
+def pack_params(task: TaskConfig, episode_steps: int) -> np.ndarray:
+    """The reward and termination constants as one float64 (22,) array (layout in the module docstring)."""
+    r, w, t = task.reward, task.reward.weights, task.termination
+    return np.array(
+        [
+            r.velocity_scale, r.height_scale, r.posture_scale, r.torque_coef, r.torque_rate_coef,
+            r.torque_mix, r.joint_pos_scale, r.joint_vel_scale, r.joint_pos_weight, r.joint_vel_weight,
+            w.r_v, w.r_h, w.r_b, w.r_tau, w.r_j,
+            t.min_height, np.cos(t.max_tilt), 1.0 if t.trunk_contact else 0.0, t.max_height_error,
+            t.max_posture_error**2, NUM_JOINTS * t.max_joint_error**2, float(episode_steps),
+        ],
+        dtype=np.float64,
+    )  # fmt: skip
+
+
+@njit(cache=True, nogil=True)
+def local_time(clip_index: int, clip_time: int, lengths: np.ndarray, loop: np.ndarray) -> int:
+    """The end-of-clip rule (envs/reference.py): t mod L on a looping clip, else min(t, L - 1)."""
+    length = lengths[clip_index]
+    if loop[clip_index]:
+        return clip_time % length
+    return min(clip_time, length - 1)
+
+
+@njit(cache=True, nogil=True)
+def q_des_kernel(
+    action: np.ndarray, base: np.ndarray, residual: bool, scale: float, lower: np.ndarray, upper: np.ndarray,
+    clip_index: np.ndarray, clip_time: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, loop: np.ndarray,
+    x_ref: np.ndarray,
+) -> np.ndarray:  # fmt: skip
+    """q_des (B, 12) rad = clip(base + scale * action, lower, upper) (NaN passes, as np.clip).
+
+    action (B, 12) float64; base (12,) the nominal pose (absolute mode) or, with ``residual``,
+    qj_hat at clip time t + 1 from x_ref (F, 19) float32.
+    """
+    b = action.shape[0]
+    q_des = np.empty((b, NUM_JOINTS))
+    g = 0
+    for i in range(b):
+        if residual:
+            c = clip_index[i]
+            g = offsets[c] + local_time(c, clip_time[i] + 1, lengths, loop)
+        for j in range(NUM_JOINTS):
+            ref = np.float64(x_ref[g, 7 + j]) if residual else base[j]
+            v = ref + scale * action[i, j]
+            if v < lower[j]:
+                v = lower[j]
+            elif v > upper[j]:
+                v = upper[j]
+            q_des[i, j] = v
+    return q_des
+
+
+@njit(cache=True, nogil=True)
+def push_schedule_kernel(wait: np.ndarray, left: np.ndarray, wrench: np.ndarray) -> np.ndarray:
+    """Advance the push schedule one step in place (envs/tasks/randomization.py Pushes.step, before its draws).
+
+    left = max(left - 1, 0); a finished push's wrench (B, 6) is zeroed; wait -= 1. Returns the ids
+    (int64) whose next push starts now (wait <= 0), for which the caller draws.
+    """
+    b = wait.shape[0]
+    start = np.empty(b, dtype=np.int64)
+    n = 0
+    for i in range(b):
+        left[i] = max(left[i] - 1, 0)
+        if left[i] == 0:
+            wrench[i, :] = 0.0
+        wait[i] -= 1
+        if wait[i] <= 0:
+            start[n] = i
+            n += 1
+    return start[:n]
+
+
+@njit(cache=True, nogil=True)
+def observe_kernel(
+    rows: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, sensors: np.ndarray, cols: np.ndarray,
+    tau_prev: np.ndarray, fresh: np.ndarray, use_prev_tau: bool, update_tau: bool, diverged: np.ndarray,
+    clip_index: np.ndarray, clip_time: np.ndarray, step_count: np.ndarray, friction: np.ndarray, mass_scale: np.ndarray,
+    offsets: np.ndarray, lengths: np.ndarray, loop: np.ndarray, skill_of_clip: np.ndarray,
+    x_ref: np.ndarray, joint_vel: np.ndarray, ext: np.ndarray, starts: np.ndarray, horizon: int,
+    params: np.ndarray, with_reward: bool,
+    robot_state: np.ndarray, observation: np.ndarray, privileged: np.ndarray, reference: np.ndarray,
+    base_velocity: np.ndarray, foot_contact: np.ndarray, out_clip_index: np.ndarray, out_clip_time: np.ndarray,
+    out_skill: np.ndarray, out_step_count: np.ndarray, out_diverged: np.ndarray,
+    terms: np.ndarray, total: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
+) -> None:  # fmt: skip
+    """Measure, observe, and (``with_reward``) reward and terminate envs ``rows`` (k,), written into the outputs (k rows).
+
+    The task's ``_measure`` + ``get_observation`` + ``get_reward`` + ``get_termination`` (envs/tasks/imitation.py),
+    for row r = rows[i] of the (B, ...) state arrays:
+    - rotation R(q) of the trunk quaternion; r_g = -R[2, :]; trunk-frame velocity R^T v; yaw-frame
+      velocity (forward, lateral, yaw rate (R omega)_z); tau and dtau = tau - tau_prev[r] (0 where
+      fresh or not ``use_prev_tau``); with ``update_tau`` tau_prev[r] = tau; touch > 0 N.
+    - robot_state (k, 30) f32 = q_j, dq_j, omega, r_g; observation (k, 30 + 19 pad) f32: the same 30, the
+      window x_ref[t+1 .. t+N] of ``ext`` (E, 19) from row starts[clip] + local t, zeros to the end;
+      privileged (k, 10) f32; reference (k, 19) = x_ref[g]; base_velocity (k, 3) f32; foot_contact (k, 4);
+      clip index / time, skill, step count (k, 1), diverged (k, 1).
+    - terms (5, k) float64 eq. (2)-(6) and total (k,) eq. (1), 0 where diverged; terminated (k,) (fall,
+      drift, diverged) and truncated (k,) (time limit, end of a non-looping clip).
+    """
+    k = rows.shape[0]
+    width = observation.shape[1]
+    n_win = horizon * X_REF_DIM
+    vs, hs, ps, tc, trc, mix, jps, jvs, jpw, jvw = params[0], params[1], params[2], params[3], params[4], params[5], params[6], params[7], params[8], params[9]  # noqa: E501
+    tmp = np.empty(ROBOT_STATE_DIM)
+    tau = np.empty(NUM_JOINTS)
+    dtau = np.empty(NUM_JOINTS)
+    for i in range(k):
+        r = rows[i]
+        w, x, y, z = qpos[r, cols[_QUAT]], qpos[r, cols[_QUAT + 1]], qpos[r, cols[_QUAT + 2]], qpos[r, cols[_QUAT + 3]]
+        r00 = 1.0 - 2.0 * (y * y + z * z)
+        r01 = 2.0 * (x * y - w * z)
+        r02 = 2.0 * (x * z + w * y)
+        r10 = 2.0 * (x * y + w * z)
+        r11 = 1.0 - 2.0 * (x * x + z * z)
+        r12 = 2.0 * (y * z - w * x)
+        r20 = 2.0 * (x * z - w * y)
+        r21 = 2.0 * (y * z + w * x)
+        r22 = 1.0 - 2.0 * (x * x + y * y)
+        vx, vy, vz = qvel[r, cols[_LV]], qvel[r, cols[_LV + 1]], qvel[r, cols[_LV + 2]]
+        ox, oy, oz = qvel[r, cols[_OM]], qvel[r, cols[_OM + 1]], qvel[r, cols[_OM + 2]]
+        norm = max(np.hypot(r00, r10), 1e-12)
+        c, s = r00 / norm, r10 / norm
+        v0, v1, v2 = c * vx + s * vy, c * vy - s * vx, r20 * ox + r21 * oy + r22 * oz
+        g0, g1, g2 = -r20, -r21, -r22  # r_g
+        height = qpos[r, cols[_Z]]
+        for j in range(NUM_JOINTS):
+            tmp[j] = qpos[r, cols[_QJ + j]]
+            tmp[NUM_JOINTS + j] = qvel[r, cols[_DQ + j]]
+            tau[j] = sensors[r, cols[_TAU + j]]
+            dtau[j] = 0.0 if (fresh[r] or not use_prev_tau) else tau[j] - tau_prev[r, j]
+            if update_tau:
+                tau_prev[r, j] = tau[j]
+        tmp[24], tmp[25], tmp[26], tmp[27], tmp[28], tmp[29] = ox, oy, oz, g0, g1, g2
+        for j in range(ROBOT_STATE_DIM):
+            robot_state[i, j] = tmp[j]
+            observation[i, j] = tmp[j]
+        # the reference: window, frame, target
+        ci = clip_index[r]
+        local = local_time(ci, clip_time[r], lengths, loop)
+        g = offsets[ci] + local
+        start = starts[ci] + local
+        for f in range(horizon):
+            for j in range(X_REF_DIM):
+                observation[i, ROBOT_STATE_DIM + f * X_REF_DIM + j] = ext[start + f, j]
+        for j in range(ROBOT_STATE_DIM + n_win, width):
+            observation[i, j] = 0.0
+        for j in range(X_REF_DIM):
+            reference[i, j] = x_ref[g, j]
+        for j in range(4):
+            foot_contact[i, j] = sensors[r, cols[_TOUCH + j]] > 0.0
+        trunk_touch = sensors[r, cols[_TOUCH + 4]] > 0.0
+        privileged[i, 0] = r00 * vx + r10 * vy + r20 * vz
+        privileged[i, 1] = r01 * vx + r11 * vy + r21 * vz
+        privileged[i, 2] = r02 * vx + r12 * vy + r22 * vz
+        privileged[i, 3] = height
+        privileged[i, 4] = friction[r]
+        privileged[i, 5] = mass_scale[r]
+        for j in range(4):
+            privileged[i, 6 + j] = 1.0 if foot_contact[i, j] else 0.0
+        base_velocity[i, 0], base_velocity[i, 1], base_velocity[i, 2] = v0, v1, v2
+        out_clip_index[i] = ci
+        out_clip_time[i] = clip_time[r]
+        out_skill[i] = skill_of_clip[ci]
+        out_step_count[i, 0] = step_count[r]
+        out_diverged[i, 0] = diverged[r]
+        if not with_reward:
+            continue
+        # eq. (2)-(6) against x_ref[g] (float64) and dq_j_hat = joint_vel[g]
+        e_v = (v0 - x_ref[g, 0]) ** 2 + (v1 - x_ref[g, 1]) ** 2 + (v2 - x_ref[g, 2]) ** 2
+        e_b = (g0 - x_ref[g, 3]) ** 2 + (g1 - x_ref[g, 4]) ** 2 + (g2 - x_ref[g, 5]) ** 2
+        e_h = height - np.float64(x_ref[g, 6])
+        e_tau, e_dtau, e_q, e_dq = 0.0, 0.0, 0.0, 0.0
+        for j in range(NUM_JOINTS):
+            e_tau += (tc * tau[j]) ** 2
+            e_dtau += (trc * dtau[j]) ** 2
+            e_q += (tmp[j] - x_ref[g, 7 + j]) ** 2
+            e_dq += (tmp[NUM_JOINTS + j] - joint_vel[g, j]) ** 2
+        keep = not diverged[r]
+        t0 = np.exp(-vs * e_v) if keep else 0.0
+        t1 = np.exp(-hs * e_h**2) if keep else 0.0
+        t2 = np.exp(-ps * e_b) if keep else 0.0
+        t3 = mix * np.exp(-e_tau) + (1.0 - mix) * np.exp(-e_dtau) if keep else 0.0
+        t4 = jpw * np.exp(-jps * e_q) + jvw * np.exp(-jvs * e_dq) if keep else 0.0
+        terms[0, i], terms[1, i], terms[2, i], terms[3, i], terms[4, i] = t0, t1, t2, t3, t4
+        total[i] = 0.0 + params[10] * t0 + params[11] * t1 + params[12] * t2 + params[13] * t3 + params[14] * t4
+        fall = (height < params[15]) or (-g2 < params[16]) or (params[17] > 0.0 and trunk_touch)
+        drift = (abs(e_h) > params[18]) or (e_b > params[19]) or (e_q > params[20])
+        terminated[i] = fall or drift or diverged[r]
+        clip_end = (not loop[ci]) and clip_time[r] >= lengths[ci] - 1
+        truncated[i] = step_count[r] >= params[21] or clip_end
+
+
+@njit(cache=True, nogil=True)
+def noise_kernel(out: np.ndarray, draw: np.ndarray, scale: np.ndarray, posture: bool) -> None:
+    """Table 2's observation noise in place on out (k, >= 30) float32, from standard normals draw (k, 30) float32.
+
+    envs/transforms.py add_observation_noise: q_j, dq_j, omega += draw * std (float32); r_g rotated by the
+    rotation vector draw[27:30] * posture (Rodrigues, float64) and renormalized.
+    """
+    for i in range(out.shape[0]):
+        for j in range(27):
+            out[i, j] += draw[i, j] * scale[j]
+        if not posture:
+            continue
+        k0 = np.float64(draw[i, 27] * scale[27])
+        k1 = np.float64(draw[i, 28] * scale[28])
+        k2 = np.float64(draw[i, 29] * scale[29])
+        v0, v1, v2 = np.float64(out[i, 27]), np.float64(out[i, 28]), np.float64(out[i, 29])
+        angle = np.sqrt(k0 * k0 + k1 * k1 + k2 * k2)
+        a = max(angle, 1e-12)
+        k0, k1, k2 = k0 / a, k1 / a, k2 / a
+        cos, sin = np.cos(angle), np.sin(angle)
+        dot = (k0 * v0 + k1 * v1 + k2 * v2) * (1.0 - cos)
+        r0 = v0 * cos + (k1 * v2 - k2 * v1) * sin + k0 * dot
+        r1 = v1 * cos + (k2 * v0 - k0 * v2) * sin + k1 * dot
+        r2 = v2 * cos + (k0 * v1 - k1 * v0) * sin + k2 * dot
+        n = max(np.sqrt(r0 * r0 + r1 * r1 + r2 * r2), 1e-12)
+        out[i, 27], out[i, 28], out[i, 29] = r0 / n, r1 / n, r2 / n

@@ -1,0 +1,152 @@
+"""The imitation task with its per-step math in compiled kernels (envs/kernels.py): the default of make_env.
+
+:class:`CompiledImitation` is :class:`envs.tasks.imitation.Imitation` (same protocol, same outputs, same
+random draws) with ``before_step`` (q_des, the push schedule), the measurement, ``get_observation``,
+``get_reward`` and ``get_termination`` each one numba call over the envs instead of tens of numpy calls.
+``after_step`` computes everything a step outputs in that one call; the getters hand out its arrays
+(fresh every step). The numpy class stays the reference: tests/test_env_kernels.py compares the two.
+
+The observation buffer: the kernel writes the robot state and the reference window straight into a
+(k, 30 + 19 * pad_to) float32 array, the layout of keys.OBSERVATION, and ``reference_window`` is a view
+of its window columns; :meth:`assembled_observation` gives that buffer back, so that ReferenceWindow
+(envs/transforms.py) need not copy the window again.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs import kernels
+from envs.go1 import constants as go1
+from envs.tasks.imitation import PRIVILEGED_DIM, ROBOT_STATE_DIM, Imitation
+from envs.tasks.rewards import TERMS
+from platform.motion.clip import X_REF_DIM
+
+
+def _columns(index, touch: np.ndarray) -> np.ndarray:  # noqa: ANN001 (RobotIndex)
+    """The kernels' ``cols`` (52,) int64 (layout in envs/kernels.py)."""
+    parts = [
+        [index.root_qpos[2]], index.root_qpos[3:], index.joint_qpos, index.root_qvel[:3], index.root_qvel[3:],
+        index.joint_qvel, index.torque, touch,
+    ]  # fmt: skip
+    cols = np.concatenate([np.asarray(p, dtype=np.int64).reshape(-1) for p in parts])
+    assert cols.shape == (kernels.NUM_COLS,), cols.shape
+    return cols
+
+
+class CompiledImitation(Imitation):
+    """:class:`Imitation` on compiled kernels; the constructor takes Imitation's arguments."""
+
+    def __init__(self, *, reference, **arguments) -> None:  # noqa: ANN001, ANN003 (Imitation's)
+        super().__init__(reference=reference, **arguments)
+        self.pad_to = reference.pad_to
+        self._params = kernels.pack_params(self.cfg, self.episode_steps)
+        self._ext, self._starts = self.bank.extended_frames(self.horizon)
+        self._outputs: tuple[dict, np.ndarray, dict, np.ndarray, np.ndarray] | None = None
+        self._assembled: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def bind(self, physics) -> None:  # noqa: ANN001 (BatchedPhysics-like)
+        super().bind(physics)
+        self._col_array = _columns(physics.index, self._touch)
+        self._tau_prev = np.zeros((physics.num_envs, go1.NUM_JOINTS))
+        self._have_tau = False  # the numpy class's "prev_tau is None": dtau = 0 for every env
+        self._all_rows = np.arange(physics.num_envs)
+        self._outputs = None
+
+    # --- stepping -------------------------------------------------------------------------------
+    def before_step(self, action: np.ndarray, physics, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:  # noqa: ANN001
+        s, bank = self._state, self.bank
+        q_des = kernels.q_des_kernel(
+            np.ascontiguousarray(action, dtype=np.float64), go1.STAND_JOINTS, self.cfg.action_mode == "residual",
+            float(self.cfg.action_scale), go1.JOINT_LOWER, go1.JOINT_UPPER, s.clip_index, s.clip_time,
+            bank.offsets, bank.lengths, bank.loop, bank.x_ref,
+        )  # fmt: skip
+        wrench = self._pushes.step_compiled(rng) if self.randomization.push.enabled else None
+        return q_des, wrench
+
+    def after_step(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
+        """Advance the clip time, put diverged envs back on their reference, then measure, observe, reward
+        and terminate every env in one kernel call (the getters return its arrays)."""
+        self._advance(physics, diverged)
+        self._outputs = self._observe(physics, self._all_rows, use_prev_tau=self._have_tau, with_reward=True)
+        self._have_tau = True
+        self._state.fresh[:] = False
+        self._stale = False
+
+    def initialize_episode(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
+        super().initialize_episode(physics, env_ids, rng)
+        self._m = None  # the numpy class's measurement is not used here
+        if env_ids.shape[0] == physics.num_envs:  # as Imitation: everyone measured afresh, dtau = 0
+            self._outputs = self._observe(physics, self._all_rows, use_prev_tau=False, with_reward=True)
+            self._have_tau = True
+            self._stale = False
+
+    def _measure(self, physics, prev_tau: np.ndarray | None = None, rows: np.ndarray | None = None):  # noqa: ANN001, ANN202
+        """Not used on this class's paths (its kernels measure); kept callable for Imitation's code."""
+        return super()._measure(physics, prev_tau, rows)
+
+    def _observe(self, physics, rows: np.ndarray, *, use_prev_tau: bool, with_reward: bool) -> tuple:  # noqa: ANN001
+        """One kernel call for envs ``rows`` (k,): (observation dict, total (k,), terms {name: (k,)},
+        terminated (k,), truncated (k,)); the last four are only filled ``with_reward``."""
+        k, s, bank = rows.shape[0], self._state, self.bank
+        f32 = np.float32
+        obs = {
+            "robot_state": np.empty((k, ROBOT_STATE_DIM), f32),
+            "privileged": np.empty((k, PRIVILEGED_DIM), f32),
+            "reference": np.empty((k, X_REF_DIM), f32),
+            "base_velocity": np.empty((k, 3), f32),
+            "foot_contact": np.empty((k, 4), np.bool_),
+            "clip_index": np.empty(k, np.int64),
+            "clip_time": np.empty(k, np.int64),
+            "skill_index": np.empty(k, np.int64),
+            "step_count": np.empty((k, 1), np.int64),
+            "diverged": np.empty((k, 1), np.bool_),
+        }
+        buffer = np.empty((k, ROBOT_STATE_DIM + X_REF_DIM * self.pad_to), f32)
+        terms, total = np.empty((kernels.NUM_TERMS, k)), np.empty(k)
+        terminated, truncated = np.empty(k, np.bool_), np.empty(k, np.bool_)
+        kernels.observe_kernel(
+            rows, physics.qpos, physics.qvel, physics.sensordata, self._col_array,
+            self._tau_prev, s.fresh, use_prev_tau, with_reward, self._diverged,
+            s.clip_index, s.clip_time, s.step_count, s.friction, s.trunk_mass_scale,
+            bank.offsets, bank.lengths, bank.loop, bank.skill_index,
+            bank.x_ref, bank.joint_vel, self._ext, self._starts, self.horizon,
+            self._params, with_reward,
+            obs["robot_state"], buffer, obs["privileged"], obs["reference"], obs["base_velocity"], obs["foot_contact"],
+            obs["clip_index"], obs["clip_time"], obs["skill_index"], obs["step_count"], obs["diverged"],
+            terms, total, terminated, truncated,
+        )  # fmt: skip
+        window = buffer[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * self.horizon].reshape(k, self.horizon, X_REF_DIM)
+        obs = {"robot_state": obs.pop("robot_state"), "reference_window": window, **obs}  # observation_shapes' order
+        self._assembled = [*self._assembled[-1:], (window, buffer)]
+        return obs, total, dict(zip(TERMS, terms)), terminated, truncated
+
+    def assembled_observation(self, window: np.ndarray) -> np.ndarray | None:
+        """The (k, 30 + 19 * pad_to) float32 buffer of one of the last two observations whose
+        ``reference_window`` is ``window`` (the same object): columns 0-29 hold that observation's
+        robot state, then the window, then zeros (keys.OBSERVATION's layout); None otherwise. Given
+        once: a second call for the same window gets None (each buffer is one output's, noised in place)."""
+        for i, (view, buffer) in enumerate(self._assembled):
+            if view is window:
+                del self._assembled[i]
+                return buffer
+        return None
+
+    # --- outputs ----------------------------------------------------------------------------------
+    def get_observation(self, physics, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:  # noqa: ANN001
+        if rows is not None:
+            return self._observe(physics, np.asarray(rows, dtype=np.int64), use_prev_tau=False, with_reward=False)[0]
+        if self._stale or self._outputs is None:  # after a partial reset, observing everyone: re-measure
+            self._outputs = self._observe(physics, self._all_rows, use_prev_tau=False, with_reward=True)
+            self._have_tau, self._stale = True, False
+        return dict(self._outputs[0])
+
+    def get_reward(self, physics) -> tuple[np.ndarray, dict[str, np.ndarray]]:  # noqa: ANN001
+        if self._outputs is None:
+            self.get_observation(physics)
+        return self._outputs[1], dict(self._outputs[2])
+
+    def get_termination(self, physics) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+        if self._outputs is None:
+            self.get_observation(physics)
+        return self._outputs[3], self._outputs[4]

@@ -1,0 +1,91 @@
+"""The compiled kernels (envs/kernels.py, envs/tasks/compiled.py) give what the numpy reference gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from envs import demo_clips
+from envs.config import NoiseConfig, compose_config
+from envs.factory import make_env
+from envs.tasks.compiled import CompiledImitation
+from envs.tasks.imitation import Imitation
+from envs.transforms import add_observation_noise
+from platform import keys
+
+FLOAT_RTOL = 1e-6
+
+
+def _run(kernels: bool, overrides: list[str], actions: torch.Tensor, num_envs: int) -> list:
+    """[reset root, step, reset root, step, ...] TensorDicts of step_and_maybe_reset (partial resets)."""
+    cfg = compose_config(["env.threads=1", *overrides])
+    env = make_env(cfg, demo_clips.demo_clips(), num_envs=num_envs, seed=3, kernels=kernels)
+    assert isinstance(env.base_env.task, CompiledImitation) is kernels
+    td = env.reset()
+    out = [td.clone()]
+    for a in actions:
+        td.set(keys.ACTION, a)
+        step, td = env.step_and_maybe_reset(td)
+        out += [step.clone(), td.clone()]
+    return out
+
+
+def _assert_close_runs(fast: list, reference: list) -> None:
+    """Key by key: floats to rtol 1e-6 (atol 1e-6 for values near 0), every other dtype exactly equal."""
+    for a, b in zip(fast, reference):
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
+        for key in a.keys(True, True):
+            x, y = a[key], b[key]
+            assert x.dtype == y.dtype and x.shape == y.shape, key
+            if x.is_floating_point():
+                torch.testing.assert_close(x, y, rtol=FLOAT_RTOL, atol=1e-6, msg=str(key))
+            else:
+                assert torch.equal(x, y), key
+
+
+@pytest.mark.parametrize("action_mode", ["absolute", "residual"])
+def test_compiled_task_equals_the_numpy_task_on_a_rollout_with_resets(action_mode: str) -> None:
+    # N(0, 2^2) actions at scale 0.5 make the robots fall: many partial resets, each with new domain draws
+    b, steps = 16, 60
+    actions = 2.0 * torch.randn(steps, b, 12, generator=torch.Generator().manual_seed(0))
+    overrides = ["randomization=paper", f"task.action_mode={action_mode}"]
+    fast, reference = (_run(k, overrides, actions, b) for k in (True, False))
+    steps_with = {key: sum(bool(s["next", key].any()) for s in reference[1::2]) for key in (keys.TERMINATED, keys.TRUNCATED)}
+    partial = sum(0 < int(s["next", keys.DONE].sum()) < b for s in reference[1::2])
+    assert partial >= 10 and steps_with[keys.TERMINATED] >= 5 and steps_with[keys.TRUNCATED] >= 2, (partial, steps_with)
+    _assert_close_runs(fast, reference)
+    # the noise is on: the policy's robot state differs from the true one, by the same draw on both
+    last = fast[-2]["next"]
+    assert not torch.equal(last[keys.OBSERVATION][:, :30], last[keys.ROBOT_STATE])
+
+
+def test_compiled_observation_is_the_assembled_window_without_a_copy_once() -> None:
+    cfg = compose_config(["env.threads=1", "randomization=paper"])
+    env = make_env(cfg, demo_clips.demo_clips(), num_envs=4, seed=0)
+    task, physics = env.base_env.task, env.base_env.physics
+    obs = task.get_observation(physics)
+    buffer = task.assembled_observation(obs["reference_window"])
+    assert buffer is not None and buffer.shape == (4, 638)
+    np.testing.assert_array_equal(buffer[:, :30], obs["robot_state"])
+    np.testing.assert_array_equal(buffer[:, 30:].reshape(4, 32, 19), obs["reference_window"])
+    assert task.assembled_observation(obs["reference_window"]) is None  # handed out once
+    assert task.assembled_observation(obs["reference_window"].copy()) is None  # only the task's own view
+
+
+def test_noise_kernel_equals_numpy_noise() -> None:
+    rng = np.random.default_rng(0)
+    obs = rng.standard_normal((64, 638)).astype(np.float32)
+    obs[:, 27:30] /= np.linalg.norm(obs[:, 27:30], axis=1, keepdims=True)
+    noise = NoiseConfig(joint_pos=0.002, joint_vel=0.3, posture=0.1, angular_velocity=0.3)
+    fast, ref = (
+        add_observation_noise(torch.from_numpy(obs), noise, torch.Generator().manual_seed(1), kernels=k).numpy() for k in (True, False)
+    )
+    np.testing.assert_array_equal(fast[:, :27], ref[:, :27])  # float32 adds of the same draw: bit for bit
+    np.testing.assert_allclose(fast[:, 27:30], ref[:, 27:30], rtol=1e-6, atol=1e-7)
+    np.testing.assert_array_equal(fast[:, 30:], obs[:, 30:])  # the window is never noised
+    assert np.abs(fast[:, 27:30] - obs[:, 27:30]).max() > 0.01  # and r_g was rotated
+
+
+def test_task_classes_share_the_protocol() -> None:
+    assert issubclass(CompiledImitation, Imitation)
