@@ -255,3 +255,103 @@ def noise_kernel(out: np.ndarray, draw: np.ndarray, scale: np.ndarray, posture: 
         r2 = v2 * cos + (k0 * v1 - k1 * v0) * sin + k2 * dot
         n = max(np.sqrt(r0 * r0 + r1 * r1 + r2 * r2), 1e-12)
         out[i, 27], out[i, 28], out[i, 29] = r0 / n, r1 / n, r2 / n
+
+
+@njit(cache=True, nogil=True)
+def episode_start_kernel(
+    env_ids: np.ndarray, mass_normal: np.ndarray, mass_std: float, fixed_bodies: np.ndarray,
+    size_normal: np.ndarray, size_std: float, fixed_geoms: np.ndarray, band_low: float, band_high: float,
+    friction_draw: np.ndarray, u_clip: np.ndarray, clip_cdf: np.ndarray, u_start: np.ndarray,
+    clip_index: np.ndarray, clip_time: np.ndarray, step_count: np.ndarray, fresh: np.ndarray,
+    friction: np.ndarray, trunk_mass_scale: np.ndarray, trunk_body: int,
+    offsets: np.ndarray, lengths: np.ndarray, loop: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarray,
+    joint_pos: np.ndarray, base_lin_vel: np.ndarray, base_ang_vel: np.ndarray, joint_vel: np.ndarray,
+    root_qpos: np.ndarray, joint_qpos: np.ndarray, root_qvel: np.ndarray, joint_qvel: np.ndarray,
+    mass_scale: np.ndarray, size_scale: np.ndarray, qpos: np.ndarray, qvel: np.ndarray,
+) -> None:  # fmt: skip
+    """The task's episode start for envs env_ids (k,) from the draws made by the caller (Imitation.initialize_episode):
+
+    - scales (k, nbody) / (k, ngeom) = clip(1 + std * normal, band), 1 on fixed entries (mass_normal /
+      size_normal of 0 rows: scale 1 everywhere); friction[env] = friction_draw (if k draws);
+    - clip = searchsorted(clip_cdf, u_clip, side="right"), start frame floor(u_start * span) (span L on a
+      looping clip, L - 1 else; no u_start: frame 0); clip_index, clip_time, step_count = 0, fresh, trunk mass scale;
+    - qpos (k, nq), qvel (k, nv): the reference state at the start frame (Imitation.reference_state).
+    """
+    k = env_ids.shape[0]
+    for i in range(k):
+        e = env_ids[i]
+        for j in range(mass_scale.shape[1]):
+            v = 1.0
+            if mass_normal.shape[0] > 0 and not fixed_bodies[j]:
+                v = min(max(1.0 + mass_std * mass_normal[i, j], band_low), band_high)
+            mass_scale[i, j] = v
+        for j in range(size_scale.shape[1]):
+            v = 1.0
+            if size_normal.shape[0] > 0 and not fixed_geoms[j]:
+                v = min(max(1.0 + size_std * size_normal[i, j], band_low), band_high)
+            size_scale[i, j] = v
+        if mass_normal.shape[0] > 0:
+            trunk_mass_scale[e] = mass_scale[i, trunk_body]
+        if friction_draw.shape[0] > 0:
+            friction[e] = friction_draw[i]
+        c = 0
+        while c < clip_cdf.shape[0] - 1 and clip_cdf[c] <= u_clip[i]:
+            c += 1
+        t = 0
+        if u_start.shape[0] > 0:
+            span = lengths[c] if loop[c] else lengths[c] - 1
+            t = np.int64(np.floor(u_start[i] * span))
+        clip_index[e], clip_time[e], step_count[e], fresh[e] = c, t, 0, True
+        g = offsets[c] + local_time(c, t, lengths, loop)
+        qpos[i, :] = 0.0
+        qvel[i, :] = 0.0
+        for j in range(3):
+            qpos[i, root_qpos[j]] = base_pos[g, j] * (1.0 if j == 2 else 0.0)
+            qvel[i, root_qvel[j]] = base_lin_vel[g, j]
+            qvel[i, root_qvel[3 + j]] = base_ang_vel[g, j]
+        for j in range(4):
+            qpos[i, root_qpos[3 + j]] = base_quat[g, j]
+        for j in range(NUM_JOINTS):
+            qpos[i, joint_qpos[j]] = joint_pos[g, j]
+            qvel[i, joint_qvel[j]] = joint_vel[g, j]
+
+
+@njit(cache=True, nogil=True)
+def reset_writes_kernel(
+    ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, reset_row: np.ndarray, state: np.ndarray,
+    warning: np.ndarray, warnings_seen: np.ndarray, qpos_rows: np.ndarray, qvel_rows: np.ndarray, ctrl_rows: np.ndarray,
+    actuators: np.ndarray, joint_qpos: np.ndarray,
+    mass_scale: np.ndarray, nominal_mass: np.ndarray, nominal_inertia: np.ndarray, body_mass: np.ndarray, body_inertia: np.ndarray,
+    size_scale: np.ndarray, nominal_size: np.ndarray, nominal_rbound: np.ndarray, nominal_aabb: np.ndarray,
+    geom_size: np.ndarray, geom_rbound: np.ndarray, geom_aabb: np.ndarray,
+    mu: np.ndarray, floor_geom: int, geom_friction: np.ndarray,
+) -> None:  # fmt: skip
+    """BatchedPhysics' reset writes for sorted envs ids (k,) (envs/physics.py reset_envs): geom sizes (size_scale
+    (k, ngeom), none if 0 rows), body masses and inertias (mass_scale (k, nbody)), the floor friction (mu (k,)),
+    then the state: mj_resetData's row, warnings 0, qpos (k, nq), qvel (k, nv), ctrl = the joint positions."""
+    for i in range(ids.shape[0]):
+        e = ids[i]
+        if size_scale.shape[0] > 0:
+            for g in range(size_scale.shape[1]):
+                s = size_scale[i, g]
+                for j in range(3):
+                    geom_size[e, g, j] = nominal_size[g, j] * s
+                geom_rbound[e, g] = nominal_rbound[g] * s
+                for j in range(3):
+                    geom_aabb[e, g, j] = nominal_aabb[g, j]
+                    geom_aabb[e, g, 3 + j] = nominal_aabb[g, 3 + j] * s
+        if mass_scale.shape[0] > 0:
+            for b in range(mass_scale.shape[1]):
+                s = mass_scale[i, b]
+                body_mass[e, b] = nominal_mass[b] * s
+                for j in range(3):
+                    body_inertia[e, b, j] = nominal_inertia[b, j] * s
+        if mu.shape[0] > 0:
+            geom_friction[e, floor_geom, 0] = mu[i]
+        state[e, :] = reset_row
+        warning[e, :, :] = 0
+        warnings_seen[e] = 0
+        qpos_rows[e, :] = qpos[i]
+        qvel_rows[e, :] = qvel[i]
+        for j in range(actuators.shape[0]):
+            ctrl_rows[e, actuators[j]] = qpos[i, joint_qpos[j]]

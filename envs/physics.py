@@ -26,6 +26,7 @@ import numpy as np
 from mujoco import batch
 
 from envs.go1.robot import RobotConfig, RobotIndex, load_model
+from envs.kernels import reset_writes_kernel
 
 #: MuJoCo warnings counted as a divergence (every kind: bad qacc/qpos/qvel/ctrl, full buffers, ...).
 _WARNING_NUMBER = 1  # column of mjWarningStat.number in Batch.warning (nsim, mjNWARNING, 2)
@@ -124,6 +125,8 @@ class BatchedPhysics:
         self._warnings_seen = np.zeros(self.num_envs, dtype=np.int64)
         act = self.index.actuators
         self._act = slice(None) if np.array_equal(act, np.arange(self.index.nu)) else act
+        self._actuator_ids = np.asarray(act, dtype=np.int64)
+        self._joint_qpos_ids = np.asarray(self.index.joint_qpos, dtype=np.int64)
 
     def _expand_randomized_fields(self) -> None:
         """Per-environment copies of the randomized model fields, and their nominal values."""
@@ -231,6 +234,44 @@ class BatchedPhysics:
         self._qvel[ids] = qvel
         self._ctrl[ids[:, None], self.index.actuators] = qpos[:, self.index.joint_qpos]
         self._warnings_seen[ids] = 0
+        try:
+            self._call("forward", ids)
+        except batch.SimulationError as error:
+            raise ValueError(f"set_state: MuJoCo rejected the state of envs {error.ids.tolist()}") from error
+
+    def reset_envs(
+        self,
+        env_ids: np.ndarray,
+        qpos: np.ndarray,
+        qvel: np.ndarray,
+        *,
+        mass_scale: np.ndarray | None = None,
+        size_scale: np.ndarray | None = None,
+        friction: np.ndarray | None = None,
+    ) -> None:
+        """:meth:`scale_geom_sizes`, :meth:`scale_body_masses`, :meth:`set_floor_friction` (each when given),
+        then :meth:`set_state`, for envs (k,): the same model values and state, with the array writes in one
+        compiled call (envs/kernels.py) and MuJoCo's set_const (after a mass change) and mj_forward per env."""
+        ids, order = _env_ids(env_ids, self.num_envs)
+        k, none = ids.size, np.zeros((0, 0))
+        qpos = _check_shape("qpos", qpos, (k, self.index.nq))[order]
+        qvel = _check_shape("qvel", qvel, (k, self.index.nv))[order]
+        mass = none if mass_scale is None else _check_shape("mass_scale", mass_scale, (k, self.index.nbody))[order]
+        size = none if size_scale is None else _check_shape("size_scale", size_scale, (k, self.index.ngeom))[order]
+        mu = np.zeros(0) if friction is None else _check_shape("friction", friction, (k,))[order]
+        if np.any(mu < 0):
+            raise ValueError(f"floor friction must be >= 0, got {mu.tolist()}")
+        if k == 0:
+            return
+        reset_writes_kernel(
+            ids, qpos, qvel, self._reset_row, self._batch.state, self._batch.warning, self._warnings_seen,
+            self._qpos, self._qvel, self._ctrl, self._actuator_ids, self._joint_qpos_ids,
+            mass, self.nominal_body_mass, self.nominal_body_inertia, self._body_mass, self._body_inertia,
+            size, self.nominal_geom_size, self.nominal_geom_rbound, self.nominal_geom_aabb,
+            self._geom_size, self._geom_rbound, self._geom_aabb, mu, int(self.index.floor_geom), self._geom_friction,
+        )  # fmt: skip
+        if mass_scale is not None:
+            self._call("set_const", ids)  # subtree masses, inverse weights, ... follow the new masses
         try:
             self._call("forward", ids)
         except batch.SimulationError as error:

@@ -89,3 +89,33 @@ def test_noise_kernel_equals_numpy_noise() -> None:
 
 def test_task_classes_share_the_protocol() -> None:
     assert issubclass(CompiledImitation, Imitation)
+
+
+def test_physics_reset_envs_equals_the_separate_calls_bit_for_bit() -> None:
+    from envs.physics import BatchedPhysics
+
+    cfg = compose_config(["env.threads=1"])
+    fused, separate = (BatchedPhysics(cfg.robot, num_envs=6, threads=1) for _ in range(2))
+    rng = np.random.default_rng(0)
+    ids, idx = np.array([4, 1, 3]), fused.index  # unsorted on purpose: rows follow the ids
+    mass = np.clip(1 + 0.05 * rng.standard_normal((3, idx.nbody)), 0.5, 1.5)
+    size = np.clip(1 + 0.05 * rng.standard_normal((3, idx.ngeom)), 0.5, 1.5)
+    mu = rng.uniform(0.4, 1.2, 3)
+    qpos = np.tile(fused.stand_qpos, (3, 1)) + 0.01 * rng.standard_normal((3, idx.nq))
+    qvel = 0.1 * rng.standard_normal((3, idx.nv))
+    fused.reset_envs(ids, qpos, qvel, mass_scale=mass, size_scale=size, friction=mu)
+    separate.scale_geom_sizes(ids, size)
+    separate.scale_body_masses(ids, mass)
+    separate.set_floor_friction(ids, mu)
+    separate.set_state(ids, qpos, qvel)
+    np.testing.assert_array_equal(fused.body_mass, separate.body_mass)
+    np.testing.assert_array_equal(fused.geom_size, separate.geom_size)
+    np.testing.assert_array_equal(fused.floor_friction, separate.floor_friction)
+    assert fused.body_mass[4, idx.trunk_body] == separate.nominal_body_mass[idx.trunk_body] * mass[0, idx.trunk_body]
+    q_des = np.tile(fused.stand_qpos[idx.joint_qpos], (6, 1))
+    for _ in range(10):
+        assert not fused.step(q_des).any() and not separate.step(q_des).any()
+    np.testing.assert_array_equal(fused.qpos, separate.qpos)
+    np.testing.assert_array_equal(fused.sensordata, separate.sensordata)
+    with pytest.raises(ValueError, match="floor friction must be >= 0"):
+        fused.reset_envs(ids, qpos, qvel, friction=-mu)

@@ -19,6 +19,7 @@ import numpy as np
 from envs import kernels
 from envs.go1 import constants as go1
 from envs.tasks.imitation import PRIVILEGED_DIM, ROBOT_STATE_DIM, Imitation
+from envs.tasks.randomization import SCALE_BAND
 from envs.tasks.rewards import TERMS
 from platform.motion.clip import X_REF_DIM
 
@@ -48,6 +49,10 @@ class CompiledImitation(Imitation):
     def bind(self, physics) -> None:  # noqa: ANN001 (BatchedPhysics-like)
         super().bind(physics)
         self._col_array = _columns(physics.index, self._touch)
+        index = physics.index
+        self._reference_columns = tuple(
+            np.asarray(c, dtype=np.int64) for c in (index.root_qpos, index.joint_qpos, index.root_qvel, index.joint_qvel)
+        )
         self._tau_prev = np.zeros((physics.num_envs, go1.NUM_JOINTS))
         self._have_tau = False  # the numpy class's "prev_tau is None": dtau = 0 for every env
         self._all_rows = np.arange(physics.num_envs)
@@ -74,12 +79,49 @@ class CompiledImitation(Imitation):
         self._stale = False
 
     def initialize_episode(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
-        super().initialize_episode(physics, env_ids, rng)
+        """Imitation.initialize_episode with the same draws in the same order; on a BatchedPhysics the
+        scales, clip, start frame, reference state and the physics' writes are two compiled calls."""
+        if not hasattr(physics, "reset_envs"):  # another physics (the dm_control door's view): numpy's path
+            super().initialize_episode(physics, env_ids, rng)
+        else:
+            self._start_episodes(physics, env_ids, rng)
         self._m = None  # the numpy class's measurement is not used here
         if env_ids.shape[0] == physics.num_envs:  # as Imitation: everyone measured afresh, dtau = 0
             self._outputs = self._observe(physics, self._all_rows, use_prev_tau=False, with_reward=True)
             self._have_tau = True
             self._stale = False
+
+    def _start_episodes(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
+        cfg, s, bank, index, k = self.randomization, self._state, self.bank, physics.index, env_ids.shape[0]
+        empty = np.zeros((0, 0))
+        # the draws of sample_domain, the clip choice, sample_start (Imitation.initialize_episode's order)
+        mass_normal = rng.standard_normal((k, index.nbody)) if cfg.mass_std > 0 else empty
+        size_normal = rng.standard_normal((k, index.ngeom)) if cfg.size_std > 0 else empty
+        friction = rng.uniform(cfg.friction[0], cfg.friction[1], size=k) if cfg.friction is not None else np.zeros(0)
+        u_clip = rng.random(k)
+        u_start = rng.random(k) if self.cfg.init == "random" else np.zeros(0)
+        mass_scale, size_scale = np.empty((k, index.nbody)), np.empty((k, index.ngeom))
+        qpos, qvel = np.empty((k, index.nq)), np.empty((k, index.nv))
+        kernels.episode_start_kernel(
+            np.asarray(env_ids, dtype=np.int64), mass_normal, float(cfg.mass_std), self._fixed_bodies,
+            size_normal, float(cfg.size_std), self._fixed_geoms, SCALE_BAND[0], SCALE_BAND[1],
+            friction, u_clip, self._clip_cdf, u_start,
+            s.clip_index, s.clip_time, s.step_count, s.fresh, s.friction, s.trunk_mass_scale, int(index.trunk_body),
+            bank.offsets, bank.lengths, bank.loop, bank.base_pos, bank.base_quat, bank.joint_pos,
+            bank.base_lin_vel, bank.base_ang_vel, bank.joint_vel, *self._reference_columns,
+            mass_scale, size_scale, qpos, qvel,
+        )  # fmt: skip
+        self._target = None
+        physics.reset_envs(
+            env_ids, qpos, qvel,
+            mass_scale=mass_scale if cfg.mass_std > 0 else None,
+            size_scale=size_scale if cfg.size_std > 0 else None,
+            friction=friction if cfg.friction is not None else None,
+        )  # fmt: skip
+        if self.randomization.push.enabled:
+            self._pushes.reset(env_ids, rng)
+        self._diverged[env_ids] = False
+        self._stale = True
 
     def _measure(self, physics, prev_tau: np.ndarray | None = None, rows: np.ndarray | None = None):  # noqa: ANN001, ANN202
         """Not used on this class's paths (its kernels measure); kept callable for Imitation's code."""

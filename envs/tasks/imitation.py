@@ -267,11 +267,11 @@ class Imitation:
     def _randomize_domain(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
         cfg = self.randomization
         sample = sample_domain(cfg, env_ids.shape[0], self._fixed_bodies, self._fixed_geoms, rng)
+        if cfg.size_std > 0:  # first: mj_setConst (after the masses) reads the geom sizes too
+            physics.scale_geom_sizes(env_ids, sample.size_scale)
         if cfg.mass_std > 0:
             physics.scale_body_masses(env_ids, sample.mass_scale)
             self._state.trunk_mass_scale[env_ids] = sample.mass_scale[:, physics.index.trunk_body]
-        if cfg.size_std > 0:
-            physics.scale_geom_sizes(env_ids, sample.size_scale)
         if sample.friction is not None:
             physics.set_floor_friction(env_ids, sample.friction)
             self._state.friction[env_ids] = sample.friction
