@@ -355,3 +355,44 @@ def reset_writes_kernel(
         qvel_rows[e, :] = qvel[i]
         for j in range(actuators.shape[0]):
             ctrl_rows[e, actuators[j]] = qpos[i, joint_qpos[j]]
+
+
+@njit(cache=True, nogil=True)
+def controls_kernel(
+    ctrl: np.ndarray, actuators: np.ndarray, q_des: np.ndarray, xfrc: np.ndarray, trunk_body: int, wrench: np.ndarray, push: int
+) -> None:
+    """BatchedPhysics.step's writes before the call: ctrl[:, actuators] = q_des (B, 12); push 1: the trunk's
+    xfrc_applied = wrench (B, 6); push 2: cleared to 0; push 0: left as it is."""
+    for i in range(q_des.shape[0]):
+        for j in range(actuators.shape[0]):
+            ctrl[i, actuators[j]] = q_des[i, j]
+        if push == 1:
+            for j in range(6):
+                xfrc[i, trunk_body, j] = wrench[i, j]
+        elif push == 2:
+            for j in range(6):
+                xfrc[i, trunk_body, j] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def divergence_kernel(
+    warning: np.ndarray, column: int, warnings_seen: np.ndarray, failed: np.ndarray, qpos: np.ndarray, qvel: np.ndarray
+) -> np.ndarray:
+    """BatchedPhysics.step's flags after the call, (B,) bool: an env's warning count (warning (B, nwarn, 2)
+    summed over column ``column``) rose past warnings_seen (then updated in place), it failed, or the sum
+    of its qpos and qvel is not finite (NaN/inf anywhere)."""
+    b = warning.shape[0]
+    diverged = np.empty(b, dtype=np.bool_)
+    for i in range(b):
+        count = 0
+        for j in range(warning.shape[1]):
+            count += warning[i, j, column]
+        d = count > warnings_seen[i] or failed[i]
+        warnings_seen[i] = count
+        total_q, total_v = 0.0, 0.0
+        for j in range(qpos.shape[1]):
+            total_q += qpos[i, j]
+        for j in range(qvel.shape[1]):
+            total_v += qvel[i, j]
+        diverged[i] = d or not np.isfinite(total_q + total_v)
+    return diverged

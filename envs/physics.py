@@ -26,7 +26,7 @@ import numpy as np
 from mujoco import batch
 
 from envs.go1.robot import RobotConfig, RobotIndex, load_model
-from envs.kernels import reset_writes_kernel
+from envs.kernels import controls_kernel, divergence_kernel, reset_writes_kernel
 
 #: MuJoCo warnings counted as a divergence (every kind: bad qacc/qpos/qvel/ctrl, full buffers, ...).
 _WARNING_NUMBER = 1  # column of mjWarningStat.number in Batch.warning (nsim, mjNWARNING, 2)
@@ -55,6 +55,13 @@ def _env_ids(env_ids: np.ndarray, num_envs: int) -> tuple[np.ndarray, np.ndarray
     if ids.size and (ids[0] < 0 or ids[-1] >= num_envs):
         raise ValueError(f"env_ids must lie in [0, {num_envs}), got {np.asarray(env_ids).tolist()}")
     return ids, order
+
+
+def _rows(value: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """``value`` broadcast to ``shape`` as contiguous float64 (as numpy's row write would take it; no copy
+    when it already is one)."""
+    array = np.ascontiguousarray(value, dtype=np.float64)
+    return array if array.shape == shape else np.ascontiguousarray(np.broadcast_to(array, shape))
 
 
 def _check_shape(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
@@ -126,6 +133,9 @@ class BatchedPhysics:
         act = self.index.actuators
         self._act = slice(None) if np.array_equal(act, np.arange(self.index.nu)) else act
         self._actuator_ids = np.asarray(act, dtype=np.int64)
+        self._no_wrench = np.zeros((self.num_envs, 6))
+        #: the per-step writes and flags in compiled calls (envs/kernels.py); False: numpy (the reference)
+        self.compiled = True
         self._joint_qpos_ids = np.asarray(self.index.joint_qpos, dtype=np.int64)
 
     def _expand_randomized_fields(self) -> None:
@@ -190,6 +200,23 @@ class BatchedPhysics:
             or the state holds NaN/inf. Those envs are left for the caller to reset (set_state).
         """
         b = self._batch
+        if not self.compiled:  # the numpy reference
+            return self._step_numpy(q_des, xfrc_trunk)
+        q_des = _rows(q_des, (self.num_envs, self.index.nu))
+        push = 1 if xfrc_trunk is not None else (2 if self._pushing else 0)
+        wrench = _rows(xfrc_trunk, (self.num_envs, 6)) if push == 1 else self._no_wrench
+        controls_kernel(self._ctrl, self._actuator_ids, q_des, self._xfrc, int(self.index.trunk_body), wrench, push)
+        self._pushing = push == 1
+        failed = np.zeros(self.num_envs, dtype=bool)
+        try:
+            b.step(None, self.substeps, _STAGE_VEL)
+        except batch.SimulationError as error:  # those envs kept their previous state
+            failed[error.ids] = True
+        return divergence_kernel(b.warning, _WARNING_NUMBER, self._warnings_seen, failed, self._qpos, self._qvel)
+
+    def _step_numpy(self, q_des: np.ndarray, xfrc_trunk: np.ndarray | None) -> np.ndarray:
+        """:meth:`step` in numpy (the reference of its compiled writes and flags)."""
+        b = self._batch
         self._ctrl[:, self._act] = q_des
         if xfrc_trunk is not None:
             self._xfrc[:, self.index.trunk_body] = xfrc_trunk
@@ -204,7 +231,7 @@ class BatchedPhysics:
             failed[error.ids] = True
         warnings = b.warning[:, :, _WARNING_NUMBER].sum(axis=1)
         diverged = warnings > self._warnings_seen
-        self._warnings_seen = warnings
+        self._warnings_seen[:] = warnings
         diverged |= failed
         # NaN/inf anywhere in an env's state makes its sum non-finite (so does a sum past 1e308);
         # one total first: the per-env sums only when it is not finite (the same flags, fewer calls)

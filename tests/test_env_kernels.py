@@ -119,3 +119,25 @@ def test_physics_reset_envs_equals_the_separate_calls_bit_for_bit() -> None:
     np.testing.assert_array_equal(fused.sensordata, separate.sensordata)
     with pytest.raises(ValueError, match="floor friction must be >= 0"):
         fused.reset_envs(ids, qpos, qvel, friction=-mu)
+
+
+def test_physics_step_compiled_equals_numpy_with_pushes_and_a_divergence() -> None:
+    from envs.physics import BatchedPhysics
+
+    cfg = compose_config(["env.threads=1"])
+    fast, ref = (BatchedPhysics(cfg.robot, num_envs=4, threads=1) for _ in range(2))
+    ref.compiled = False
+    rng = np.random.default_rng(2)
+    stand = fast.stand_qpos[fast.index.joint_qpos]
+    flags = []
+    for t in range(12):
+        q_des = stand + 0.3 * rng.standard_normal((4, 12))
+        if t == 6:
+            q_des[2] = np.nan  # a NaN control: env 2 diverges (MuJoCo's bad-ctrl warning)
+        wrench = 20.0 * rng.standard_normal((4, 6)) if t % 4 < 2 else None  # pushes on, then cleared
+        a, b = fast.step(q_des, wrench), ref.step(q_des, wrench)
+        np.testing.assert_array_equal(a, b)
+        flags.append(a)
+    np.testing.assert_array_equal(fast.qpos, ref.qpos)
+    np.testing.assert_array_equal(fast.sensordata, ref.sensordata)
+    assert flags[6].tolist() == [False, False, True, False] and not any(f.any() for f in flags[:6])

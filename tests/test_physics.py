@@ -241,6 +241,8 @@ def test_bench_env_prints_the_figures_as_its_last_line(capsys: pytest.CaptureFix
     assert result["ratio"] == pytest.approx(result["env_steps_per_s"] / result["raw_steps_per_s"], rel=1e-3)
     # the env's own work (main thread, outside the physics call) is part of its CPU per step
     assert 0 < result["env_main_thread_ms_outside_physics"] < result["env_cpu_ms_per_step"]
+    # outside MuJoCo's C call alone it also counts BatchedPhysics.step's own Python
+    assert result["env_main_thread_ms_outside_physics"] < result["env_main_thread_ms_outside_mujoco"]
 
 
 def test_bad_env_ids_are_errors_naming_them() -> None:

@@ -105,7 +105,9 @@ class EnvSide:
             self._td.set(self._action_key, self._actions[self._i % ACTION_BANK])
             self._i += 1
             out, self._td = self.env.step_and_maybe_reset(self._td)
-        self.resets += int(out["next", "done"].sum())  # bookkeeping outside the env's hot path
+        # bookkeeping outside the env's hot path, counted in its main-thread time: numpy's count (2 us)
+        # rather than torch's sum (60-80 us a step on one thread)
+        self.resets += int(np.count_nonzero(out["next", "done"].numpy()))
 
     def close(self) -> None:
         self.env.close()
@@ -263,10 +265,11 @@ class PhysicsClock:
     """Main-thread CPU seconds spent inside ``physics.step`` (wraps the instance's step, for timing only).
 
     The main thread's CPU outside the physics call is the env's own work (task, transforms,
-    TorchRL), the figure least disturbed by other processes on a shared machine.
+    TorchRL), the figure least disturbed by other processes on a shared machine. ``physics`` may be
+    any object with a ``step`` method: ``BatchedPhysics._batch`` clocks MuJoCo's C call alone.
     """
 
-    def __init__(self, physics) -> None:  # noqa: ANN001 (envs.physics.BatchedPhysics)
+    def __init__(self, physics) -> None:  # noqa: ANN001 (envs.physics.BatchedPhysics, or its mujoco.batch.Batch)
         self.seconds = 0.0
         step = physics.step
 
@@ -309,10 +312,11 @@ def run(args: argparse.Namespace) -> dict:
         env = {"env": EnvSide, "physics": PhysicsSide}[args.subject](cfg, args.seed)
     raw = RawSide(env.physics)
     clock = PhysicsClock(env.physics)
+    c_clock = PhysicsClock(env.physics._batch)  # MuJoCo's batch step call inside it
     for _ in range(WARMUP_STEPS):
         env.step()
         raw.step()
-    env.resets, clock.seconds = 0, 0.0
+    env.resets, clock.seconds, c_clock.seconds = 0, 0.0, 0.0
     per_side = args.seconds / (2 * args.rounds)
     totals = {"env": [0, 0.0, 0.0, 0.0], "raw": [0, 0.0, 0.0, 0.0]}
     progress = tqdm(range(args.rounds), desc="bench env", file=sys.stderr, unit="round")
@@ -337,6 +341,8 @@ def run(args: argparse.Namespace) -> dict:
         **cpu_figures(totals, args.threads),
         # the env's own work per policy step: main-thread CPU outside BatchedPhysics.step
         "env_main_thread_ms_outside_physics": round(1e3 * (totals["env"][3] - clock.seconds) / totals["env"][0], 3),
+        # the same outside MuJoCo's C call: BatchedPhysics.step's own Python (controls, divergence flags) counted
+        "env_main_thread_ms_outside_mujoco": round(1e3 * (totals["env"][3] - c_clock.seconds) / totals["env"][0], 3),
         "substeps": env.physics.substeps,
         "subject": args.subject,
         "torch_threads": args.torch_threads,
