@@ -396,3 +396,23 @@ def divergence_kernel(
             total_v += qvel[i, j]
         diverged[i] = d or not np.isfinite(total_q + total_v)
     return diverged
+
+
+@njit(cache=True, nogil=True)
+def push_reset_kernel(env_ids: np.ndarray, u_interval: np.ndarray, dt: float, wait: np.ndarray, left: np.ndarray, wrench: np.ndarray) -> None:
+    """Pushes.reset in place for env_ids (k,): no push (left 0, wrench 0), the next after
+    max(1, round(u / dt)) steps (round half to even, as np.round) of the U(interval) draws u (k,) s."""
+    for i in range(env_ids.shape[0]):
+        e = env_ids[i]
+        left[e] = 0
+        wrench[e, :] = 0.0
+        wait[e] = np.int64(max(1.0, np.rint(u_interval[i] / dt)))
+
+
+@njit(cache=True, nogil=True)
+def sorted_in_range(ids: np.ndarray, n: int) -> bool:
+    """Whether ids (k,) increase strictly and lie in [0, n) (then they are sorted and unique)."""
+    for i in range(ids.shape[0]):
+        if ids[i] < 0 or ids[i] >= n or (i > 0 and ids[i] <= ids[i - 1]):
+            return False
+    return True

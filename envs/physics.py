@@ -26,7 +26,7 @@ import numpy as np
 from mujoco import batch
 
 from envs.go1.robot import RobotConfig, RobotIndex, load_model
-from envs.kernels import controls_kernel, divergence_kernel, reset_writes_kernel
+from envs.kernels import controls_kernel, divergence_kernel, reset_writes_kernel, sorted_in_range
 
 #: MuJoCo warnings counted as a divergence (every kind: bad qacc/qpos/qvel/ctrl, full buffers, ...).
 _WARNING_NUMBER = 1  # column of mjWarningStat.number in Batch.warning (nsim, mjNWARNING, 2)
@@ -46,6 +46,8 @@ def _env_ids(env_ids: np.ndarray, num_envs: int) -> tuple[np.ndarray, np.ndarray
     Raises ValueError naming the bad ids (out of range, repeated).
     """
     ids = np.asarray(env_ids, dtype=np.int64).reshape(-1)
+    if sorted_in_range(ids, num_envs):  # the usual flatnonzero ids: one compiled check
+        return ids, slice(None)
     order: np.ndarray | slice = slice(None)
     if ids.size > 1 and not (ids[1:] > ids[:-1]).all():  # the usual flatnonzero ids skip this
         order = np.argsort(ids, kind="stable")
@@ -66,6 +68,8 @@ def _rows(value: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
 
 def _check_shape(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     """``value`` as float64 with exactly ``shape``; a mismatch is an error naming the argument."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == shape:
+        return value  # the usual case, without asarray's call
     array = np.asarray(value, dtype=np.float64)
     if array.shape != shape:
         raise ValueError(f"{name} must have shape {shape}, got {array.shape}")

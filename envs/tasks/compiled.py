@@ -119,7 +119,7 @@ class CompiledImitation(Imitation):
             friction=friction if cfg.friction is not None else None,
         )  # fmt: skip
         if self.randomization.push.enabled:
-            self._pushes.reset(env_ids, rng)
+            self._pushes.reset_compiled(env_ids, rng)
         self._diverged[env_ids] = False
         self._stale = True
 

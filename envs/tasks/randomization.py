@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 
 from envs.config import PushConfig, RandomizationConfig
-from envs.kernels import push_schedule_kernel
+from envs.kernels import push_reset_kernel, push_schedule_kernel
 
 #: Scales are clipped to this band so that a far tail sample can never make a mass or size <= 0.
 SCALE_BAND = (0.5, 1.5)
@@ -79,6 +79,11 @@ class Pushes:
         self.left[env_ids] = 0
         self.wrench[env_ids] = 0.0
         self.wait[env_ids] = self._steps(self.cfg.interval, env_ids.shape[0], rng)
+
+    def reset_compiled(self, env_ids: np.ndarray, rng: np.random.Generator) -> None:
+        """:meth:`reset` in one compiled call (envs/kernels.py); the same draw."""
+        u = rng.uniform(self.cfg.interval[0], self.cfg.interval[1], size=env_ids.shape[0])
+        push_reset_kernel(np.asarray(env_ids, dtype=np.int64), u, self.dt, self.wait, self.left, self.wrench)
 
     def _sample_wrench(self, k: int, rng: np.random.Generator) -> np.ndarray:
         angle = rng.uniform(0.0, 2.0 * np.pi, size=k)
