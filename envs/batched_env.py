@@ -320,16 +320,16 @@ class ImitationTransformedEnv(TransformedEnv):
         done = tensordict.get(keys.DONE, None)
         if row_resets is None or done is None or list(self.reset_keys) != ["_reset"]:
             return super().maybe_reset(tensordict)
-        ids = done.reshape(-1).nonzero().squeeze(-1)
+        ids = np.flatnonzero(done.numpy())  # (a CPU bool tensor) numpy: 2 us, torch nonzero: 10-30 us
         k = ids.shape[0]
         if k == 0:
             return tensordict
         if k == self.base_env.num_envs:
             return super().maybe_reset(tensordict)
-        rows = self.base_env.reset_row_entries(ids.numpy())
+        rows = self.base_env.reset_row_entries(ids)
         for reset_rows in row_resets:
             rows = reset_rows(rows)
-        return _write_rows(tensordict, rows, ids)
+        return _write_rows(tensordict, rows, torch.from_numpy(ids))
 
     def _row_resets(self) -> list[Callable[[dict], dict]] | None:
         """Each transform's reset effect on the k reset rows (a flat dict {key: (k, ...) tensor}, see
