@@ -7,6 +7,12 @@ Per-step errors (B, T), the definitions every figure and table of the report use
 - posture (rad): the angle between the robot's and the reference's gravity directions in the
   trunk frame, ``arccos(r_g . rg_hat)`` (the paper's section 5.5, as an angle).
 An RMSE is ``sqrt(mean of e_t^2)`` over the steps that count (alive, and in the mask or bin).
+
+One diagnostic splits the velocity error by time scale: ``velocity_drift_error`` is the norm of the
+velocity error vector averaged over a centred window (0.3 s: about one stride of a trot), so it keeps
+the slow part (the robot walking too fast or too slow, or veering) and drops the oscillation within a
+stride (the instantaneous trunk velocity of a legged robot swings with every footfall, while the
+reference's finite-difference velocity is smooth). The headline ``velocity_rmse_mps`` is not changed.
 """
 
 from __future__ import annotations
@@ -23,6 +29,23 @@ METRICS = ("velocity", "joint", "posture")
 def velocity_error(log: TrackingLog) -> np.ndarray:
     """(B, T) m/s: norm of the forward/lateral velocity error."""
     return np.linalg.norm(log.velocity[..., :2] - log.velocity_ref[..., :2], axis=-1)
+
+
+def velocity_drift_error(log: TrackingLog, window_s: float = 0.3) -> np.ndarray:
+    """(B, T) m/s: norm of the (forward, lateral) velocity error averaged over a centred window of
+    ``window_s`` (steps t - w//2 .. t + w - w//2 - 1, w = round(window_s / dt)), over the alive steps
+    of the window only (an episode's end is never averaged with what follows it)."""
+    w = max(1, int(round(window_s / log.dt)))
+    err = (log.velocity[..., :2] - log.velocity_ref[..., :2]) * log.alive[..., None]  # (B, T, 2)
+    alive = log.alive.astype(np.float64)
+    steps = err.shape[1]
+    lo = np.clip(np.arange(steps) - w // 2, 0, steps)
+    hi = np.clip(np.arange(steps) + (w - w // 2), 0, steps)
+    c_err = np.concatenate([np.zeros_like(err[:, :1]), np.cumsum(err, axis=1)], axis=1)  # (B, T + 1, 2)
+    c_alive = np.concatenate([np.zeros_like(alive[:, :1]), np.cumsum(alive, axis=1)], axis=1)
+    count = c_alive[:, hi] - c_alive[:, lo]
+    mean = (c_err[:, hi] - c_err[:, lo]) / np.maximum(count, 1.0)[..., None]
+    return np.linalg.norm(mean, axis=-1)
 
 
 def yaw_rate_error(log: TrackingLog) -> np.ndarray:
@@ -67,7 +90,7 @@ def tracking_metrics(log: TrackingLog, mask: np.ndarray | None = None) -> dict[s
         mask: optional (B, T) or (T,) bool: which steps count (combined with ``log.alive``).
     Returns:
         fall_rate (fraction of the B episodes that terminated: fall or drift), velocity_rmse_mps,
-        yaw_rate_rmse_radps, joint_rmse_rad, posture_rmse_rad, mean_reward (per counted step),
+        velocity_drift_rmse_mps (the 0.3 s-averaged velocity error: module docstring), yaw_rate_rmse_radps, joint_rmse_rad, posture_rmse_rad, mean_reward (per counted step),
         steps (counted), episodes (B), mean_episode_s.
     """
     m = _combined_mask(log, mask)
@@ -75,6 +98,7 @@ def tracking_metrics(log: TrackingLog, mask: np.ndarray | None = None) -> dict[s
     return {
         "fall_rate": float(np.mean(log.fell)) if log.num_envs else float("nan"),
         "velocity_rmse_mps": rmse(velocity_error(log), m),
+        "velocity_drift_rmse_mps": rmse(velocity_drift_error(log), m),
         "yaw_rate_rmse_radps": rmse(yaw_rate_error(log), m),
         "joint_rmse_rad": rmse(joint_error(log), m),
         "posture_rmse_rad": rmse(posture_error(log), m),

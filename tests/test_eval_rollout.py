@@ -9,7 +9,7 @@ import pytest
 import torch
 from tensordict.nn import TensorDictModule
 
-from evals.metrics import assign_bins, rmse_by_bin, tracking_metrics
+from evals.metrics import assign_bins, rmse, rmse_by_bin, tracking_metrics, velocity_drift_error
 from evals.rollout import pitch_up_rad, run_tracking
 from platform import keys
 from platform.motion.rotations import gravity_in_body, quat_from_euler
@@ -43,6 +43,25 @@ def test_metrics_hand_worked() -> None:
     assert m["posture_rmse_rad"] == pytest.approx(REF_TILT, abs=1e-4)  # gravity tilted by 0.1 rad
     assert m["mean_reward"] == pytest.approx(1.0)
     assert m["steps"] == 10 + 3 + 7 + 10
+
+
+def test_velocity_drift_keeps_the_slow_error_and_drops_the_stride_oscillation() -> None:
+    env = TinyTrackingEnv(fall_at=[0, 0], episode_steps=100)
+    log = run_tracking(env, zero_actor(), 100, progress=False, stop_when_all_done=False)
+    # robot forward velocity = reference + 0.1 (too fast) + 0.2 (-1)^t (a swing every step), lateral exact
+    t = np.arange(log.num_steps)
+    log.velocity[..., :2] = log.velocity_ref[..., :2]
+    log.velocity[..., 0] += 0.1 + 0.2 * (-1.0) ** t
+    m = tracking_metrics(log)
+    assert m["velocity_rmse_mps"] == pytest.approx(math.sqrt(0.5 * 0.3**2 + 0.5 * 0.1**2), abs=1e-6)  # 0.2236
+    drift = velocity_drift_error(log)  # 30-step windows: 15 swings up, 15 down cancel -> 0.1 exactly inside
+    np.testing.assert_allclose(drift[:, 15:85], 0.1, atol=1e-6)  # float32 velocities
+    assert m["velocity_drift_rmse_mps"] == pytest.approx(0.1, abs=0.01)  # the 29 edge steps see odd windows
+    # a window never reaches past an episode's end: env 0 alive 10 steps at a constant 0.4 error
+    log.alive[0, 10:] = False
+    log.velocity[0, :10, 0] = log.velocity_ref[0, :10, 0] + 0.4
+    log.velocity[0, 10:, 0] = log.velocity_ref[0, 10:, 0] + 5.0  # after the end: must not count
+    assert rmse(velocity_drift_error(log)[0], log.alive[0]) == pytest.approx(0.4, abs=1e-6)
 
 
 def test_stops_once_all_done() -> None:

@@ -57,6 +57,8 @@ def _train(args: argparse.Namespace) -> Path:
 
 
 METRICS = ("fall_rate", "velocity_rmse_mps", "joint_rmse_rad", "posture_rmse_rad", "mean_reward")
+# printed beside them: the velocity error's slow part (0.3 s average: evals/metrics.py) and the yaw rate
+DIAGNOSTICS = ("velocity_drift_rmse_mps", "yaw_rate_rmse_radps")
 
 
 def _zero_action(td):  # noqa: ANN001, ANN202
@@ -88,9 +90,9 @@ def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str
             raise ValueError(f"--replay-baseline needs task.action_mode=residual (this run: {run.cfg.task.action_mode})")
         env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=weights)
         base = tracking_metrics(run_tracking(env, _zero_action, int(round(seconds * 100)), progress=True))
-        extra = {f"replay_{k}": base[k] for k in (*METRICS, "yaw_rate_rmse_radps")}
+        extra = {f"replay_{k}": base[k] for k in (*METRICS, *DIAGNOSTICS)}
     return {"frames": run.frames, **{k: metrics[k] for k in METRICS},
-            "yaw_rate_rmse_radps": metrics["yaw_rate_rmse_radps"], "mean_episode_s": metrics["mean_episode_s"],
+            **{k: metrics[k] for k in DIAGNOSTICS}, "mean_episode_s": metrics["mean_episode_s"],
             "episodes": metrics["episodes"], "iteration": run.iteration, "eval_skill": skill or "training clips", **extra}
 
 
