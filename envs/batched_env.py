@@ -26,6 +26,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Composite, Unbounded
 from torchrl.envs import EnvBase, InitTracker, StepCounter, TensorDictPrimer, TransformedEnv
 from torchrl.envs.transforms import Compose, Transform
+from torchrl.envs.utils import _replace_last
 
 from envs.go1.constants import NUM_JOINTS
 from envs.transforms import mark_assembled
@@ -168,7 +169,12 @@ class ImitationEnv(EnvBase):
         return self._wrap(obs)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get(keys.ACTION).detach().cpu().numpy().astype(np.float64)
+        return self._wrap(*self.step_entries(tensordict.get(keys.ACTION)))
+
+    def step_entries(self, action: torch.Tensor) -> tuple[dict[str, np.ndarray], dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+        """One policy step from action (B, 12): (the task's observation arrays, by task name; the
+        reward terms {name: (B, 1)}; REWARD, TERMINATED, TRUNCATED, DONE (B, 1)), before any wrapping."""
+        action = action.detach().cpu().numpy().astype(np.float64)
         q_des, wrench = self.task.before_step(action, self.physics, self._np_rng)
         diverged = self.physics.step(q_des, wrench)
         self.task.after_step(self.physics, diverged)
@@ -182,7 +188,7 @@ class ImitationEnv(EnvBase):
             keys.TRUNCATED: torch.from_numpy(truncated[:, None]),
             keys.DONE: torch.from_numpy((terminated | truncated)[:, None]),
         }
-        return self._wrap(obs, {name: f32(value) for name, value in terms.items()}, flags)
+        return obs, {name: f32(value) for name, value in terms.items()}, flags
 
     def _outputs(self) -> TensorDictBase:
         """The task's observation entries as a (B,) TensorDict (with an empty REWARD_TERMS node)."""
@@ -248,6 +254,7 @@ class ImitationTransformedEnv(TransformedEnv):
         super().__init__(env, transform)
         self.step_threads = step_threads
         self.fast_reset_merge = True  # False: TorchRL's own _update_during_reset (same result, slower)
+        self.fused_step = True  # False: the lean step + step_mdp + maybe_reset (same result, slower)
 
     def step(self, tensordict: TensorDictBase) -> TensorDictBase:
         with torch_threads(self.step_threads):
@@ -302,9 +309,60 @@ class ImitationTransformedEnv(TransformedEnv):
                 or not self._lean_step_applies(tensordict)
             ):
                 return super().step_and_maybe_reset(tensordict)
+            plan = self._fused_plan() if self.fused_step else None
+            if plan is not None:
+                return self._fused_step_and_maybe_reset(tensordict, plan)
             tensordict = self._lean_step(tensordict)
             tensordict, tensordict_ = self._post_step_mdp_hooks(tensordict, self._step_mdp(tensordict))
             return tensordict, self.maybe_reset(tensordict_)
+
+    def _fused_plan(self) -> _FusedPlan | None:
+        """The fused step's plan for the current transforms (cached), or None where it does not apply."""
+        key = tuple(id(t) for t in _flat_transforms(self.transform))
+        cache = self.__dict__.get("_fused_plan_cache")
+        if cache is None or cache[0] != key:
+            cache = (key, _FusedPlan.of(self))
+            self.__dict__["_fused_plan_cache"] = cache
+        return cache[1]
+
+    def _fused_step_and_maybe_reset(self, tensordict: TensorDictBase, plan: _FusedPlan) -> tuple[TensorDictBase, TensorDictBase]:
+        """:meth:`step_and_maybe_reset` in one pass over flat dicts {key: tensor} (nested keys as
+        tuples): the base env's step, each transform's ``_step`` effect, the preset "next" merge,
+        step_mdp and the k-row reset merge, with one unchecked TensorDict per level for "next" and
+        one for the new root. The same TensorDicts as TorchRL's path, key by key (tested); only
+        for the transforms :class:`_FusedPlan` knows."""
+        base = self.base_env
+        b = base.num_envs
+        preset = tensordict.get("next", None)  # e.g. an LSTM's next recurrent state
+        obs, terms, flags = base.step_entries(tensordict.get(keys.ACTION))
+        base._last_obs = obs
+        nxt = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
+        base._mark_assembled(obs, nxt)
+        nxt.update({(keys.REWARD_TERMS, name): value for name, value in terms.items()})
+        nxt.update(flags)
+        preset_flat = None if preset is None else dict(preset.items(True, True))
+        if preset_flat:  # TorchRL: merged before the transforms (env outputs first) and again after
+            nxt.update({k: v for k, v in preset_flat.items() if k not in nxt})
+        for apply in plan.steps:
+            apply(tensordict, nxt)
+        if preset_flat:
+            nxt.update({k: v for k, v in preset_flat.items() if k not in nxt})
+        tensordict.set("next", _nested_td(nxt, base.batch_size, self.device))
+        # step_mdp: the root's entries but the excluded ones, then the next entries it carries
+        root = _flat_entries(tensordict, plan.exclude_from_root, ())
+        root.update({k: nxt[k] for k in plan.keys_from_next if k in nxt})
+        ids = np.flatnonzero(flags[keys.DONE].numpy().reshape(-1))
+        if ids.size == 0:
+            return tensordict, _nested_td(root, base.batch_size, self.device)
+        if ids.size == b:  # a full reset: TorchRL's own
+            return tensordict, self.maybe_reset(_nested_td(root, base.batch_size, self.device))
+        rows = base.reset_row_entries(ids)
+        for reset_rows in plan.row_resets:
+            rows = reset_rows(rows)
+        merged = {key: _merged_leaf(value, rows.pop(key, None), ids) for key, value in root.items()}
+        for key, value in rows.items():  # only in the reset rows: the kept rows get 0
+            merged[key] = _merged_leaf(value.new_zeros((b, *value.shape[1:])), value, ids)
+        return tensordict, _nested_td(merged, base.batch_size, self.device)
 
     def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Reset the done envs of ``tensordict`` (a step_mdp output), in one k-row pass when possible.
@@ -463,3 +521,126 @@ def _merged_leaf(value: torch.Tensor, fresh: torch.Tensor | None, ids: np.ndarra
     merged = value.numpy().copy()
     merged[ids] = 0 if fresh is None else fresh.numpy()
     return torch.from_numpy(merged)
+
+
+def _flat_key(key: str | tuple) -> str | tuple:
+    """A nested key as the flat dicts here spell it: a str at the top level, else a tuple."""
+    return key[0] if isinstance(key, tuple) and len(key) == 1 else key
+
+
+def _key_tree_leaves(tree: dict, prefix: tuple = ()) -> list:
+    """The leaf keys (flat, see :func:`_flat_key`) of one of step_mdp's key trees ({name: None | subtree})."""
+    out = []
+    for name, sub in tree.items():
+        out += [_flat_key((*prefix, name))] if sub is None else _key_tree_leaves(sub, (*prefix, name))
+    return out
+
+
+def _flat_entries(td: TensorDictBase, exclude: dict, prefix: tuple) -> dict:
+    """td's leaves {flat key: tensor} without the keys of step_mdp's exclusion tree (None: the whole key)."""
+    out = {}
+    for name, value in td.items():
+        sub = exclude.get(name, False)
+        if sub is None:
+            continue
+        if isinstance(value, TensorDictBase):
+            out.update(_flat_entries(value, sub or {}, (*prefix, name)))
+        else:
+            out[_flat_key((*prefix, name))] = value
+    return out
+
+
+def _nested_td(flat: dict, batch_size: torch.Size, device: torch.device) -> TensorDictBase:
+    """One unchecked TensorDict per level from {flat key: tensor}."""
+    top: dict = {}
+    subs: dict = {}
+    for key, value in flat.items():
+        if isinstance(key, str):
+            top[key] = value
+        else:
+            subs.setdefault(key[0], {})[_flat_key(key[1:])] = value
+    for name, sub in subs.items():
+        top[name] = _nested_td(sub, batch_size, device)
+    return TensorDict._new_unsafe(top, batch_size=batch_size, device=device)
+
+
+class _FusedPlan:
+    """What the fused step does for a TransformedEnv's transforms: each one's ``_step`` effect on the
+    flat "next" dict (in order), its k-row reset, and step_mdp's key lists, flattened once.
+
+    Known transforms: ReferenceWindow, ObservationNoise, InitTracker (root ``_reset`` only) and
+    non-random TensorDictPrimer with constant defaults (what make_env and the trainer add), with
+    no post-step_mdp hooks. Anything else: :meth:`of` gives None and the lean path runs.
+    """
+
+    def __init__(self, steps: list, row_resets: list, exclude_from_root: dict, keys_from_next: list) -> None:
+        self.steps = steps
+        self.row_resets = row_resets
+        self.exclude_from_root = exclude_from_root
+        self.keys_from_next = keys_from_next
+
+    @classmethod
+    def of(cls, env: ImitationTransformedEnv) -> _FusedPlan | None:
+        row_resets = env._row_resets()
+        leaves = _flat_transforms(env.transform)
+        if row_resets is None or not env.base_env.task.reward_terms or env.base_env._post_step_mdp_hooks is not None:
+            return None
+        steps = []
+        for t in leaves:
+            if type(t)._post_step_mdp_hooks is not Transform._post_step_mdp_hooks:
+                return None
+            step = _fused_step_of(t, env)
+            if step is None:
+                return None
+            steps.append(step)
+        mdp = env._step_mdp
+        if not (mdp.keep_other and not mdp.exclude_action):
+            return None
+        return cls(steps, row_resets, mdp.exclude_from_root, _key_tree_leaves(mdp.keys_from_next))
+
+
+def _fused_step_of(transform: Transform, env: TransformedEnv) -> Callable[[TensorDictBase, dict], None] | None:
+    """The ``_step`` effect of a known transform on the flat "next" dict (given the root), or None."""
+    from envs.transforms import ObservationNoise, ReferenceWindow, add_observation_noise, assemble_observation
+
+    if type(transform) is ReferenceWindow:
+
+        def window(root: TensorDictBase, nxt: dict) -> None:  # noqa: ARG001
+            frames = nxt[keys.REFERENCE_WINDOW]
+            if frames.shape[-2] != transform.horizon:
+                raise ValueError(f"ReferenceWindow: the env gives {frames.shape[-2]} frames, expected horizon {transform.horizon}")
+            padded, nxt[keys.OBSERVATION] = assemble_observation(nxt[keys.ROBOT_STATE], frames, transform.pad_to)
+            if transform.keep_window:
+                nxt[keys.REFERENCE_WINDOW] = padded
+            else:
+                del nxt[keys.REFERENCE_WINDOW]
+
+        return window
+    if type(transform) is ObservationNoise:
+
+        def noise(root: TensorDictBase, nxt: dict) -> None:  # noqa: ARG001
+            nxt[keys.OBSERVATION] = add_observation_noise(
+                nxt[keys.OBSERVATION], transform.noise, transform.generator, in_place=transform.in_place, kernels=transform.kernels
+            )
+
+        return noise
+    if type(transform) is InitTracker and list(transform.reset_keys) == ["_reset"]:
+        init_keys = [_flat_key(k) for k in transform.init_keys]
+        shapes = [env.full_done_spec[_replace_last(k, "done")].shape[len(env.batch_size) :] for k in transform.init_keys]
+
+        def init(root: TensorDictBase, nxt: dict) -> None:  # noqa: ARG001
+            for key, shape in zip(init_keys, shapes):
+                if key not in nxt:
+                    nxt[key] = torch.zeros((env.batch_size[0], *shape), dtype=torch.bool)
+
+        return init
+    if type(transform) is TensorDictPrimer and not transform.random and not transform.call_before_env_reset:
+        primed = [_flat_key(k) for k in transform.primers.keys(True, True)]
+
+        def prime(root: TensorDictBase, nxt: dict) -> None:
+            for key in primed:
+                if key not in nxt:
+                    nxt[key] = root.get(key)
+
+        return prime
+    return None

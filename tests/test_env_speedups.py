@@ -142,3 +142,46 @@ def test_lean_path_with_an_lstm_policy_equals_torchrls_path() -> None:
                 out += [step.clone(), td.clone()]
         runs.append(out)
     assert_same_runs(runs, num_envs=8, min_partial=3)
+
+
+@pytest.mark.parametrize("policy", ["none", "lstm"])
+def test_fused_step_equals_the_lean_step_and_torchrls_path(policy: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The fused step_and_maybe_reset (one pass over flat dicts) gives the lean path's and TorchRL's
+    generic TensorDicts, key by key (torch.equal, 1 thread), on a rollout with partial resets under
+    randomization=paper: the env's own transforms alone ("none"), and with the trainer's InitTracker
+    and a real LSTM policy's recurrent-state primer and preset "next" ("lstm"). Every step of the
+    default env takes the fused path."""
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+    from torchrl.envs import InitTracker
+    from torchrl.modules import LSTMModule
+
+    from envs.batched_env import ImitationTransformedEnv
+
+    fused_calls = []
+    original = ImitationTransformedEnv._fused_step_and_maybe_reset
+    monkeypatch.setattr(ImitationTransformedEnv, "_fused_step_and_maybe_reset", lambda self, td, plan: fused_calls.append(1) or original(self, td, plan))
+    runs = []
+    for fused, lean in ((True, True), (False, True), (False, False)):  # fused, lean, TorchRL
+        torch.manual_seed(0)
+        env = make_env(compose_config(["env.threads=1", "randomization=paper"]), [demo_clips.crouch(seconds=0.15), demo_clips.trot()], num_envs=8, seed=11)
+        env.fused_step, env.fast_reset_merge = fused, lean
+        if policy == "lstm":
+            lstm = LSTMModule(input_size=30, hidden_size=8, in_key=keys.ROBOT_STATE, out_key="features")
+            head = TensorDictModule(torch.nn.Linear(8, 12), in_keys=["features"], out_keys=["raw"])
+            wild = TensorDictModule(lambda x: 3.0 * torch.tanh(x), in_keys=["raw"], out_keys=[keys.ACTION])  # falls
+            act = TensorDictSequential(lstm, head, wild)
+            env.append_transform(InitTracker(init_key=keys.IS_INIT))
+            env.append_transform(lstm.make_tensordict_primer())
+        else:
+            actions = 1.5 * torch.randn(30, 8, 12)  # wild: falls
+            act = lambda td, _a=iter(actions): td.set(keys.ACTION, next(_a))  # noqa: E731
+        td, out = env.reset(), []
+        with torch.no_grad():
+            for _ in range(30):
+                act(td)
+                step, td = env.step_and_maybe_reset(td)
+                out += [step.clone(), td.clone()]
+        runs.append(out)
+    assert len(fused_calls) == 30  # the first run, every step
+    assert_same_runs(runs[:2], num_envs=8, min_partial=3)
+    assert_same_runs(runs[::2], num_envs=8, min_partial=3)
