@@ -139,7 +139,8 @@ def observe_kernel(
     k = rows.shape[0]
     width = observation.shape[1]
     n_win = horizon * X_REF_DIM
-    vs, hs, ps, tc, trc, mix, jps, jvs, jpw, jvw = params[0], params[1], params[2], params[3], params[4], params[5], params[6], params[7], params[8], params[9]  # noqa: E501
+    vs, hs, ps, tc, trc = params[0], params[1], params[2], params[3], params[4]
+    mix, jps, jvs, jpw, jvw = params[5], params[6], params[7], params[8], params[9]
     tmp = np.empty(ROBOT_STATE_DIM)
     tau = np.empty(NUM_JOINTS)
     dtau = np.empty(NUM_JOINTS)
@@ -399,7 +400,9 @@ def divergence_kernel(
 
 
 @njit(cache=True, nogil=True)
-def push_reset_kernel(env_ids: np.ndarray, u_interval: np.ndarray, dt: float, wait: np.ndarray, left: np.ndarray, wrench: np.ndarray) -> None:
+def push_reset_kernel(
+    env_ids: np.ndarray, u_interval: np.ndarray, dt: float, wait: np.ndarray, left: np.ndarray, wrench: np.ndarray
+) -> None:
     """Pushes.reset in place for env_ids (k,): no push (left 0, wrench 0), the next after
     max(1, round(u / dt)) steps (round half to even, as np.round) of the U(interval) draws u (k,) s."""
     for i in range(env_ids.shape[0]):

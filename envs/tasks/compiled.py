@@ -17,8 +17,10 @@ from __future__ import annotations
 import numpy as np
 
 from envs import kernels
+from envs.config import RandomizationConfig, ReferenceConfig, TaskConfig
 from envs.go1 import constants as go1
 from envs.tasks.imitation import PRIVILEGED_DIM, ROBOT_STATE_DIM, Imitation
+from envs.reference import ClipBank
 from envs.tasks.randomization import SCALE_BAND
 from envs.tasks.rewards import TERMS
 from platform.motion.clip import X_REF_DIM
@@ -38,8 +40,16 @@ def _columns(index, touch: np.ndarray) -> np.ndarray:  # noqa: ANN001 (RobotInde
 class CompiledImitation(Imitation):
     """:class:`Imitation` on compiled kernels; the constructor takes Imitation's arguments."""
 
-    def __init__(self, *, reference, **arguments) -> None:  # noqa: ANN001, ANN003 (Imitation's)
-        super().__init__(reference=reference, **arguments)
+    def __init__(
+        self,
+        *,
+        task: TaskConfig,
+        reference: ReferenceConfig,
+        randomization: RandomizationConfig,
+        bank: ClipBank,
+        clip_weights: np.ndarray | None = None,
+    ) -> None:
+        super().__init__(task=task, reference=reference, randomization=randomization, bank=bank, clip_weights=clip_weights)
         self.pad_to = reference.pad_to
         self._params = kernels.pack_params(self.cfg, self.episode_steps)
         self._ext, self._starts = self.bank.extended_frames(self.horizon)
@@ -60,6 +70,7 @@ class CompiledImitation(Imitation):
 
     # --- stepping -------------------------------------------------------------------------------
     def before_step(self, action: np.ndarray, physics, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:  # noqa: ANN001
+        """Imitation.before_step: q_des (B, 12) and the push wrench (B, 6) or None, in compiled calls."""
         s, bank = self._state, self.bank
         q_des = kernels.q_des_kernel(
             np.ascontiguousarray(action, dtype=np.float64), go1.STAND_JOINTS, self.cfg.action_mode == "residual",
@@ -92,6 +103,7 @@ class CompiledImitation(Imitation):
             self._stale = False
 
     def _start_episodes(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
+        """Start episodes on envs env_ids (k,) of a BatchedPhysics: the draws, then the two kernels."""
         cfg, s, bank, index, k = self.randomization, self._state, self.bank, physics.index, env_ids.shape[0]
         empty = np.zeros((0, 0))
         # the draws of sample_domain, the clip choice, sample_start (Imitation.initialize_episode's order)
@@ -122,10 +134,6 @@ class CompiledImitation(Imitation):
             self._pushes.reset_compiled(env_ids, rng)
         self._diverged[env_ids] = False
         self._stale = True
-
-    def _measure(self, physics, prev_tau: np.ndarray | None = None, rows: np.ndarray | None = None):  # noqa: ANN001, ANN202
-        """Not used on this class's paths (its kernels measure); kept callable for Imitation's code."""
-        return super()._measure(physics, prev_tau, rows)
 
     def _observe(self, physics, rows: np.ndarray, *, use_prev_tau: bool, with_reward: bool) -> tuple:  # noqa: ANN001
         """One kernel call for envs ``rows`` (k,): (observation dict, total (k,), terms {name: (k,)},
@@ -176,6 +184,7 @@ class CompiledImitation(Imitation):
 
     # --- outputs ----------------------------------------------------------------------------------
     def get_observation(self, physics, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:  # noqa: ANN001
+        """Imitation.get_observation: the last step's outputs (all envs), or envs ``rows`` (k,) observed now."""
         if rows is not None:
             return self._observe(physics, np.asarray(rows, dtype=np.int64), use_prev_tau=False, with_reward=False)[0]
         if self._stale or self._outputs is None:  # after a partial reset, observing everyone: re-measure
@@ -184,11 +193,13 @@ class CompiledImitation(Imitation):
         return dict(self._outputs[0])
 
     def get_reward(self, physics) -> tuple[np.ndarray, dict[str, np.ndarray]]:  # noqa: ANN001
+        """Imitation.get_reward: eq. (1) total (B,) and each term (B,), 0 where diverged."""
         if self._outputs is None:
             self.get_observation(physics)
         return self._outputs[1], dict(self._outputs[2])
 
     def get_termination(self, physics) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+        """Imitation.get_termination: (terminated (B,), truncated (B,)) bool."""
         if self._outputs is None:
             self.get_observation(physics)
         return self._outputs[3], self._outputs[4]
