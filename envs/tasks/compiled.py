@@ -17,10 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from envs import kernels
-from envs.config import RandomizationConfig, ReferenceConfig, TaskConfig
 from envs.go1 import constants as go1
 from envs.tasks.imitation import PRIVILEGED_DIM, ROBOT_STATE_DIM, Imitation
-from envs.reference import ClipBank
 from envs.tasks.randomization import SCALE_BAND
 from envs.tasks.rewards import TERMS
 from platform.motion.clip import X_REF_DIM
@@ -40,24 +38,11 @@ def _columns(index, touch: np.ndarray) -> np.ndarray:  # noqa: ANN001 (RobotInde
 class CompiledImitation(Imitation):
     """:class:`Imitation` on compiled kernels; the constructor takes Imitation's arguments."""
 
-    def __init__(
-        self,
-        *,
-        task: TaskConfig,
-        reference: ReferenceConfig,
-        randomization: RandomizationConfig,
-        bank: ClipBank,
-        clip_weights: np.ndarray | None = None,
-    ) -> None:
-        super().__init__(task=task, reference=reference, randomization=randomization, bank=bank, clip_weights=clip_weights)
-        self.pad_to = reference.pad_to
-        self._params = kernels.pack_params(self.cfg, self.episode_steps)
-        self._ext, self._starts = self.bank.extended_frames(self.horizon)
-        self._outputs: tuple[dict, np.ndarray, dict, np.ndarray, np.ndarray] | None = None
-        self._assembled: list[tuple[np.ndarray, np.ndarray]] = []
-
     def bind(self, physics) -> None:  # noqa: ANN001 (BatchedPhysics-like)
         super().bind(physics)
+        self._params = kernels.pack_params(self.cfg, self.episode_steps)
+        self._ext, self._starts = self.bank.extended_frames(self.horizon)
+        self._assembled: list[tuple[np.ndarray, np.ndarray]] = []
         self._col_array = _columns(physics.index, self._touch)
         index = physics.index
         self._reference_columns = tuple(
@@ -66,7 +51,7 @@ class CompiledImitation(Imitation):
         self._tau_prev = np.zeros((physics.num_envs, go1.NUM_JOINTS))
         self._have_tau = False  # the numpy class's "prev_tau is None": dtau = 0 for every env
         self._all_rows = np.arange(physics.num_envs)
-        self._outputs = None
+        self._outputs: tuple[dict, np.ndarray, dict, np.ndarray, np.ndarray] | None = None
 
     # --- stepping -------------------------------------------------------------------------------
     def before_step(self, action: np.ndarray, physics, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:  # noqa: ANN001

@@ -186,6 +186,7 @@ class Imitation:
     ) -> None:
         self.cfg = task
         self.horizon = reference.horizon
+        self.pad_to = reference.pad_to  # the observation's frames (the compiled task writes its buffer)
         self.randomization = randomization
         self.bank = bank
         self.clip_probs = normalize_weights(clip_weights, bank.num_clips)
