@@ -302,8 +302,9 @@ class ImitationTransformedEnv(TransformedEnv):
         """TorchRL's step_and_maybe_reset; on the lean path without its generic cases (device moves,
         post-step_mdp hooks, native auto-reset, compilation), which do not apply here."""
         with torch_threads(self.step_threads):
+            device = self.device  # TransformedEnv's property asks every transform: once a step
             if (
-                tensordict.device != self.device
+                tensordict.device != device
                 or self.__dict__.get("_torchrl_native_autoreset", False)
                 or self.__dict__.get("_compiled_step_and_maybe_reset") is not None
                 or not self._lean_step_applies(tensordict)
@@ -311,7 +312,7 @@ class ImitationTransformedEnv(TransformedEnv):
                 return super().step_and_maybe_reset(tensordict)
             plan = self._fused_plan() if self.fused_step else None
             if plan is not None:
-                return self._fused_step_and_maybe_reset(tensordict, plan)
+                return self._fused_step_and_maybe_reset(tensordict, plan, device)
             tensordict = self._lean_step(tensordict)
             tensordict, tensordict_ = self._post_step_mdp_hooks(tensordict, self._step_mdp(tensordict))
             return tensordict, self.maybe_reset(tensordict_)
@@ -325,7 +326,9 @@ class ImitationTransformedEnv(TransformedEnv):
             self.__dict__["_fused_plan_cache"] = cache
         return cache[1]
 
-    def _fused_step_and_maybe_reset(self, tensordict: TensorDictBase, plan: _FusedPlan) -> tuple[TensorDictBase, TensorDictBase]:
+    def _fused_step_and_maybe_reset(
+        self, tensordict: TensorDictBase, plan: _FusedPlan, device: torch.device
+    ) -> tuple[TensorDictBase, TensorDictBase]:
         """:meth:`step_and_maybe_reset` in one pass over flat dicts {key: tensor} (nested keys as
         tuples): the base env's step, each transform's ``_step`` effect, the preset "next" merge,
         step_mdp and the k-row reset merge, with one unchecked TensorDict per level for "next" and
@@ -347,22 +350,22 @@ class ImitationTransformedEnv(TransformedEnv):
             apply(tensordict, nxt)
         if preset_flat:
             nxt.update({k: v for k, v in preset_flat.items() if k not in nxt})
-        tensordict.set("next", _nested_td(nxt, base.batch_size, self.device))
+        tensordict.set("next", _nested_td(nxt, base.batch_size, device))
         # step_mdp: the root's entries but the excluded ones, then the next entries it carries
         root = _flat_entries(tensordict, plan.exclude_from_root, ())
         root.update({k: nxt[k] for k in plan.keys_from_next if k in nxt})
         ids = np.flatnonzero(flags[keys.DONE].numpy().reshape(-1))
         if ids.size == 0:
-            return tensordict, _nested_td(root, base.batch_size, self.device)
+            return tensordict, _nested_td(root, base.batch_size, device)
         if ids.size == b:  # a full reset: TorchRL's own
-            return tensordict, self.maybe_reset(_nested_td(root, base.batch_size, self.device))
+            return tensordict, self.maybe_reset(_nested_td(root, base.batch_size, device))
         rows = base.reset_row_entries(ids)
         for reset_rows in plan.row_resets:
             rows = reset_rows(rows)
         merged = {key: _merged_leaf(value, rows.pop(key, None), ids) for key, value in root.items()}
         for key, value in rows.items():  # only in the reset rows: the kept rows get 0
             merged[key] = _merged_leaf(value.new_zeros((b, *value.shape[1:])), value, ids)
-        return tensordict, _nested_td(merged, base.batch_size, self.device)
+        return tensordict, _nested_td(merged, base.batch_size, device)
 
     def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Reset the done envs of ``tensordict`` (a step_mdp output), in one k-row pass when possible.

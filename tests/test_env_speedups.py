@@ -159,7 +159,7 @@ def test_fused_step_equals_the_lean_step_and_torchrls_path(policy: str, monkeypa
 
     fused_calls = []
     original = ImitationTransformedEnv._fused_step_and_maybe_reset
-    monkeypatch.setattr(ImitationTransformedEnv, "_fused_step_and_maybe_reset", lambda self, td, plan: fused_calls.append(1) or original(self, td, plan))
+    monkeypatch.setattr(ImitationTransformedEnv, "_fused_step_and_maybe_reset", lambda self, td, plan, device: fused_calls.append(1) or original(self, td, plan, device))
     runs = []
     for fused, lean in ((True, True), (False, True), (False, False)):  # fused, lean, TorchRL
         torch.manual_seed(0)
