@@ -212,7 +212,7 @@ def test_bench_skills_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[s
 
     lib = write_skill_library(tmp_path / "library")
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=["env.num_envs=2", "env.threads=1", "trainer.total_frames=16",
+        cfg = compose("config", overrides=["env.num_envs=2", "env.threads=1", "trainer.total_frames=48",
                                            "trainer.rollout_steps=8", "trainer.checkpoint_every=1",
                                            "trainer.progress_bar=false", "reference.horizon=2", "logger=none"])
     run = train(cfg, run_dir=tmp_path / "run", clips=list(demo_clips()))
@@ -227,6 +227,29 @@ def test_bench_skills_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert saved["kick_foot"] == "FR"
     with pytest.raises(SystemExit, match="unknown"):
         main(["skills", "--run", str(run), "--skills", "backflip", "--library", str(lib)])
+    # an earlier checkpoint gets its own files; the last checkpoint's stay as they were
+    main(["skills", "--run", str(run), "--which", "1", "--trials", "2", "--library", str(lib), "--no-progress"])
+    assert json.loads((Path(run) / "bench_skills_it1.json").read_text())["iteration"] == 1
+    assert json.loads((Path(run) / "bench_skills.json").read_text()) == saved
+    # the curve: 3 iterations of 16 frames, checkpoints 1, 2, 3; --every 2 scores 2 and the last, 3
+    capsys.readouterr()
+    main(["skills", "--run", str(run), "--every", "2", "--trials", "2", "--library", str(lib), "--no-progress"])
+    curve = json.loads((Path(run) / "bench_skills_curve.json").read_text())["rows"]
+    assert [r["iteration"] for r in curve] == [2, 3] and [r["frames"] for r in curve] == [32, 48]
+    assert all(0 <= r["kick_success"] <= 2 and r["jump_trials"] == 2 for r in curve)
+    assert (Path(run) / "bench_skills_curve.png").stat().st_size > 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["iteration"] == [2, 3]
+    with pytest.raises(SystemExit):
+        main(["skills", "--run", str(run), "--every", "2", "--which", "1"])
+    assert "--every takes a positive number of iterations and no --which" in capsys.readouterr().err
+
+
+def test_curve_iterations_takes_the_multiples_and_the_last() -> None:
+    from platform.bench.skills import curve_iterations
+
+    assert curve_iterations([50, 100, 150, 200, 230], 100) == [100, 200, 230]
+    assert curve_iterations([100, 200], 100) == [100, 200]  # the last already a multiple: not twice
+    assert curve_iterations([7], 100) == [7]
 
 
 def test_bench_skills_names_an_untrained_skill() -> None:

@@ -8,7 +8,13 @@ the skills the run trained on (trainer.skill_weights; empty = every skill), or t
 ``--skills``; a skill the run did not train is an error. Writes RUN_DIR/bench_skills.json (whole:
 temp file + rename) and RUN_DIR/bench_skills.png (each skill's measured quantities over time:
 median and 10-90 % band of the trials, the reference, the threshold); the last line printed is
-the same JSON object.
+the same JSON object. ``--which N`` (an earlier checkpoint) writes RUN_DIR/bench_skills_it<N>.json
+and .png instead, so the last checkpoint's figures are never overwritten.
+
+``--every N`` scores every stored checkpoint whose iteration is a multiple of N, and the last one,
+and writes RUN_DIR/bench_skills_curve.json (one row per checkpoint: iteration, frames, each skill's
+successes and medians) and RUN_DIR/bench_skills_curve.png (success rate against training frames,
+the required rate as a line): how a skill was learned, and whether it held.
 """
 
 from __future__ import annotations
@@ -46,6 +52,8 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--trials", type=int, default=100, help="episodes per skill (default 100)")
     p.add_argument("--seed", type=int, default=0, help="env seed: randomization draws, noise, pushes")
     p.add_argument("--which", default="last", help="checkpoint: 'last' or an iteration number")
+    p.add_argument("--every", type=int, default=0,
+                   help="score every stored checkpoint at a multiple of this many iterations, and the last (a curve)")
     p.add_argument("--skills", default=None, help="comma-separated subset of kick,jump (default: those the run trained)")
     p.add_argument("--randomization", default="paper", help="conf/randomization preset (default paper)")
     p.add_argument("--library", type=Path, default=None, help="motion library folder (default: the run's)")
@@ -54,6 +62,8 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     args = p.parse_intermixed_args(list(argv))
     if args.trials < 1:
         p.error(f"--trials must be >= 1, got {args.trials}")
+    if args.every < 0 or (args.every and args.which != "last"):
+        p.error(f"--every takes a positive number of iterations and no --which, got --every {args.every} --which {args.which}")
     return args
 
 
@@ -167,19 +177,17 @@ def _line(summary: dict[str, Any], skill: str) -> str:
             f"fall rate {summary[f'{skill}_fall_rate']:.2f}; " + "; ".join(parts))
 
 
-def main(argv: Sequence[str]) -> dict[str, Any]:
+def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria, which: str, lib: Any = None,
+                     plot: Path | None = None) -> tuple[dict[str, Any], Any]:
+    """Every chosen skill of checkpoint ``which`` of args.run: (the result dict, the motion library)."""
     from evals.closed_loop import PolicyRun
     from evals.report import EvaluateConfig, load_motion_library
-    from platform.evaluate import compose
 
-    args = _parse(argv)
-    start = time.perf_counter()
-    cfg = compose(args.overrides)
-    criteria = SkillCriteria.from_mapping(cfg.get("skills"))
-    run = PolicyRun.load(args.run, args.which)
+    run = PolicyRun.load(args.run, which)
     skills = chosen_skills(run, args.skills)
-    lib = load_motion_library(EvaluateConfig(library=str(args.library) if args.library else None,
-                                             progress=not args.no_progress), [run])
+    if lib is None:
+        lib = load_motion_library(EvaluateConfig(library=str(args.library) if args.library else None,
+                                                 progress=not args.no_progress), [run])
     result: dict[str, Any] = {"run": str(args.run), "frames": run.loaded.frames, "iteration": run.loaded.iteration,
                               "trials": args.trials, "seed": args.seed, "randomization": args.randomization,
                               **thresholds(criteria)}
@@ -190,10 +198,70 @@ def main(argv: Sequence[str]) -> dict[str, Any]:
                                 randomization=args.randomization, progress=not args.no_progress)
         logs[skill] = (log, reference)
         summary = summarize(trials, criteria)
-        print(_line(summary, skill), flush=True)
+        print(f"[iteration {run.loaded.iteration}] " + _line(summary, skill), flush=True)
         result.update(summary)
+    if plot is not None:
+        plot_skills(logs, criteria, plot)
+    return result, lib
+
+
+def curve_iterations(iterations: Sequence[int], every: int) -> list[int]:
+    """The checkpoints ``--every`` scores: multiples of ``every`` among ``iterations``, and the last."""
+    chosen = [i for i in iterations if i % every == 0]
+    return chosen + [iterations[-1]] if iterations and iterations[-1] not in chosen else chosen
+
+
+def plot_curve(rows: list[dict[str, Any]], required_rate: float, path: Path) -> Path:
+    """Success rate of each skill against training frames (rows: one per checkpoint), written whole."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    frames = np.array([r["frames"] for r in rows], dtype=float) / 1e6
+    for skill in SKILLS:
+        if f"{skill}_success_rate" in rows[0]:
+            ax.plot(frames, [r[f"{skill}_success_rate"] for r in rows], "o-", label=skill)
+    ax.axhline(required_rate, color="k", ls="--", lw=1, label=f"required {required_rate:.2f}")
+    ax.set(xlabel="training frames (M)", ylabel="success rate", ylim=(-0.03, 1.03),
+           title=f"{Path(rows[0]['run']).name}: {rows[0]['trials']} trials per checkpoint, seed {rows[0]['seed']}")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    tmp = path.with_name(path.stem + ".tmp.png")
+    fig.savefig(tmp, dpi=90)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def main(argv: Sequence[str]) -> dict[str, Any]:
+    from platform.evaluate import compose
+    from platform.learning.checkpoint import CKPT_RE, list_checkpoints
+
+    args = _parse(argv)
+    start = time.perf_counter()
+    cfg = compose(args.overrides)
+    criteria = SkillCriteria.from_mapping(cfg.get("skills"))
+    run_dir = Path(args.run)
+    if args.every:
+        iterations = [int(CKPT_RE.search(p.name).group(1)) for p in list_checkpoints(run_dir)]
+        if not iterations:
+            raise FileNotFoundError(f"--run {run_dir}: no checkpoints under {run_dir / 'checkpoints'}")
+        rows, lib = [], None
+        for i in curve_iterations(iterations, args.every):
+            row, lib = score_checkpoint(args, cfg, criteria, str(i), lib)
+            rows.append(row)
+        _write_json(run_dir / "bench_skills_curve.json", {"rows": rows, "seconds": round(time.perf_counter() - start, 1)})
+        plot_curve(rows, criteria.required_rate, run_dir / "bench_skills_curve.png")
+        result = rows[-1]
+        print(json.dumps({"checkpoints": len(rows), **{k: [r[k] for r in rows] for k in rows[0]
+                                                        if k == "iteration" or k.endswith("_success")}}))
+        return result
+    stem = "bench_skills" if args.which == "last" else f"bench_skills_it{args.which}"
+    result, _ = score_checkpoint(args, cfg, criteria, args.which, plot=run_dir / f"{stem}.png")
     result["seconds"] = round(time.perf_counter() - start, 1)
-    plot_skills(logs, criteria, Path(args.run) / "bench_skills.png")
-    _write_json(Path(args.run) / "bench_skills.json", result)
+    _write_json(run_dir / f"{stem}.json", result)
     print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}))
     return result
