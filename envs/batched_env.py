@@ -46,8 +46,6 @@ OBSERVATION_KEYS: dict[str, str] = {
     "step_count": keys.STEP_COUNT,
     "diverged": keys.DIVERGED,
 }
-#: step output key -> the compiled task's output name (envs/tasks/compiled.py BlockLayout)
-_FLAG_NAMES: dict[str, str] = {keys.REWARD: "reward", keys.TERMINATED: "terminated", keys.TRUNCATED: "truncated", keys.DONE: "done"}
 _TORCH_DTYPE = {np.float32: torch.float32, np.int64: torch.int64, np.bool_: torch.bool}
 
 
@@ -149,81 +147,13 @@ class ImitationEnv(EnvBase):
         self.task.initialize_episode(self.physics, ids, self._np_rng)
         k = ids.shape[0]
         obs = self.task.get_observation(self.physics, rows=ids)
-        entries = self._entries(obs)
-        blocks = self._blocks_of(obs)
-        if blocks is not None:  # the compiled task's rows: their flags and terms are zeroed outputs
-            t = self._block_tensors(blocks)
-            entries.update({key: t[key] for key in (keys.DONE, keys.TERMINATED, keys.TRUNCATED)})
-            entries.update({(keys.REWARD_TERMS, name): t[(keys.REWARD_TERMS, name)] for name in self.task.reward_terms})
-            return entries
+        entries = {OBSERVATION_KEYS[n]: torch.from_numpy(v) for n, v in obs.items()}
+        self._mark_assembled(obs, entries)
         zeros = np.zeros((3, k, 1), dtype=bool)
         entries[keys.DONE], entries[keys.TERMINATED], entries[keys.TRUNCATED] = torch.from_numpy(zeros).unbind(0)
         terms = torch.zeros((len(self.task.reward_terms), k, 1)).unbind(0)
         entries.update({(keys.REWARD_TERMS, name): term for name, term in zip(self.task.reward_terms, terms)})
         return entries
-
-    def merged_block_entries(self, root: dict, rows: dict, ids: np.ndarray) -> dict:
-        """The fused step's k-row merge for the entries that are the compiled task's outputs, in one copy
-        and one compiled row scatter per dtype (envs/tasks/compiled.py OutputBlocks) instead of one per key.
-
-        root {flat key: (B, ...) tensor} (the step's next entries), rows {flat key: (k, ...) tensor} (the
-        reset rows' entries, ids (k,)). Gives {key: merged (B, ...) tensor} for each key whose tensors in
-        both are the very tensors this env made of the task's step and row outputs (so the copied blocks
-        hold their values; a transform that replaced one, e.g. noise not in place, leaves that key to the
-        per-key merge), and pops those keys from ``rows``. Empty for the numpy task (no output blocks).
-        """
-        step, fresh = getattr(self.task, "last_blocks", None), getattr(self.task, "row_blocks", None)
-        if step is None or fresh is None or step.tensors is None or fresh.tensors is None:
-            return {}
-        if step.rows.shape[0] != self.num_envs or fresh.rows.shape != ids.shape or not np.array_equal(fresh.rows, ids):
-            return {}
-        mine, theirs = step.tensors, fresh.tensors
-        held = [key for key, tensor in mine.items() if root.get(key) is tensor and rows.get(key) is theirs[key]]
-        if not held:
-            return {}
-        arrays, names = step.merged_arrays(fresh), self._block_names()
-        for key in held:
-            del rows[key]
-        return {key: torch.from_numpy(step.view_of(arrays, names[key])) for key in held}
-
-    def _block_names(self) -> dict:
-        """{flat key: the compiled task's output name} of every output block entry (made once)."""
-        names = self.__dict__.get("_block_names_cache")
-        if names is None:
-            names = {OBSERVATION_KEYS[n]: n for n in self.task.observation_shapes() if n != "reference_window"}
-            names[keys.OBSERVATION] = "observation"
-            names.update({(keys.REWARD_TERMS, t): t for t in self.task.reward_terms})
-            names.update(_FLAG_NAMES)
-            self.__dict__["_block_names_cache"] = names
-        return names
-
-    def _blocks_of(self, obs: dict[str, np.ndarray]):  # noqa: ANN202 (OutputBlocks | None)
-        """The compiled task's output blocks whose views ``obs`` holds (the step's or a reset's rows), else None."""
-        for name in ("last_blocks", "row_blocks"):
-            blocks = getattr(self.task, name, None)
-            if blocks is not None and blocks.views["robot_state"] is obs.get("robot_state"):
-                return blocks
-        return None
-
-    def _block_tensors(self, blocks) -> dict:  # noqa: ANN001 (OutputBlocks)
-        """{flat key: tensor} over every view of ``blocks`` (keys.OBSERVATION: the assembled buffer), made once
-        per blocks: the same tensor objects wherever they are handed out (the merge recognises them)."""
-        if blocks.tensors is None:
-            blocks.tensors = {key: torch.from_numpy(blocks.views[name]) for key, name in self._block_names().items()}
-        return blocks.tensors
-
-    def _entries(self, obs: dict[str, np.ndarray]) -> dict:
-        """{key: tensor} of the task's observation arrays, the window marked when its observation is already
-        assembled (:meth:`_mark_assembled`); the compiled task's block tensors where ``obs`` holds its views."""
-        blocks = self._blocks_of(obs)
-        if blocks is None:
-            tensors = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
-        else:
-            made = self._block_tensors(blocks)
-            tensors = {OBSERVATION_KEYS[name]: made.get(OBSERVATION_KEYS[name]) for name in obs}
-            tensors[keys.REFERENCE_WINDOW] = torch.from_numpy(obs["reference_window"])
-        self._mark_assembled(obs, tensors, blocks)
-        return tensors
 
     def _outputs_after_partial_reset(self, ids: np.ndarray) -> TensorDictBase:
         """Outputs with rows ``ids`` observed afresh and the other rows as of the last step (copies).
@@ -251,10 +181,6 @@ class ImitationEnv(EnvBase):
         obs = self.task.get_observation(self.physics)
         reward, terms = self.task.get_reward(self.physics)
         terminated, truncated = self.task.get_termination(self.physics)
-        blocks = self._blocks_of(obs)
-        if blocks is not None:  # the compiled task's float32 (B, 1) reward and terms and its done flags
-            t = self._block_tensors(blocks)
-            return obs, {name: t[(keys.REWARD_TERMS, name)] for name in terms}, {key: t[key] for key in _FLAG_NAMES}
         f32 = lambda v: torch.from_numpy(v.astype(np.float32)[:, None])  # noqa: E731 (B,) -> (B, 1)
         flags = {
             keys.REWARD: f32(reward),
@@ -276,23 +202,21 @@ class ImitationEnv(EnvBase):
         would be copied by ``set``'s device check: about 0.1 ms a step).
         """
         self._last_obs = obs  # fresh arrays each step: never written in place afterwards
-        source = self._entries(obs)
+        source = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
+        self._mark_assembled(obs, source)
         source[keys.REWARD_TERMS] = TensorDict._new_unsafe(terms or {}, batch_size=self.batch_size, device=self.device)
         if extra:
             source.update(extra)
         return TensorDict._new_unsafe(source, batch_size=self.batch_size, device=self.device)
 
-    def _mark_assembled(self, obs: dict[str, np.ndarray], tensors: dict[str, torch.Tensor], blocks=None) -> None:  # noqa: ANN001
+    def _mark_assembled(self, obs: dict[str, np.ndarray], tensors: dict[str, torch.Tensor]) -> None:
         """If the task wrote this observation straight into keys.OBSERVATION's layout (the compiled task,
-        envs/tasks/compiled.py), mark the window tensor so that ReferenceWindow takes that buffer as is
-        (the block tensor of ``blocks`` when the buffer is its observation view)."""
+        envs/tasks/compiled.py), mark the window tensor so that ReferenceWindow takes that buffer as is."""
         find = getattr(self.task, "assembled_observation", None)
         window = obs.get("reference_window")
         buffer = None if find is None or window is None else find(window)
         if buffer is not None:
-            mine = blocks is not None and buffer is blocks.views["observation"]
-            observation = self._block_tensors(blocks)[keys.OBSERVATION] if mine else torch.from_numpy(buffer)
-            mark_assembled(tensors[keys.REFERENCE_WINDOW], tensors[keys.ROBOT_STATE], observation)
+            mark_assembled(tensors[keys.REFERENCE_WINDOW], tensors[keys.ROBOT_STATE], torch.from_numpy(buffer))
 
     def render(self, env_index: int = 0, width: int = 640, height: int = 480, camera: str = "track") -> np.ndarray:
         """(H, W, 3) uint8 frame of environment ``env_index``."""
@@ -331,7 +255,6 @@ class ImitationTransformedEnv(TransformedEnv):
         self.step_threads = step_threads
         self.fast_reset_merge = True  # False: TorchRL's own _update_during_reset (same result, slower)
         self.fused_step = True  # False: the lean step + step_mdp + maybe_reset (same result, slower)
-        self.block_merge = True  # False: the fused step merges the reset rows key by key (same result, slower)
 
     def step(self, tensordict: TensorDictBase) -> TensorDictBase:
         with torch_threads(self.step_threads):
@@ -416,7 +339,8 @@ class ImitationTransformedEnv(TransformedEnv):
         preset = tensordict.get("next", None)  # e.g. an LSTM's next recurrent state
         obs, terms, flags = base.step_entries(tensordict.get(keys.ACTION))
         base._last_obs = obs
-        nxt = base._entries(obs)
+        nxt = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
+        base._mark_assembled(obs, nxt)
         nxt.update({(keys.REWARD_TERMS, name): value for name, value in terms.items()})
         nxt.update(flags)
         preset_flat = None if preset is None else dict(preset.items(True, True))
@@ -438,8 +362,7 @@ class ImitationTransformedEnv(TransformedEnv):
         rows = base.reset_row_entries(ids)
         for reset_rows in plan.row_resets:
             rows = reset_rows(rows)
-        blocked = base.merged_block_entries(root, rows, ids) if self.block_merge else {}
-        merged = {key: blocked.get(key) if key in blocked else _merged_leaf(value, rows.pop(key, None), ids) for key, value in root.items()}
+        merged = {key: _merged_leaf(value, rows.pop(key, None), ids) for key, value in root.items()}
         for key, value in rows.items():  # only in the reset rows: the kept rows get 0
             merged[key] = _merged_leaf(value.new_zeros((b, *value.shape[1:])), value, ids)
         return tensordict, _nested_td(merged, base.batch_size, device)

@@ -419,25 +419,3 @@ def sorted_in_range(ids: np.ndarray, n: int) -> bool:
         if ids[i] < 0 or ids[i] >= n or (i > 0 and ids[i] <= ids[i - 1]):
             return False
     return True
-
-
-@njit(cache=True, nogil=True)
-def scatter_rows_kernel(dst: np.ndarray, src: np.ndarray, ids: np.ndarray, widths: np.ndarray) -> None:
-    """Write row j of every chunk of ``src`` into row ids[j] of the same chunk of ``dst``.
-
-    dst (B * W,) and src (k * W,) are runs of chunks of widths ``widths`` (W = their sum): chunk c is a
-    row-major (n, widths[c]) array at n * (widths[0] + .. + widths[c - 1]), n = B or k (envs/tasks/compiled.py
-    BlockLayout); ids (k,) in [0, B).
-    """
-    total = 0
-    for c in range(widths.shape[0]):
-        total += widths[c]
-    b, k = dst.shape[0] // total, ids.shape[0]
-    start = 0
-    for c in range(widths.shape[0]):
-        w = widths[c]
-        for j in range(k):
-            d, s = b * start + ids[j] * w, k * start + j * w
-            for i in range(w):
-                dst[d + i] = src[s + i]
-        start += w

@@ -106,20 +106,20 @@ def add_observation_noise(
     renormalized, so it stays a unit vector and its angle error is the posture noise. One torch
     draw of (B, 30) standard normals per call (seeded by ``generator``); the arithmetic is numpy
     (single-threaded, see :func:`assemble_observation`). ``in_place``: write into ``observation``
-    (a buffer nothing else holds) instead of a copy, and return ``observation`` itself. ``kernels``: the arithmetic in one compiled call
+    (a buffer nothing else holds) instead of a copy. ``kernels``: the arithmetic in one compiled call
     (envs/kernels.py noise_kernel; the same draw), else numpy (the reference).
     """
     out = observation.numpy() if in_place else observation.numpy().copy()
     draw = torch.randn((out.shape[0], ROBOT_STATE_DIM), generator=generator).numpy()
     if kernels:
         noise_kernel(out, draw, _noise_scale(noise), noise.posture > 0)
-        return observation if in_place else torch.from_numpy(out)
+        return torch.from_numpy(out)
     draw *= _noise_scale(noise)
     out[:, : R_G.start] += draw[:, : R_G.start]
     if noise.posture > 0:
         r_g = _rotate(out[:, R_G].astype(np.float64), draw[:, R_G].astype(np.float64))
         out[:, R_G] = r_g / np.maximum(np.sqrt(np.einsum("bi,bi->b", r_g, r_g)), 1e-12)[:, None]
-    return observation if in_place else torch.from_numpy(out)
+    return torch.from_numpy(out)
 
 
 class ReferenceWindow(Transform):

@@ -185,29 +185,3 @@ def test_fused_step_equals_the_lean_step_and_torchrls_path(policy: str, monkeypa
     assert len(fused_calls) == 30  # the first run, every step
     assert_same_runs(runs[:2], num_envs=8, min_partial=3)
     assert_same_runs(runs[::2], num_envs=8, min_partial=3)
-
-
-def test_block_merge_covers_every_env_output_and_equals_the_per_key_merge(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The fused step's k-row merge of the compiled task's output blocks (one copy and one row scatter per
-    dtype) gives the per-key merge's root, key by key (torch.equal), and covers every entry the env makes:
-    the 11 observation entries but the window, keys.OBSERVATION, 3 done flags, 5 reward terms = 19 keys
-    of the root's 20 (the action is the root's own). The step's "next" entries stay what the step gave
-    (the merge writes into copies)."""
-    from envs.batched_env import ImitationEnv
-
-    merged_keys = []
-    original = ImitationEnv.merged_block_entries
-    monkeypatch.setattr(ImitationEnv, "merged_block_entries", lambda self, root, rows, ids: merged_keys.append(len(out := original(self, root, rows, ids))) or out)
-    runs = []
-    for block_merge in (True, False):
-        env = make_env(compose_config(["env.threads=1", "randomization=paper"]), [demo_clips.crouch(seconds=0.15), demo_clips.trot()], num_envs=8, seed=5)
-        env.block_merge = block_merge
-        td, out, nexts = env.reset(), [], []
-        for action in 1.5 * torch.randn(30, 8, 12, generator=torch.Generator().manual_seed(2)):  # wild: falls
-            step, td = env.step_and_maybe_reset(td.set(keys.ACTION, action))
-            nexts.append((step["next"], step["next"].clone()))
-            out += [step.clone(), td.clone()]
-        assert all((a == b).all() for a, b in nexts)  # no later step or merge wrote into an earlier step's outputs
-        runs.append(out)
-    resets = assert_same_runs(runs, num_envs=8, min_partial=3)
-    assert merged_keys == [19] * sum(0 < r < 8 for r in resets)  # every partial reset, every env output

@@ -35,78 +35,6 @@ def _columns(index, touch: np.ndarray) -> np.ndarray:  # noqa: ANN001 (RobotInde
     return cols
 
 
-#: the observation entries after robot_state and the window, in observation_shapes' order
-_OBSERVED = ("privileged", "reference", "base_velocity", "foot_contact", "clip_index", "clip_time", "skill_index", "step_count", "diverged")
-#: the per-step outputs besides the observation entries: all (k, 1)
-_FLAGS = ("terminated", "truncated", "done")
-TERMS_FIRST = next(iter(TERMS))
-
-
-class BlockLayout:
-    """Where each output of one observe call lives: one flat array per dtype (float32, int64, bool), each a
-    run of chunks, chunk c a row-major (k, *shape) array at k * (widths before c) (so every output is a
-    contiguous (k, ...) array and a block copy copies them all at once).
-
-    float32: the assembled observation (obs_dim), robot_state (30), privileged (10), reference (19),
-    base_velocity (3), reward (1), the reward terms (1 each); int64: clip_index, clip_time, skill_index
-    (no trailing axis), step_count (1); bool: foot_contact (4), diverged, terminated, truncated, done (1 each).
-    """
-
-    def __init__(self, obs_dim: int) -> None:
-        groups = [
-            (np.float32, [("observation", (obs_dim,)), ("robot_state", (ROBOT_STATE_DIM,)), ("privileged", (PRIVILEGED_DIM,)),
-                          ("reference", (X_REF_DIM,)), ("base_velocity", (3,)), ("reward", (1,)), *((t, (1,)) for t in TERMS)]),
-            (np.int64, [("clip_index", ()), ("clip_time", ()), ("skill_index", ()), ("step_count", (1,))]),
-            (np.bool_, [("foot_contact", (4,)), ("diverged", (1,)), *((f, (1,)) for f in _FLAGS)]),
-        ]  # fmt: skip
-        self.dtypes = [dtype for dtype, _ in groups]
-        self.widths = [np.array([int(np.prod(shape)) for _, shape in chunks], dtype=np.int64) for _, chunks in groups]
-        #: name -> (group, first column of the chunk, width, per-row shape)
-        self.chunks: dict[str, tuple[int, int, int, tuple[int, ...]]] = {}
-        for g, (_, chunks) in enumerate(groups):
-            start = 0
-            for (name, shape), width in zip(chunks, self.widths[g]):
-                self.chunks[name] = (g, start, int(width), shape)
-                start += int(width)
-
-
-class OutputBlocks:
-    """The outputs of one observe call for envs ``rows`` (k,): ``arrays`` (one flat array per dtype of the
-    layout) and ``views`` {name: (k, *shape) array} into them. ``zeros``: the arrays start zeroed (a reset's
-    rows report reward, terms and done flags 0), else uninitialized (the kernel fills everything)."""
-
-    def __init__(self, layout: BlockLayout, rows: np.ndarray, *, zeros: bool = False, arrays: list | None = None) -> None:
-        k = rows.shape[0]
-        make = np.zeros if zeros else np.empty
-        self.layout, self.rows = layout, rows
-        self.tensors: dict | None = None  # the env's torch tensors of the views (ImitationEnv._block_tensors)
-        self.arrays = arrays if arrays is not None else [make(k * int(w.sum()), d) for d, w in zip(layout.dtypes, layout.widths)]
-        self.views = {name: self.view_of(self.arrays, name) for name in layout.chunks}
-
-    def write_reward(self, total: np.ndarray, terms: np.ndarray) -> None:
-        """Fill the float32 reward (k, 1) from ``total`` (k,) float64, the terms from ``terms`` (T, k) float64
-        (TERMS order) and done = terminated | truncated (the kernel wrote those two)."""
-        v, k = self.views, self.rows.shape[0]
-        v["reward"][:, 0] = total
-        g, start, _, _ = self.layout.chunks[TERMS_FIRST]
-        self.arrays[g][k * start : k * (start + len(TERMS))] = terms.reshape(-1)
-        np.logical_or(v["terminated"], v["truncated"], out=v["done"])
-
-    def view_of(self, arrays: list[np.ndarray], name: str) -> np.ndarray:
-        """Output ``name`` (k, *shape) of ``arrays`` laid out as these blocks' arrays."""
-        g, start, width, shape = self.layout.chunks[name]
-        k = self.rows.shape[0]
-        return arrays[g][k * start : k * (start + width)].reshape((k, *shape))
-
-    def merged_arrays(self, fresh: OutputBlocks) -> list[np.ndarray]:
-        """Copies of these blocks' arrays (B rows) with rows ``fresh.rows`` (k,) of every output taken from
-        ``fresh`` (k rows): one copy and one compiled row scatter per dtype."""
-        arrays = [a.copy() for a in self.arrays]
-        for dst, src, widths in zip(arrays, fresh.arrays, self.layout.widths):
-            kernels.scatter_rows_kernel(dst, src, fresh.rows, widths)
-        return arrays
-
-
 class CompiledImitation(Imitation):
     """:class:`Imitation` on compiled kernels; the constructor takes Imitation's arguments."""
 
@@ -124,9 +52,6 @@ class CompiledImitation(Imitation):
         self._have_tau = False  # the numpy class's "prev_tau is None": dtau = 0 for every env
         self._all_rows = np.arange(physics.num_envs)
         self._outputs: tuple[dict, np.ndarray, dict, np.ndarray, np.ndarray] | None = None
-        self._layout = BlockLayout(ROBOT_STATE_DIM + X_REF_DIM * self.pad_to)
-        self.last_blocks: OutputBlocks | None = None
-        self.row_blocks: OutputBlocks | None = None
 
     # --- stepping -------------------------------------------------------------------------------
     def before_step(self, action: np.ndarray, physics, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:  # noqa: ANN001
@@ -197,16 +122,24 @@ class CompiledImitation(Imitation):
 
     def _observe(self, physics, rows: np.ndarray, *, use_prev_tau: bool, with_reward: bool) -> tuple:  # noqa: ANN001
         """One kernel call for envs ``rows`` (k,): (observation dict, total (k,), terms {name: (k,)},
-        terminated (k,), truncated (k,)); the last four are only filled ``with_reward``.
-
-        Every output is a view into one :class:`OutputBlocks` (kept as :attr:`last_blocks` for the
-        step, :attr:`row_blocks` for the rows of a reset): its float32 reward and term columns and its
-        done column hold the step's values, or zeros for a reset's rows (what a reset reports)."""
+        terminated (k,), truncated (k,)); the last four are only filled ``with_reward``."""
         k, s, bank = rows.shape[0], self._state, self.bank
-        blocks = OutputBlocks(self._layout, rows, zeros=not with_reward)
-        v = blocks.views
+        f32 = np.float32
+        obs = {
+            "robot_state": np.empty((k, ROBOT_STATE_DIM), f32),
+            "privileged": np.empty((k, PRIVILEGED_DIM), f32),
+            "reference": np.empty((k, X_REF_DIM), f32),
+            "base_velocity": np.empty((k, 3), f32),
+            "foot_contact": np.empty((k, 4), np.bool_),
+            "clip_index": np.empty(k, np.int64),
+            "clip_time": np.empty(k, np.int64),
+            "skill_index": np.empty(k, np.int64),
+            "step_count": np.empty((k, 1), np.int64),
+            "diverged": np.empty((k, 1), np.bool_),
+        }
+        buffer = np.empty((k, ROBOT_STATE_DIM + X_REF_DIM * self.pad_to), f32)
         terms, total = np.empty((kernels.NUM_TERMS, k)), np.empty(k)
-        terminated, truncated = v["terminated"].reshape(k), v["truncated"].reshape(k)
+        terminated, truncated = np.empty(k, np.bool_), np.empty(k, np.bool_)
         kernels.observe_kernel(
             rows, physics.qpos, physics.qvel, physics.sensordata, self._col_array,
             self._tau_prev, s.fresh, use_prev_tau, with_reward, self._diverged,
@@ -214,19 +147,12 @@ class CompiledImitation(Imitation):
             bank.offsets, bank.lengths, bank.loop, bank.skill_index,
             bank.x_ref, bank.joint_vel, self._ext, self._starts, self.horizon,
             self._params, with_reward,
-            v["robot_state"], v["observation"], v["privileged"], v["reference"], v["base_velocity"], v["foot_contact"],
-            v["clip_index"], v["clip_time"], v["skill_index"], v["step_count"], v["diverged"],
+            obs["robot_state"], buffer, obs["privileged"], obs["reference"], obs["base_velocity"], obs["foot_contact"],
+            obs["clip_index"], obs["clip_time"], obs["skill_index"], obs["step_count"], obs["diverged"],
             terms, total, terminated, truncated,
         )  # fmt: skip
-        if with_reward:  # the env's float32 (k, 1) reward, terms and done, written once here
-            blocks.write_reward(total, terms)
-            self.last_blocks = blocks
-        else:
-            self.row_blocks = blocks
-        buffer = v["observation"]
         window = buffer[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * self.horizon].reshape(k, self.horizon, X_REF_DIM)
-        obs = {"robot_state": v["robot_state"], "reference_window": window}
-        obs.update({name: v[name] for name in _OBSERVED})  # observation_shapes' order
+        obs = {"robot_state": obs.pop("robot_state"), "reference_window": window, **obs}  # observation_shapes' order
         self._assembled = [*self._assembled[-1:], (window, buffer)]
         return obs, total, dict(zip(TERMS, terms)), terminated, truncated
 
