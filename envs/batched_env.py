@@ -262,15 +262,16 @@ class ImitationTransformedEnv(TransformedEnv):
                 return self._lean_step(tensordict)
             return super().step(tensordict)
 
-    def _lean_step_applies(self, tensordict: TensorDictBase) -> bool:
+    def _lean_step_applies(self, tensordict: TensorDictBase, *, known: bool = False) -> bool:
         """TorchRL's step reduces to :meth:`_lean_step` here: known transforms (none with an inverse),
         no partial step ("_step"), the env's batch size (a preset "next", as an LSTM policy writes
-        its next recurrent state, is merged as TorchRL merges it)."""
+        its next recurrent state, is merged as TorchRL merges it). ``known``: the transforms are
+        already known to have k-row resets (a fused plan exists for them)."""
         return (
             self.fast_reset_merge
             and tensordict.batch_size == self.batch_size
             and "_step" not in tensordict.keys()
-            and self._row_resets() is not None
+            and (known or self._row_resets() is not None)
         )
 
     def _lean_step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -302,15 +303,16 @@ class ImitationTransformedEnv(TransformedEnv):
         """TorchRL's step_and_maybe_reset; on the lean path without its generic cases (device moves,
         post-step_mdp hooks, native auto-reset, compilation), which do not apply here."""
         with torch_threads(self.step_threads):
-            device = self.device  # TransformedEnv's property asks every transform: once a step
+            plan = self._fused_plan() if self.fused_step and self.fast_reset_merge else None
+            # TransformedEnv's property asks every transform (4 us): a plan holds it for its transforms
+            device = plan.device if plan is not None else self.device
             if (
                 tensordict.device != device
                 or self.__dict__.get("_torchrl_native_autoreset", False)
                 or self.__dict__.get("_compiled_step_and_maybe_reset") is not None
-                or not self._lean_step_applies(tensordict)
+                or not self._lean_step_applies(tensordict, known=plan is not None)
             ):
                 return super().step_and_maybe_reset(tensordict)
-            plan = self._fused_plan() if self.fused_step else None
             if plan is not None:
                 return self._fused_step_and_maybe_reset(tensordict, plan, device)
             tensordict = self._lean_step(tensordict)
@@ -576,11 +578,12 @@ class _FusedPlan:
     no post-step_mdp hooks. Anything else: :meth:`of` gives None and the lean path runs.
     """
 
-    def __init__(self, steps: list, row_resets: list, exclude_from_root: dict, keys_from_next: list) -> None:
+    def __init__(self, steps: list, row_resets: list, exclude_from_root: dict, keys_from_next: list, device: torch.device) -> None:
         self.steps = steps
         self.row_resets = row_resets
         self.exclude_from_root = exclude_from_root
         self.keys_from_next = keys_from_next
+        self.device = device  # the TransformedEnv's (its known transforms leave the base env's device as is)
 
     @classmethod
     def of(cls, env: ImitationTransformedEnv) -> _FusedPlan | None:
@@ -599,7 +602,7 @@ class _FusedPlan:
         mdp = env._step_mdp
         if not (mdp.keep_other and not mdp.exclude_action):
             return None
-        return cls(steps, row_resets, mdp.exclude_from_root, _key_tree_leaves(mdp.keys_from_next))
+        return cls(steps, row_resets, mdp.exclude_from_root, _key_tree_leaves(mdp.keys_from_next), env.device)
 
 
 def _fused_step_of(transform: Transform, env: TransformedEnv) -> Callable[[TensorDictBase, dict], None] | None:
@@ -612,7 +615,9 @@ def _fused_step_of(transform: Transform, env: TransformedEnv) -> Callable[[Tenso
             frames = nxt[keys.REFERENCE_WINDOW]
             if frames.shape[-2] != transform.horizon:
                 raise ValueError(f"ReferenceWindow: the env gives {frames.shape[-2]} frames, expected horizon {transform.horizon}")
-            padded, nxt[keys.OBSERVATION] = assemble_observation(nxt[keys.ROBOT_STATE], frames, transform.pad_to)
+            padded, nxt[keys.OBSERVATION] = assemble_observation(
+                nxt[keys.ROBOT_STATE], frames, transform.pad_to, with_window=transform.keep_window
+            )
             if transform.keep_window:
                 nxt[keys.REFERENCE_WINDOW] = padded
             else:

@@ -39,26 +39,29 @@ def mark_assembled(window: torch.Tensor, robot_state: torch.Tensor, observation:
     setattr(window, _ASSEMBLED, (robot_state, observation))
 
 
-def assemble_observation(robot_state: torch.Tensor, window: torch.Tensor, pad_to: int) -> tuple[torch.Tensor, torch.Tensor]:
+def assemble_observation(
+    robot_state: torch.Tensor, window: torch.Tensor, pad_to: int, *, with_window: bool = True
+) -> tuple[torch.Tensor | None, torch.Tensor]:
     """Zero-pad window (B, N, 19) to (B, pad_to, 19) and build the observation (B, 30 + 19 * pad_to).
 
     A window marked by :func:`mark_assembled` (the compiled task writes the observation straight into its
     buffer) gives that buffer, with no copy, once and only for the same robot-state tensor. CPU tensors. The big buffer is made with numpy (single-threaded): torch would split a
     (256, 638) fill over its OpenMP threads, which compete with MuJoCo's stepping threads
     (measured: 10 ms instead of 20 us on a loaded 2-core machine). The returned window is a
-    view into the observation's last 19 * pad_to numbers (no copy).
+    view into the observation's last 19 * pad_to numbers (no copy); None without ``with_window`` (saves
+    its two torch calls where the caller drops it).
     """
     b, n, _ = window.shape
     marked = window.__dict__.pop(_ASSEMBLED, None)
     if marked is not None and marked[0] is robot_state and marked[1].shape[1] == ROBOT_STATE_DIM + X_REF_DIM * pad_to:
         observation = marked[1]
-        return observation[:, ROBOT_STATE_DIM:].view(b, pad_to, X_REF_DIM), observation
+        return (observation[:, ROBOT_STATE_DIM:].view(b, pad_to, X_REF_DIM) if with_window else None), observation
     observation = np.empty((b, ROBOT_STATE_DIM + X_REF_DIM * pad_to), dtype=np.float32)
     observation[:, :ROBOT_STATE_DIM] = robot_state.numpy()
     observation[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * n] = window.numpy().reshape(b, n * X_REF_DIM)
     observation[:, ROBOT_STATE_DIM + X_REF_DIM * n :] = 0.0  # the padded frames (none at horizon = pad_to)
     observation = torch.from_numpy(observation)
-    return observation[:, ROBOT_STATE_DIM:].view(b, pad_to, X_REF_DIM), observation
+    return (observation[:, ROBOT_STATE_DIM:].view(b, pad_to, X_REF_DIM) if with_window else None), observation
 
 
 _CROSS_A = np.array([1, 2, 0])  # (a x b)_i = a_{i+1} b_{i+2} - a_{i+2} b_{i+1}
@@ -148,7 +151,7 @@ class ReferenceWindow(Transform):
         window = next_tensordict.get(keys.REFERENCE_WINDOW)
         if window.shape[-2] != self.horizon:
             raise ValueError(f"ReferenceWindow: the env gives {window.shape[-2]} frames, expected horizon {self.horizon}")
-        padded, observation = assemble_observation(next_tensordict.get(keys.ROBOT_STATE), window, self.pad_to)
+        padded, observation = assemble_observation(next_tensordict.get(keys.ROBOT_STATE), window, self.pad_to, with_window=self.keep_window)
         if self.keep_window:
             next_tensordict.set(keys.REFERENCE_WINDOW, padded)
         else:
@@ -163,7 +166,7 @@ class ReferenceWindow(Transform):
         """The reset effect on just the k reset rows, a flat dict {key: (k, ...) tensor} (or a
         TensorDict): ImitationTransformedEnv's lean reset. The same numbers as :meth:`_call`."""
         window = rows[keys.REFERENCE_WINDOW]
-        padded, observation = assemble_observation(rows[keys.ROBOT_STATE], window, self.pad_to)
+        padded, observation = assemble_observation(rows[keys.ROBOT_STATE], window, self.pad_to, with_window=self.keep_window)
         if self.keep_window:
             rows[keys.REFERENCE_WINDOW] = padded
         else:
