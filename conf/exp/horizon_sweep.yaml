@@ -2,7 +2,7 @@
 # `python -m platform.train -m +exp=horizon_sweep`: one locomotion policy per reference horizon,
 # two jobs at a time with Hydra's joblib launcher, one MuJoCo thread and one torch thread each.
 defaults:
-  - override /hydra/launcher: joblib
+  - override /hydra/launcher: joblib_local  # the plugin joblib, 2 jobs (conf/hydra/launcher/joblib_local.yaml)
 
 task:
   action_mode: residual
