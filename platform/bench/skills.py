@@ -124,9 +124,8 @@ THRESHOLD_OF = {"trunk pitch (deg)": "kick_pitch_deg", "kicking foot height (m)"
 def plot_skills(logs: dict[str, tuple[TrackingLog, Any]], criteria: SkillCriteria, path: Path) -> Path:
     """One row per skill: its curves over time, median and 10-90 % band of the trials, the reference
     (dashed) and the success threshold (dotted); written whole to ``path``."""
-    import matplotlib
+    from evals.figures import save_figure  # first: it selects the Agg backend
 
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(len(logs), 2, figsize=(11, 3.2 * len(logs)), squeeze=False)
@@ -146,11 +145,7 @@ def plot_skills(logs: dict[str, tuple[TrackingLog, Any]], criteria: SkillCriteri
             ax.grid(alpha=0.3)
         row[0].legend(fontsize=8)
     fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    return save_figure(fig, path)
 
 
 def _write_json(path: Path, payload: dict[str, Any]) -> None:
@@ -213,9 +208,8 @@ def curve_iterations(iterations: Sequence[int], every: int) -> list[int]:
 
 def plot_curve(rows: list[dict[str, Any]], required_rate: float, path: Path) -> Path:
     """Success rate of each skill against training frames (rows: one per checkpoint), written whole."""
-    import matplotlib
+    from evals.figures import save_figure  # first: it selects the Agg backend
 
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
@@ -229,11 +223,7 @@ def plot_curve(rows: list[dict[str, Any]], required_rate: float, path: Path) -> 
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right")
     fig.tight_layout()
-    tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: Sequence[str]) -> dict[str, Any]:
