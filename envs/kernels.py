@@ -19,8 +19,11 @@ Layouts (the task's; see envs/tasks/compiled.py):
 
 from __future__ import annotations
 
+import os
+
+import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from envs.config import TaskConfig
 
@@ -29,6 +32,35 @@ X_REF_DIM = 19
 NUM_JOINTS = 12
 NUM_TERMS = 5  # r_v, r_h, r_b, r_tau, r_j (envs/tasks/rewards.py TERMS order)
 NUM_PARAMS = 22
+
+# observe_kernel_parallel: from this many rows (a reset's few rows stay serial: a parallel launch costs ~10 us)
+PARALLEL_MIN_ROWS = 64
+
+
+def parallel_threads(threads: int) -> int:
+    """How many numba threads the full-batch observe may use beside ``threads`` MuJoCo threads: min(threads,
+    numba's pool), or 1 (serial) where the threading layer would be OpenMP, whose threads spin-wait after a
+    parallel region and steal the cores MuJoCo steps on (measured: bench env ratio 0.67 under OpenMP against
+    0.87 serial and 0.87-0.89 with the workqueue layer). The workqueue layer is chosen here unless the user set
+    NUMBA_THREADING_LAYER; it supports one launching thread at a time, which is the env's stepping thread."""
+    if threads <= 1:
+        return 1
+    try:
+        layer = numba.threading_layer()  # already launched: fixed for the process
+    except ValueError:
+        if "NUMBA_THREADING_LAYER" not in os.environ and numba.config.THREADING_LAYER == "default":
+            numba.config.THREADING_LAYER = "workqueue"
+        layer = numba.config.THREADING_LAYER
+    if layer not in ("workqueue", "tbb"):
+        return 1
+    return max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
+
+
+def use_threads(threads: int) -> None:
+    """numba.set_num_threads for the calling thread, only when it differs (the setting is per thread)."""
+    if numba.get_num_threads() != threads:
+        numba.set_num_threads(threads)
+
 
 # column layout of ``cols``
 _Z, _QUAT, _QJ, _LV, _OM, _DQ, _TAU, _TOUCH = 0, 1, 5, 17, 20, 23, 35, 47
@@ -110,8 +142,9 @@ def push_schedule_kernel(wait: np.ndarray, left: np.ndarray, wrench: np.ndarray)
 
 
 @njit(cache=True, nogil=True)
-def observe_kernel(
-    rows: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, sensors: np.ndarray, cols: np.ndarray,
+def _observe_row(
+    i: int, r: int, tmp: np.ndarray, tau: np.ndarray, dtau: np.ndarray,
+    qpos: np.ndarray, qvel: np.ndarray, sensors: np.ndarray, cols: np.ndarray,
     tau_prev: np.ndarray, fresh: np.ndarray, use_prev_tau: bool, update_tau: bool, diverged: np.ndarray,
     clip_index: np.ndarray, clip_time: np.ndarray, step_count: np.ndarray, friction: np.ndarray, mass_scale: np.ndarray,
     offsets: np.ndarray, lengths: np.ndarray, loop: np.ndarray, skill_of_clip: np.ndarray,
@@ -122,6 +155,97 @@ def observe_kernel(
     out_skill: np.ndarray, out_step_count: np.ndarray, out_diverged: np.ndarray,
     terms: np.ndarray, total: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
 ) -> None:  # fmt: skip
+    """Row i of :func:`observe_kernel` (env r = rows[i]), with scratch tmp (30,), tau and dtau (12,)."""
+    width = observation.shape[1]
+    n_win = horizon * X_REF_DIM
+    vs, hs, ps, tc, trc = params[0], params[1], params[2], params[3], params[4]
+    mix, jps, jvs, jpw, jvw = params[5], params[6], params[7], params[8], params[9]
+    w, x, y, z = qpos[r, cols[_QUAT]], qpos[r, cols[_QUAT + 1]], qpos[r, cols[_QUAT + 2]], qpos[r, cols[_QUAT + 3]]
+    r00 = 1.0 - 2.0 * (y * y + z * z)
+    r01 = 2.0 * (x * y - w * z)
+    r02 = 2.0 * (x * z + w * y)
+    r10 = 2.0 * (x * y + w * z)
+    r11 = 1.0 - 2.0 * (x * x + z * z)
+    r12 = 2.0 * (y * z - w * x)
+    r20 = 2.0 * (x * z - w * y)
+    r21 = 2.0 * (y * z + w * x)
+    r22 = 1.0 - 2.0 * (x * x + y * y)
+    vx, vy, vz = qvel[r, cols[_LV]], qvel[r, cols[_LV + 1]], qvel[r, cols[_LV + 2]]
+    ox, oy, oz = qvel[r, cols[_OM]], qvel[r, cols[_OM + 1]], qvel[r, cols[_OM + 2]]
+    norm = max(np.hypot(r00, r10), 1e-12)
+    c, s = r00 / norm, r10 / norm
+    v0, v1, v2 = c * vx + s * vy, c * vy - s * vx, r20 * ox + r21 * oy + r22 * oz
+    g0, g1, g2 = -r20, -r21, -r22  # r_g
+    height = qpos[r, cols[_Z]]
+    for j in range(NUM_JOINTS):
+        tmp[j] = qpos[r, cols[_QJ + j]]
+        tmp[NUM_JOINTS + j] = qvel[r, cols[_DQ + j]]
+        tau[j] = sensors[r, cols[_TAU + j]]
+        dtau[j] = 0.0 if (fresh[r] or not use_prev_tau) else tau[j] - tau_prev[r, j]
+        if update_tau:
+            tau_prev[r, j] = tau[j]
+    tmp[24], tmp[25], tmp[26], tmp[27], tmp[28], tmp[29] = ox, oy, oz, g0, g1, g2
+    for j in range(ROBOT_STATE_DIM):
+        robot_state[i, j] = tmp[j]
+        observation[i, j] = tmp[j]
+    # the reference: window, frame, target
+    ci = clip_index[r]
+    local = local_time(ci, clip_time[r], lengths, loop)
+    g = offsets[ci] + local
+    start = starts[ci] + local
+    for f in range(horizon):
+        for j in range(X_REF_DIM):
+            observation[i, ROBOT_STATE_DIM + f * X_REF_DIM + j] = ext[start + f, j]
+    for j in range(ROBOT_STATE_DIM + n_win, width):
+        observation[i, j] = 0.0
+    for j in range(X_REF_DIM):
+        reference[i, j] = x_ref[g, j]
+    for j in range(4):
+        foot_contact[i, j] = sensors[r, cols[_TOUCH + j]] > 0.0
+    trunk_touch = sensors[r, cols[_TOUCH + 4]] > 0.0
+    privileged[i, 0] = r00 * vx + r10 * vy + r20 * vz
+    privileged[i, 1] = r01 * vx + r11 * vy + r21 * vz
+    privileged[i, 2] = r02 * vx + r12 * vy + r22 * vz
+    privileged[i, 3] = height
+    privileged[i, 4] = friction[r]
+    privileged[i, 5] = mass_scale[r]
+    for j in range(4):
+        privileged[i, 6 + j] = 1.0 if foot_contact[i, j] else 0.0
+    base_velocity[i, 0], base_velocity[i, 1], base_velocity[i, 2] = v0, v1, v2
+    out_clip_index[i] = ci
+    out_clip_time[i] = clip_time[r]
+    out_skill[i] = skill_of_clip[ci]
+    out_step_count[i, 0] = step_count[r]
+    out_diverged[i, 0] = diverged[r]
+    if not with_reward:
+        return
+    # eq. (2)-(6) against x_ref[g] (float64) and dq_j_hat = joint_vel[g]
+    e_v = (v0 - x_ref[g, 0]) ** 2 + (v1 - x_ref[g, 1]) ** 2 + (v2 - x_ref[g, 2]) ** 2
+    e_b = (g0 - x_ref[g, 3]) ** 2 + (g1 - x_ref[g, 4]) ** 2 + (g2 - x_ref[g, 5]) ** 2
+    e_h = height - np.float64(x_ref[g, 6])
+    e_tau, e_dtau, e_q, e_dq = 0.0, 0.0, 0.0, 0.0
+    for j in range(NUM_JOINTS):
+        e_tau += (tc * tau[j]) ** 2
+        e_dtau += (trc * dtau[j]) ** 2
+        e_q += (tmp[j] - x_ref[g, 7 + j]) ** 2
+        e_dq += (tmp[NUM_JOINTS + j] - joint_vel[g, j]) ** 2
+    keep = not diverged[r]
+    t0 = np.exp(-vs * e_v) if keep else 0.0
+    t1 = np.exp(-hs * e_h**2) if keep else 0.0
+    t2 = np.exp(-ps * e_b) if keep else 0.0
+    t3 = mix * np.exp(-e_tau) + (1.0 - mix) * np.exp(-e_dtau) if keep else 0.0
+    t4 = jpw * np.exp(-jps * e_q) + jvw * np.exp(-jvs * e_dq) if keep else 0.0
+    terms[0, i], terms[1, i], terms[2, i], terms[3, i], terms[4, i] = t0, t1, t2, t3, t4
+    total[i] = 0.0 + params[10] * t0 + params[11] * t1 + params[12] * t2 + params[13] * t3 + params[14] * t4
+    fall = (height < params[15]) or (-g2 < params[16]) or (params[17] > 0.0 and trunk_touch)
+    drift = (abs(e_h) > params[18]) or (e_b > params[19]) or (e_q > params[20])
+    terminated[i] = fall or drift or diverged[r]
+    clip_end = (not loop[ci]) and clip_time[r] >= lengths[ci] - 1
+    truncated[i] = step_count[r] >= params[21] or clip_end
+
+
+@njit(cache=True, nogil=True)
+def observe_kernel(rows: np.ndarray, *args) -> None:  # noqa: ANN002 (the arguments of _observe_row after its scratch)
     """Measure, observe, and (``with_reward``) reward and terminate envs ``rows`` (k,), written into the outputs (k rows).
 
     The task's ``_measure`` + ``get_observation`` + ``get_reward`` + ``get_termination`` (envs/tasks/imitation.py),
@@ -135,99 +259,26 @@ def observe_kernel(
       clip index / time, skill, step count (k, 1), diverged (k, 1).
     - terms (5, k) float64 eq. (2)-(6) and total (k,) eq. (1), 0 where diverged; terminated (k,) (fall,
       drift, diverged) and truncated (k,) (time limit, end of a non-looping clip).
+
+    Arguments after ``rows``: those of :func:`_observe_row` after its scratch arrays, in its order.
     """
     k = rows.shape[0]
-    width = observation.shape[1]
-    n_win = horizon * X_REF_DIM
-    vs, hs, ps, tc, trc = params[0], params[1], params[2], params[3], params[4]
-    mix, jps, jvs, jpw, jvw = params[5], params[6], params[7], params[8], params[9]
     tmp = np.empty(ROBOT_STATE_DIM)
     tau = np.empty(NUM_JOINTS)
     dtau = np.empty(NUM_JOINTS)
     for i in range(k):
-        r = rows[i]
-        w, x, y, z = qpos[r, cols[_QUAT]], qpos[r, cols[_QUAT + 1]], qpos[r, cols[_QUAT + 2]], qpos[r, cols[_QUAT + 3]]
-        r00 = 1.0 - 2.0 * (y * y + z * z)
-        r01 = 2.0 * (x * y - w * z)
-        r02 = 2.0 * (x * z + w * y)
-        r10 = 2.0 * (x * y + w * z)
-        r11 = 1.0 - 2.0 * (x * x + z * z)
-        r12 = 2.0 * (y * z - w * x)
-        r20 = 2.0 * (x * z - w * y)
-        r21 = 2.0 * (y * z + w * x)
-        r22 = 1.0 - 2.0 * (x * x + y * y)
-        vx, vy, vz = qvel[r, cols[_LV]], qvel[r, cols[_LV + 1]], qvel[r, cols[_LV + 2]]
-        ox, oy, oz = qvel[r, cols[_OM]], qvel[r, cols[_OM + 1]], qvel[r, cols[_OM + 2]]
-        norm = max(np.hypot(r00, r10), 1e-12)
-        c, s = r00 / norm, r10 / norm
-        v0, v1, v2 = c * vx + s * vy, c * vy - s * vx, r20 * ox + r21 * oy + r22 * oz
-        g0, g1, g2 = -r20, -r21, -r22  # r_g
-        height = qpos[r, cols[_Z]]
-        for j in range(NUM_JOINTS):
-            tmp[j] = qpos[r, cols[_QJ + j]]
-            tmp[NUM_JOINTS + j] = qvel[r, cols[_DQ + j]]
-            tau[j] = sensors[r, cols[_TAU + j]]
-            dtau[j] = 0.0 if (fresh[r] or not use_prev_tau) else tau[j] - tau_prev[r, j]
-            if update_tau:
-                tau_prev[r, j] = tau[j]
-        tmp[24], tmp[25], tmp[26], tmp[27], tmp[28], tmp[29] = ox, oy, oz, g0, g1, g2
-        for j in range(ROBOT_STATE_DIM):
-            robot_state[i, j] = tmp[j]
-            observation[i, j] = tmp[j]
-        # the reference: window, frame, target
-        ci = clip_index[r]
-        local = local_time(ci, clip_time[r], lengths, loop)
-        g = offsets[ci] + local
-        start = starts[ci] + local
-        for f in range(horizon):
-            for j in range(X_REF_DIM):
-                observation[i, ROBOT_STATE_DIM + f * X_REF_DIM + j] = ext[start + f, j]
-        for j in range(ROBOT_STATE_DIM + n_win, width):
-            observation[i, j] = 0.0
-        for j in range(X_REF_DIM):
-            reference[i, j] = x_ref[g, j]
-        for j in range(4):
-            foot_contact[i, j] = sensors[r, cols[_TOUCH + j]] > 0.0
-        trunk_touch = sensors[r, cols[_TOUCH + 4]] > 0.0
-        privileged[i, 0] = r00 * vx + r10 * vy + r20 * vz
-        privileged[i, 1] = r01 * vx + r11 * vy + r21 * vz
-        privileged[i, 2] = r02 * vx + r12 * vy + r22 * vz
-        privileged[i, 3] = height
-        privileged[i, 4] = friction[r]
-        privileged[i, 5] = mass_scale[r]
-        for j in range(4):
-            privileged[i, 6 + j] = 1.0 if foot_contact[i, j] else 0.0
-        base_velocity[i, 0], base_velocity[i, 1], base_velocity[i, 2] = v0, v1, v2
-        out_clip_index[i] = ci
-        out_clip_time[i] = clip_time[r]
-        out_skill[i] = skill_of_clip[ci]
-        out_step_count[i, 0] = step_count[r]
-        out_diverged[i, 0] = diverged[r]
-        if not with_reward:
-            continue
-        # eq. (2)-(6) against x_ref[g] (float64) and dq_j_hat = joint_vel[g]
-        e_v = (v0 - x_ref[g, 0]) ** 2 + (v1 - x_ref[g, 1]) ** 2 + (v2 - x_ref[g, 2]) ** 2
-        e_b = (g0 - x_ref[g, 3]) ** 2 + (g1 - x_ref[g, 4]) ** 2 + (g2 - x_ref[g, 5]) ** 2
-        e_h = height - np.float64(x_ref[g, 6])
-        e_tau, e_dtau, e_q, e_dq = 0.0, 0.0, 0.0, 0.0
-        for j in range(NUM_JOINTS):
-            e_tau += (tc * tau[j]) ** 2
-            e_dtau += (trc * dtau[j]) ** 2
-            e_q += (tmp[j] - x_ref[g, 7 + j]) ** 2
-            e_dq += (tmp[NUM_JOINTS + j] - joint_vel[g, j]) ** 2
-        keep = not diverged[r]
-        t0 = np.exp(-vs * e_v) if keep else 0.0
-        t1 = np.exp(-hs * e_h**2) if keep else 0.0
-        t2 = np.exp(-ps * e_b) if keep else 0.0
-        t3 = mix * np.exp(-e_tau) + (1.0 - mix) * np.exp(-e_dtau) if keep else 0.0
-        t4 = jpw * np.exp(-jps * e_q) + jvw * np.exp(-jvs * e_dq) if keep else 0.0
-        terms[0, i], terms[1, i], terms[2, i], terms[3, i], terms[4, i] = t0, t1, t2, t3, t4
-        total[i] = 0.0 + params[10] * t0 + params[11] * t1 + params[12] * t2 + params[13] * t3 + params[14] * t4
-        fall = (height < params[15]) or (-g2 < params[16]) or (params[17] > 0.0 and trunk_touch)
-        drift = (abs(e_h) > params[18]) or (e_b > params[19]) or (e_q > params[20])
-        terminated[i] = fall or drift or diverged[r]
-        clip_end = (not loop[ci]) and clip_time[r] >= lengths[ci] - 1
-        truncated[i] = step_count[r] >= params[21] or clip_end
+        _observe_row(i, rows[i], tmp, tau, dtau, *args)
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def observe_kernel_parallel(rows: np.ndarray, *args) -> None:  # noqa: ANN002
+    """:func:`observe_kernel` with its rows split over numba's threads (the same writes, row by row)."""
+    k = rows.shape[0]
+    tmp = np.empty((k, ROBOT_STATE_DIM))
+    tau = np.empty((k, NUM_JOINTS))
+    dtau = np.empty((k, NUM_JOINTS))
+    for i in prange(k):
+        _observe_row(i, rows[i], tmp[i], tau[i], dtau[i], *args)
 
 
 @njit(cache=True, nogil=True)

@@ -141,3 +141,28 @@ def test_physics_step_compiled_equals_numpy_with_pushes_and_a_divergence() -> No
     np.testing.assert_array_equal(fast.qpos, ref.qpos)
     np.testing.assert_array_equal(fast.sensordata, ref.sensordata)
     assert flags[6].tolist() == [False, False, True, False] and not any(f.any() for f in flags[:6])
+
+
+def test_parallel_observe_equals_the_serial_kernel_bit_for_bit() -> None:
+    # B >= PARALLEL_MIN_ROWS on 2 threads: the full-batch observe runs on numba's threads (a reset's rows stay serial)
+    from envs import kernels
+
+    b, steps = kernels.PARALLEL_MIN_ROWS + 16, 30
+    actions = 2.0 * torch.randn(steps, b, 12, generator=torch.Generator().manual_seed(1))
+    runs = []
+    for parallel in (True, False):
+        env = make_env(compose_config(["env.threads=2", "randomization=paper"]), demo_clips.demo_clips(), num_envs=b, seed=5)
+        task = env.base_env.task
+        assert task._parallel_threads == 2  # the workqueue layer, 2 MuJoCo threads
+        if not parallel:
+            task._parallel_threads = 1
+        td, out = env.reset(), []
+        for a in actions:
+            td.set(keys.ACTION, a)
+            step, td = env.step_and_maybe_reset(td)
+            out += [step.clone(), td.clone()]
+        runs.append(out)
+    assert sum(bool(s["next", keys.DONE].any()) for s in runs[1][::2]) >= 5
+    for x, y in zip(*runs):
+        for key in x.keys(True, True):
+            assert torch.equal(x[key], y[key]), key

@@ -51,6 +51,9 @@ class CompiledImitation(Imitation):
         self._tau_prev = np.zeros((physics.num_envs, go1.NUM_JOINTS))
         self._have_tau = False  # the numpy class's "prev_tau is None": dtau = 0 for every env
         self._all_rows = np.arange(physics.num_envs)
+        # the full batch's observe on the physics' T threads (envs/kernels.py observe_kernel_parallel): the
+        # MuJoCo pool is idle while it runs; a reset's few rows stay on the calling thread
+        self._parallel_threads = kernels.parallel_threads(getattr(physics, "threads", 1))
         self._outputs: tuple[dict, np.ndarray, dict, np.ndarray, np.ndarray] | None = None
 
     # --- stepping -------------------------------------------------------------------------------
@@ -140,7 +143,11 @@ class CompiledImitation(Imitation):
         buffer = np.empty((k, ROBOT_STATE_DIM + X_REF_DIM * self.pad_to), f32)
         terms, total = np.empty((kernels.NUM_TERMS, k)), np.empty(k)
         terminated, truncated = np.empty(k, np.bool_), np.empty(k, np.bool_)
-        kernels.observe_kernel(
+        kernel = kernels.observe_kernel
+        if self._parallel_threads > 1 and k >= kernels.PARALLEL_MIN_ROWS:
+            kernel = kernels.observe_kernel_parallel
+            kernels.use_threads(self._parallel_threads)
+        kernel(
             rows, physics.qpos, physics.qvel, physics.sensordata, self._col_array,
             self._tau_prev, s.fresh, use_prev_tau, with_reward, self._diverged,
             s.clip_index, s.clip_time, s.step_count, s.friction, s.trunk_mass_scale,
