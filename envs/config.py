@@ -73,6 +73,7 @@ class TerminationConfig:
 class TaskConfig:
     name: str = "imitation"
     init: str = "random"  # random: RSI at a random frame; start: frame 0 (evaluation)
+    init_start_prob: float = 0.0  # with init=random: this share of the episodes starts at frame 0 instead
     action_mode: str = "absolute"  # absolute | residual
     action_scale: float = 0.5  # rad per unit action
     episode_seconds: float = 10.0
@@ -82,6 +83,8 @@ class TaskConfig:
     def check(self) -> None:
         _one_of("task.init", self.init, ("random", "start"))
         _one_of("task.action_mode", self.action_mode, ("absolute", "residual"))
+        if not 0.0 <= self.init_start_prob <= 1.0:
+            raise ConfigError(f"task.init_start_prob must be in [0, 1], got {self.init_start_prob}")
         _positive("task.action_scale", self.action_scale)
         _positive("task.episode_seconds", self.episode_seconds)
         if not 0.0 <= self.reward.torque_mix <= 1.0:

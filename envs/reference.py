@@ -121,15 +121,26 @@ class ClipBank:
         """Local index of each clip's last frame, L - 1: (B,) int64."""
         return self.lengths[clip_index] - 1
 
-    def sample_start(self, clip_index: np.ndarray, rng: np.random.Generator, random_time: bool) -> np.ndarray:
+    def sample_start(self, clip_index: np.ndarray, rng: np.random.Generator, random_time: bool,
+                     start_prob: float = 0.0) -> np.ndarray:
         """Initial clip times (k,): uniform over the frames from which a step is possible, or 0.
 
         Looping clips: any frame 0 .. L-1. Non-looping clips: 0 .. L-2 (the last frame ends the episode).
+        With ``start_prob`` > 0, that share of the random starts is moved to frame 0 (:func:`start_draws`).
         """
         if not random_time:
             return np.zeros_like(clip_index)
         span = np.where(self.loop[clip_index], self.lengths[clip_index], self.lengths[clip_index] - 1)
-        return np.floor(rng.random(clip_index.shape) * span).astype(np.int64)
+        return np.floor(start_draws(rng, clip_index.shape[0], start_prob) * span).astype(np.int64)
+
+
+def start_draws(rng: np.random.Generator, k: int, start_prob: float) -> np.ndarray:
+    """(k,) uniform draws in [0, 1) of the start frames (frame floor(u * span)), with a share ``start_prob``
+    set to 0 (frame 0: a skill from its first frame, as the evaluation starts it) by a second draw."""
+    u = rng.random(k)
+    if start_prob > 0.0:
+        u[rng.random(k) < start_prob] = 0.0
+    return u
 
 
 def _skill_vocabulary(clips: Sequence[Clip]) -> tuple[str, ...]:

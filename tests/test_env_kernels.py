@@ -166,3 +166,16 @@ def test_parallel_observe_equals_the_serial_kernel_bit_for_bit() -> None:
     for x, y in zip(*runs):
         for key in x.keys(True, True):
             assert torch.equal(x[key], y[key]), key
+
+
+def test_init_start_prob_starts_that_share_at_frame_0_on_both_tasks() -> None:
+    b, steps = 16, 40
+    actions = 2.0 * torch.randn(steps, b, 12, generator=torch.Generator().manual_seed(2))
+    overrides = ["randomization=paper", "task.init_start_prob=0.5"]
+    fast, reference = (_run(k, overrides, actions, b) for k in (True, False))
+    _assert_close_runs(fast, reference)
+    for prob, low, high in ((0.5, 0.4, 0.6), (0.0, 0.0, 0.1)):
+        env = make_env(compose_config(["env.threads=1", f"task.init_start_prob={prob}"]), demo_clips.demo_clips(),
+                       num_envs=1000, seed=0)
+        share = float((env.reset()[keys.CLIP_TIME] == 0).float().mean())
+        assert low <= share <= high, (prob, share)

@@ -124,3 +124,33 @@ def test_bench_learn_eval_only_with_the_replay_baseline(tmp_path: Path, capsys: 
     assert saved.keys() == result.keys()
     assert all(saved[k] == pytest.approx(v, abs=1e-4) for k, v in result.items() if isinstance(v, float))
     assert (run_dir / "learning_curve.png").stat().st_size > 0
+
+
+def test_weight_average_is_saved_and_loads_as_the_policy(tmp_path: Path) -> None:
+    # trainer.ema_decay=0.5 over 2 iterations: EMA = 0.5 * w1 + 0.5 * w2 (the first update copies w1)
+    run_dir = train(_cfg(["+exp=locomotion", "logger=none", "trainer.ema_decay=0.5"]), run_dir=tmp_path)
+    first, _ = load_checkpoint(run_dir, "1")
+    last, _ = load_checkpoint(run_dir, "2")
+    assert last["ema_updates"] == 2
+    names = [n for n, _ in load_run(run_dir, weights="live").ac.modules().named_parameters()]
+    moved = [n for n in names if not torch.equal(first["model"][n], last["model"][n])]
+    assert moved, "the update moved some weights"
+    for n in names:
+        torch.testing.assert_close(last["model_ema"][n], 0.5 * first["model"][n] + 0.5 * last["model"][n])
+    for n, v in last["model"].items():  # buffers (normalizer, std ceiling) are the live ones
+        if n not in names:
+            assert torch.equal(last["model_ema"][n], v), n
+    assert load_run(run_dir).weights == "ema" and load_run(run_dir, weights="live").weights == "live"
+    ema = dict(load_run(run_dir).ac.modules().named_parameters())
+    assert torch.equal(ema[moved[0]], last["model_ema"][moved[0]])
+    with pytest.raises(ValueError, match="weights"):
+        load_run(run_dir, weights="best")
+
+
+def test_a_run_without_the_average_refuses_weights_ema(tmp_path: Path) -> None:
+    run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
+    assert load_run(run_dir).weights == "live"
+    with pytest.raises(CheckpointError, match="ema_decay"):
+        load_run(run_dir, weights="ema")
+    with pytest.raises(Exception, match="ema_decay"):
+        train(_cfg(["+exp=locomotion", "logger=none", "trainer.ema_decay=1.0"]), run_dir=tmp_path / "bad")

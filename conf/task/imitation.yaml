@@ -1,6 +1,7 @@
 # The imitation task (envs/tasks/imitation.py; schema envs/config.py: TaskConfig). Paper section 3.5.
 name: imitation
 init: random  # random: reference state initialization at a random frame; start: frame 0 (evaluation)
+init_start_prob: 0.0  # with init=random: this share of the episodes starts at frame 0 (a skill from its first frame)
 action_mode: absolute  # absolute: q_des = nominal pose + action_scale * a; residual: q_des = qj_hat[t+1] + action_scale * a
 action_scale: 0.5  # rad per unit action
 episode_seconds: 10.0  # time limit (truncated, not terminated)

@@ -11,4 +11,5 @@ torch_threads: 1  # torch intra-op threads while collecting; 1 is 10-40x faster 
 update_threads: 1  # torch threads during the PPO update (0: env.threads); 2 only pays on an otherwise idle machine (README)
 progress_bar: true
 auto_resume: true  # a run dir that already holds checkpoints is resumed, not overwritten (SLURM requeue)
+ema_decay: 0.0  # > 0 (e.g. 0.99): an exponential moving average of the policy's weights per iteration, in every checkpoint (model_ema)
 skill_weights: {}  # {locomotion: w, kick: w, jump: w}; empty: equal shares

@@ -19,6 +19,7 @@ import numpy as np
 from envs import kernels
 from envs.go1 import constants as go1
 from envs.tasks.imitation import PRIVILEGED_DIM, ROBOT_STATE_DIM, Imitation
+from envs.reference import start_draws
 from envs.tasks.randomization import SCALE_BAND
 from envs.tasks.rewards import TERMS
 from platform.motion.clip import X_REF_DIM
@@ -99,7 +100,7 @@ class CompiledImitation(Imitation):
         size_normal = rng.standard_normal((k, index.ngeom)) if cfg.size_std > 0 else empty
         friction = rng.uniform(cfg.friction[0], cfg.friction[1], size=k) if cfg.friction is not None else np.zeros(0)
         u_clip = rng.random(k)
-        u_start = rng.random(k) if self.cfg.init == "random" else np.zeros(0)
+        u_start = start_draws(rng, k, self.cfg.init_start_prob) if self.cfg.init == "random" else np.zeros(0)
         mass_scale, size_scale = np.empty((k, index.nbody)), np.empty((k, index.ngeom))
         qpos, qvel = np.empty((k, index.nq)), np.empty((k, index.nv))
         kernels.episode_start_kernel(

@@ -252,7 +252,7 @@ class Imitation:
         # exactly rng.choice(C, size=k, p=clip_probs) (numpy's own recipe: the same draws), without its checks
         clips = self._clip_cdf.searchsorted(rng.random(env_ids.shape[0]), side="right")
         s.clip_index[env_ids] = clips
-        s.clip_time[env_ids] = self.bank.sample_start(clips, rng, random_time=self.cfg.init == "random")
+        s.clip_time[env_ids] = self.bank.sample_start(clips, rng, self.cfg.init == "random", self.cfg.init_start_prob)
         s.step_count[env_ids] = 0
         s.fresh[env_ids] = True
         self._target = None

@@ -120,16 +120,30 @@ class LoadedRun:
     frames: int
     iteration: int
     path: Path  # the checkpoint file it came from
+    weights: str = "live"  # "live" or "ema" (see load_run)
 
 
-def load_run(run_dir: Path, which: str = "last") -> LoadedRun:
-    """The policy of a run: actor in eval mode, deterministic under ExplorationType.DETERMINISTIC."""
+WEIGHTS = ("auto", "live", "ema")
+
+
+def load_run(run_dir: Path, which: str = "last", weights: str = "auto") -> LoadedRun:
+    """The policy of a run: actor in eval mode, deterministic under ExplorationType.DETERMINISTIC.
+
+    weights: "live" (the trained weights), "ema" (their moving average, trainer.ema_decay > 0), or
+    "auto" (the average where the checkpoint holds one, else the live weights).
+    """
+    if weights not in WEIGHTS:
+        raise ValueError(f"weights={weights!r}: use one of {list(WEIGHTS)}")
     state, path = load_checkpoint(Path(run_dir), which)
+    if weights == "ema" and "model_ema" not in state:
+        raise CheckpointError(f"{path} holds no weight average (model_ema): the run had trainer.ema_decay=0; use weights='live'")
+    use_ema = weights == "ema" or (weights == "auto" and "model_ema" in state)
     cfg = OmegaConf.create(state["cfg"])
     ac = build_actor_critic(typed_group(cfg, "model"), **state["dims"])
-    ac.modules().load_state_dict(state["model"])
+    ac.modules().load_state_dict(state["model_ema" if use_ema else "model"])
     ac.modules().eval()
-    return LoadedRun(cfg=cfg, actor=ac.actor, ac=ac, frames=int(state["frames"]), iteration=int(state["iteration"]), path=path)
+    return LoadedRun(cfg=cfg, actor=ac.actor, ac=ac, frames=int(state["frames"]), iteration=int(state["iteration"]), path=path,
+                     weights="ema" if use_ema else "live")
 
 
 def _with_overrides(cfg: DictConfig, init: str, randomization: str | None) -> DictConfig:

@@ -89,6 +89,7 @@ class TrainerConfig:
     progress_bar: bool = True
     auto_resume: bool = True  # a run dir that already holds checkpoints is resumed (SLURM requeue)
     skill_weights: dict[str, float] = field(default_factory=dict)  # per-skill clip weights; empty: equal
+    ema_decay: float = 0.0  # > 0: also keep an exponential moving average of the weights (per iteration), saved as model_ema
 
 
 SCHEMAS: dict[str, type] = {
@@ -134,6 +135,8 @@ def _check_values(group: str, typed: Any) -> None:
             raise ConfigError(f"{group}.{key}={typed[key]!r} must be > 0")
     if group == "model" and typed.std_final > typed.std_init:
         raise ConfigError(f"model.std_final={typed.std_final} must be <= model.std_init={typed.std_init}")
+    if group == "trainer" and not 0.0 <= typed.ema_decay < 1.0:
+        raise ConfigError(f"trainer.ema_decay={typed.ema_decay} must be in [0, 1) (0: no average)")
     if group == "trainer" and typed.max_minutes is not None and not typed.max_minutes > 0:
         raise ConfigError(f"trainer.max_minutes={typed.max_minutes} must be > 0 (or null)")
 

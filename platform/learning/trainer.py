@@ -61,6 +61,41 @@ def validate_config(cfg: DictConfig) -> dict[str, Any]:
     return typed
 
 
+class WeightAverage:
+    """An exponential moving average of a module's parameters (torch.optim.swa_utils' EMA update, once per
+    iteration), for a policy that does not swing with the last few updates. Buffers (the observation
+    normalizer, the std ceiling) are the live module's: :meth:`state_dict` is the module's state dict with
+    the averaged parameters in place of the live ones, loadable as is (``load_run(..., weights="ema")``)."""
+
+    def __init__(self, module: torch.nn.Module, decay: float) -> None:
+        self.module, self.decay = module, float(decay)
+        self.names = [name for name, _ in module.named_parameters()]
+        self.params = [p.detach().clone() for p in module.parameters()]
+        self.updates = 0
+        self._avg = torch.optim.swa_utils.get_ema_multi_avg_fn(self.decay)
+
+    def update(self) -> None:
+        live = [p.detach() for p in self.module.parameters()]
+        if self.updates == 0:
+            torch._foreach_copy_(self.params, live)
+        else:
+            self._avg(self.params, live, self.updates)
+        self.updates += 1
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        state = dict(self.module.state_dict())
+        state.update({name: p.clone() for name, p in zip(self.names, self.params)})
+        return state
+
+    def load_state_dict(self, state: dict[str, torch.Tensor] | None, updates: int) -> None:
+        if state is None:  # a checkpoint of a run without the average: start it from the live weights
+            self.params = [p.detach().clone() for p in self.module.parameters()]
+            self.updates = 0
+            return
+        self.params = [state[name].detach().clone() for name in self.names]
+        self.updates = updates
+
+
 class Trainer:
     """Holds env, actor-critic, PPO, logger; ``run()`` trains until the frame or time budget."""
 
@@ -91,6 +126,7 @@ class Trainer:
         self.rollout = Rollout(self.env, self.ac, self.tr.rollout_steps, self.stats)
         self.generator = torch.Generator().manual_seed(self.seed)
         self.iteration, self.frames, self.wall_s = 0, 0, 0.0
+        self.ema = WeightAverage(self.ac.modules(), self.tr.ema_decay) if self.tr.ema_decay > 0 else None
         self.evaluator = Evaluator(self, self.tr, self.typed["logger"]) if self.tr.eval_every > 0 or self.typed["logger"].video_every > 0 else None
 
     @staticmethod
@@ -131,6 +167,7 @@ class Trainer:
             "wall_s": self.wall_s,
             "rng": ckpt.rng_state(),
             "generator": self.generator.get_state(),
+            **({"model_ema": self.ema.state_dict(), "ema_updates": self.ema.updates} if self.ema is not None else {}),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -139,6 +176,8 @@ class Trainer:
         self.iteration, self.frames, self.wall_s = int(state["iteration"]), int(state["frames"]), float(state["wall_s"])
         ckpt.set_rng_state(state["rng"])
         self.generator.set_state(state["generator"])
+        if self.ema is not None:
+            self.ema.load_state_dict(state.get("model_ema"), int(state.get("ema_updates", 0)))
 
     def _restart_env(self) -> None:
         """Reseed by (seed, iteration) and reset every env: identical in resumed and fresh runs."""
@@ -164,6 +203,8 @@ class Trainer:
             torch.set_num_threads(self.collect_threads)
         # after the update: the next rollout and its update share the normalizer (ratio 1 at epoch 0)
         self.ac.update_normalizers(batch.reshape(-1))
+        if self.ema is not None:
+            self.ema.update()
         t2 = time.perf_counter()
         frames = batch.numel()
         self.iteration += 1
