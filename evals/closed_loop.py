@@ -38,13 +38,13 @@ class PolicyRun:
         return not weights or float(weights.get(skill, 0.0)) > 0.0
 
     @classmethod
-    def load(cls, run_dir: Path | str, which: str = "last") -> "PolicyRun":
+    def load(cls, run_dir: Path | str, which: str = "last", weights: str = "auto") -> "PolicyRun":
         from platform.learning.checkpoint import load_run
 
         run_dir = Path(run_dir)
         if not run_dir.is_dir():
             raise FileNotFoundError(f"runs: {run_dir} is not a run folder (a training run's hydra.run.dir)")
-        loaded = load_run(run_dir, which)
+        loaded = load_run(run_dir, which, weights)
         horizon, seed = int(loaded.cfg.reference.horizon), int(loaded.cfg.get("seed", 0))
         name = run_dir.name if len(run_dir.name) <= 24 and "=" not in run_dir.name else _short_name(loaded.cfg)
         return cls(

@@ -39,6 +39,9 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--run-dir", type=Path, default=None, help="where the run goes (default runs/bench_learn/<time>)")
     p.add_argument("--eval-only", type=Path, default=None, help="evaluate this existing run instead of training")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--which", default="last", help="with --eval-only: the checkpoint, 'last' or an iteration number")
+    p.add_argument("--weights", default="auto", choices=("auto", "live", "ema"),
+                   help="the checkpoint's weights: their moving average where the run kept one (auto), or either")
     p.add_argument("--replay-baseline", action="store_true",
                    help="also evaluate the zero residual (the reference replayed through the PD loop), same episodes")
     p.add_argument("--eval-skill", default=None,
@@ -68,16 +71,17 @@ def _zero_action(td):  # noqa: ANN001, ANN202
 
 
 def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str | None = None,
-             replay_baseline: bool = False) -> dict[str, float]:
-    """Tracking metrics of the run's last checkpoint: ``episodes`` RSI episodes on its training clips
-    (only those of ``skill`` when given: the locomotion figures of a multi-skill run). With
+             replay_baseline: bool = False, which: str = "last", weights: str = "auto") -> dict[str, float]:
+    """Tracking metrics of the run's checkpoint ``which`` (its ``weights``, see load_run): ``episodes`` RSI
+    episodes on its training clips (only those of ``skill`` when given: the locomotion figures of a
+    multi-skill run). With
     ``replay_baseline`` the same episodes (same seed) again with action 0, as ``replay_<metric>``:
     in residual action mode that is the reference replayed through the PD loop, the bar a policy
     has to beat."""
     from evals.metrics import tracking_metrics
     from evals.rollout import run_tracking
 
-    run = load_run(run_dir)
+    run = load_run(run_dir, which, weights)
     torch.set_num_threads(int(run.cfg.trainer.get("torch_threads", 1) or 1))  # see README: threads
     skill_weights = {skill: 1.0} if skill else run.cfg.trainer.skill_weights
     clips, weights = skill_weighted_clips(load_training_clips(run.cfg), skill_weights)
@@ -93,7 +97,7 @@ def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str
         extra = {f"replay_{k}": base[k] for k in (*METRICS, *DIAGNOSTICS)}
     return {"frames": run.frames, **{k: metrics[k] for k in METRICS},
             **{k: metrics[k] for k in DIAGNOSTICS}, "mean_episode_s": metrics["mean_episode_s"],
-            "episodes": metrics["episodes"], "iteration": run.iteration, "eval_skill": skill or "training clips", **extra}
+            "episodes": metrics["episodes"], "iteration": run.iteration, "weights": run.weights, "eval_skill": skill or "training clips", **extra}
 
 
 def _skills_in(rows: list[dict]) -> list[str]:
@@ -141,9 +145,14 @@ def plot_curve(run_dir: Path) -> Path:
 def main(argv: list[str]) -> None:
     args = _parse(argv)
     run_dir = args.eval_only if args.eval_only is not None else _train(args)
-    result = evaluate(Path(run_dir), args.episodes, args.seconds, args.seed, args.eval_skill, args.replay_baseline)
+    if args.eval_only is None and (args.which != "last" or args.weights != "auto"):
+        raise SystemExit("--which and --weights choose what --eval-only evaluates; a training run is evaluated at its end")
+    result = evaluate(Path(run_dir), args.episodes, args.seconds, args.seed, args.eval_skill, args.replay_baseline,
+                      args.which, args.weights)
     plot_curve(Path(run_dir))
-    name = f"bench_learn_{args.eval_skill}.json" if args.eval_skill else "bench_learn.json"
+    name = "bench_learn" + (f"_{args.eval_skill}" if args.eval_skill else "")
+    name += (f"_it{args.which}" if args.which != "last" else "") + (f"_{args.weights}" if args.weights != "auto" else "")
+    name += ".json"
     tmp = Path(run_dir) / (name + ".tmp")
     tmp.write_text(json.dumps(result, indent=1))
     os.replace(tmp, Path(run_dir) / name)

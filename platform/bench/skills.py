@@ -9,7 +9,10 @@ the skills the run trained on (trainer.skill_weights; empty = every skill), or t
 temp file + rename) and RUN_DIR/bench_skills.png (each skill's measured quantities over time:
 median and 10-90 % band of the trials, the reference, the threshold); the last line printed is
 the same JSON object. ``--which N`` (an earlier checkpoint) writes RUN_DIR/bench_skills_it<N>.json
-and .png instead, so the last checkpoint's figures are never overwritten.
+and .png instead, so the last checkpoint's figures are never overwritten; a seed other than 0 and
+``--weights live|ema`` add ``_seed<S>`` and ``_<weights>`` to the names. ``--weights`` (default
+auto) picks the checkpoint's moving average of the weights where the run kept one
+(trainer.ema_decay > 0), else its live weights.
 
 ``--every N`` scores every stored checkpoint whose iteration is a multiple of N, and the last one,
 and writes RUN_DIR/bench_skills_curve.json (one row per checkpoint: iteration, frames, each skill's
@@ -52,6 +55,8 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--trials", type=int, default=100, help="episodes per skill (default 100)")
     p.add_argument("--seed", type=int, default=0, help="env seed: randomization draws, noise, pushes")
     p.add_argument("--which", default="last", help="checkpoint: 'last' or an iteration number")
+    p.add_argument("--weights", default="auto", choices=("auto", "live", "ema"),
+                   help="the checkpoint's weights: their moving average where the run kept one (auto), or either")
     p.add_argument("--every", type=int, default=0,
                    help="score every stored checkpoint at a multiple of this many iterations, and the last (a curve)")
     p.add_argument("--skills", default=None, help="comma-separated subset of kick,jump (default: those the run trained)")
@@ -178,13 +183,13 @@ def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria
     from evals.closed_loop import PolicyRun
     from evals.report import EvaluateConfig, load_motion_library
 
-    run = PolicyRun.load(args.run, which)
+    run = PolicyRun.load(args.run, which, weights=args.weights)
     skills = chosen_skills(run, args.skills)
     if lib is None:
         lib = load_motion_library(EvaluateConfig(library=str(args.library) if args.library else None,
                                                  progress=not args.no_progress), [run])
     result: dict[str, Any] = {"run": str(args.run), "frames": run.loaded.frames, "iteration": run.loaded.iteration,
-                              "trials": args.trials, "seed": args.seed, "randomization": args.randomization,
+                              "weights": run.loaded.weights, "trials": args.trials, "seed": args.seed, "randomization": args.randomization,
                               **thresholds(criteria)}
     logs = {}
     for skill in skills:
@@ -226,6 +231,12 @@ def plot_curve(rows: list[dict[str, Any]], required_rate: float, path: Path) -> 
     return save_figure(fig, path)
 
 
+def output_suffix(args: argparse.Namespace) -> str:
+    """What the file names add for a non-default seed or weights, so that no figure overwrites another:
+    '' (seed 0, auto), '_seed1', '_live', '_seed1_ema', ..."""
+    return (f"_seed{args.seed}" if args.seed != 0 else "") + (f"_{args.weights}" if args.weights != "auto" else "")
+
+
 def main(argv: Sequence[str]) -> dict[str, Any]:
     from platform.evaluate import compose
     from platform.learning.checkpoint import CKPT_RE, list_checkpoints
@@ -243,13 +254,14 @@ def main(argv: Sequence[str]) -> dict[str, Any]:
         for i in curve_iterations(iterations, args.every):
             row, lib = score_checkpoint(args, cfg, criteria, str(i), lib)
             rows.append(row)
-        _write_json(run_dir / "bench_skills_curve.json", {"rows": rows, "seconds": round(time.perf_counter() - start, 1)})
-        plot_curve(rows, criteria.required_rate, run_dir / "bench_skills_curve.png")
+        stem = f"bench_skills_curve{output_suffix(args)}"
+        _write_json(run_dir / f"{stem}.json", {"rows": rows, "seconds": round(time.perf_counter() - start, 1)})
+        plot_curve(rows, criteria.required_rate, run_dir / f"{stem}.png")
         result = rows[-1]
         print(json.dumps({"checkpoints": len(rows), **{k: [r[k] for r in rows] for k in rows[0]
                                                         if k == "iteration" or k.endswith("_success")}}))
         return result
-    stem = "bench_skills" if args.which == "last" else f"bench_skills_it{args.which}"
+    stem = ("bench_skills" if args.which == "last" else f"bench_skills_it{args.which}") + output_suffix(args)
     result, _ = score_checkpoint(args, cfg, criteria, args.which, plot=run_dir / f"{stem}.png")
     result["seconds"] = round(time.perf_counter() - start, 1)
     _write_json(run_dir / f"{stem}.json", result)
