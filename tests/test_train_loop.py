@@ -154,3 +154,20 @@ def test_a_run_without_the_average_refuses_weights_ema(tmp_path: Path) -> None:
         load_run(run_dir, weights="ema")
     with pytest.raises(Exception, match="ema_decay"):
         train(_cfg(["+exp=locomotion", "logger=none", "trainer.ema_decay=1.0"]), run_dir=tmp_path / "bad")
+
+
+def test_select_best_takes_the_second_half_and_the_lowest_skill(tmp_path: Path) -> None:
+    from platform.bench.skills import select_best
+
+    def row(it: int, kick: float, jump: float) -> dict:
+        return {"iteration": it, "frames": 100 * it, "seed": 100, "trials": 50, "kick_success_rate": kick,
+                "jump_success_rate": jump, "kick_success": int(50 * kick), "jump_success": int(50 * jump)}
+
+    rows = [row(1, 1.0, 1.0), row(2, 0.9, 0.5), row(3, 0.8, 0.9), row(4, 1.0, 0.8), row(5, 0.5, 1.0)]
+    best = select_best(rows)  # iteration 1 is best but in the first half; 3 and 4 tie at 0.8: the later
+    assert (best["iteration"], best["candidates"], best["kick_success"]) == (4, 3, 50)
+    run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
+    with pytest.raises(CheckpointError, match="best_checkpoint.json"):
+        load_run(run_dir, "best")
+    (run_dir / "best_checkpoint.json").write_text(json.dumps({"iteration": 1}))
+    assert load_run(run_dir, "best").iteration == 1

@@ -39,7 +39,8 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--run-dir", type=Path, default=None, help="where the run goes (default runs/bench_learn/<time>)")
     p.add_argument("--eval-only", type=Path, default=None, help="evaluate this existing run instead of training")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--which", default="last", help="with --eval-only: the checkpoint, 'last' or an iteration number")
+    p.add_argument("--which", default="last",
+                   help="with --eval-only: the checkpoint, 'last', 'best' (bench skills --select) or an iteration number")
     p.add_argument("--weights", default="auto", choices=("auto", "live", "ema"),
                    help="the checkpoint's weights: their moving average where the run kept one (auto), or either")
     p.add_argument("--replay-baseline", action="store_true",
@@ -151,7 +152,7 @@ def main(argv: list[str]) -> None:
                       args.which, args.weights)
     plot_curve(Path(run_dir))
     name = "bench_learn" + (f"_{args.eval_skill}" if args.eval_skill else "")
-    name += (f"_it{args.which}" if args.which != "last" else "") + (f"_{args.weights}" if args.weights != "auto" else "")
+    name += {"last": "", "best": "_best"}.get(args.which, f"_it{args.which}") + (f"_{args.weights}" if args.weights != "auto" else "")
     name += ".json"
     tmp = Path(run_dir) / (name + ".tmp")
     tmp.write_text(json.dumps(result, indent=1))

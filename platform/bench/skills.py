@@ -14,6 +14,11 @@ and .png instead, so the last checkpoint's figures are never overwritten; a seed
 auto) picks the checkpoint's moving average of the weights where the run kept one
 (trainer.ema_decay > 0), else its live weights.
 
+``--every N --select`` also picks a checkpoint by validation: among those of the second half of
+training, the highest lowest skill success rate (ties to the later), written to
+RUN_DIR/best_checkpoint.json; ``--which best`` (and ``load_run(run, "best")``) then loads it. Select
+on one seed and report on others (``--seed``), so that the figures are not those the choice saw.
+
 ``--every N`` scores every stored checkpoint whose iteration is a multiple of N, and the last one,
 and writes RUN_DIR/bench_skills_curve.json (one row per checkpoint: iteration, frames, each skill's
 successes and medians) and RUN_DIR/bench_skills_curve.png (success rate against training frames,
@@ -54,11 +59,14 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--run", type=Path, required=True, help="a training run folder (holds checkpoints/)")
     p.add_argument("--trials", type=int, default=100, help="episodes per skill (default 100)")
     p.add_argument("--seed", type=int, default=0, help="env seed: randomization draws, noise, pushes")
-    p.add_argument("--which", default="last", help="checkpoint: 'last' or an iteration number")
+    p.add_argument("--which", default="last", help="checkpoint: 'last', 'best' (see --select) or an iteration number")
     p.add_argument("--weights", default="auto", choices=("auto", "live", "ema"),
                    help="the checkpoint's weights: their moving average where the run kept one (auto), or either")
     p.add_argument("--every", type=int, default=0,
                    help="score every stored checkpoint at a multiple of this many iterations, and the last (a curve)")
+    p.add_argument("--select", action="store_true",
+                   help="with --every: write RUN/best_checkpoint.json, the checkpoint of the second half of training "
+                        "with the highest lowest skill success (ties: the later); load it as which='best'")
     p.add_argument("--skills", default=None, help="comma-separated subset of kick,jump (default: those the run trained)")
     p.add_argument("--randomization", default="paper", help="conf/randomization preset (default paper)")
     p.add_argument("--library", type=Path, default=None, help="motion library folder (default: the run's)")
@@ -69,6 +77,8 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
         p.error(f"--trials must be >= 1, got {args.trials}")
     if args.every < 0 or (args.every and args.which != "last"):
         p.error(f"--every takes a positive number of iterations and no --which, got --every {args.every} --which {args.which}")
+    if args.select and not args.every:
+        p.error("--select picks among the checkpoints --every scores: give --every N")
     return args
 
 
@@ -231,6 +241,18 @@ def plot_curve(rows: list[dict[str, Any]], required_rate: float, path: Path) -> 
     return save_figure(fig, path)
 
 
+def select_best(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The validation rule of ``--select``: among the rows (one per checkpoint) of the second half of training
+    (frames >= half the last row's), the one whose lowest skill success rate is highest; ties go to the later."""
+    skills = sorted(k[: -len("_success_rate")] for k in rows[0] if k.endswith("_success_rate"))
+    eligible = [r for r in rows if r["frames"] >= rows[-1]["frames"] / 2]
+    best = max(eligible, key=lambda r: (min(r[f"{s}_success_rate"] for s in skills), r["iteration"]))
+    return {"iteration": best["iteration"], "frames": best["frames"], "weights": best.get("weights", "live"),
+            "rule": "second half of training, highest lowest skill success rate, ties to the later",
+            "seed": best["seed"], "trials": best["trials"], "candidates": len(eligible),
+            **{f"{s}_success": best[f"{s}_success"] for s in skills}}
+
+
 def output_suffix(args: argparse.Namespace) -> str:
     """What the file names add for a non-default seed or weights, so that no figure overwrites another:
     '' (seed 0, auto), '_seed1', '_live', '_seed1_ema', ..."""
@@ -257,11 +279,21 @@ def main(argv: Sequence[str]) -> dict[str, Any]:
         stem = f"bench_skills_curve{output_suffix(args)}"
         _write_json(run_dir / f"{stem}.json", {"rows": rows, "seconds": round(time.perf_counter() - start, 1)})
         plot_curve(rows, criteria.required_rate, run_dir / f"{stem}.png")
+        if args.select:
+            best = select_best(rows)
+            _write_json(run_dir / "best_checkpoint.json", best)
+            print(f"selected: iteration {best['iteration']} ({best['frames']} frames), written to {run_dir / 'best_checkpoint.json'}")
         result = rows[-1]
         print(json.dumps({"checkpoints": len(rows), **{k: [r[k] for r in rows] for k in rows[0]
                                                         if k == "iteration" or k.endswith("_success")}}))
         return result
-    stem = ("bench_skills" if args.which == "last" else f"bench_skills_it{args.which}") + output_suffix(args)
+    stem = {"last": "bench_skills", "best": "bench_skills_best"}.get(args.which, f"bench_skills_it{args.which}")
+    stem += output_suffix(args)
+    if args.which == "best":
+        chosen = json.loads((run_dir / "best_checkpoint.json").read_text()) if (run_dir / "best_checkpoint.json").is_file() else {}
+        if chosen.get("seed") == args.seed:
+            print(f"WARNING: seed {args.seed} is the seed the best checkpoint was selected on: "
+                  "these figures are not independent of the choice (use another --seed)", flush=True)
     result, _ = score_checkpoint(args, cfg, criteria, args.which, plot=run_dir / f"{stem}.png")
     result["seconds"] = round(time.perf_counter() - start, 1)
     _write_json(run_dir / f"{stem}.json", result)

@@ -10,6 +10,7 @@ uninterrupted one see the same env from there on (see README: exact resume).
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import random
@@ -79,9 +80,11 @@ def load_checkpoint(run_dir: Path, which: str = "last") -> tuple[dict[str, Any],
     files = list_checkpoints(run_dir)
     if not files:
         raise CheckpointError(f"no checkpoint under {checkpoint_dir(run_dir)} (expected ckpt_<iteration>.pt files)")
+    if which == "best":
+        which = _best_iteration(Path(run_dir))
     if which != "last":
         if not which.isdigit():
-            raise CheckpointError(f"which={which!r}: use 'last' or an iteration number")
+            raise CheckpointError(f"which={which!r}: use 'last', 'best' or an iteration number")
         path = checkpoint_dir(run_dir) / f"ckpt_{int(which):06d}.pt"
         if not path.is_file():
             raise CheckpointError(f"{path} does not exist; available: {[p.name for p in files]}")
@@ -98,6 +101,18 @@ def load_checkpoint(run_dir: Path, which: str = "last") -> tuple[dict[str, Any],
             print(f"WARNING: {len(errors)} corrupt checkpoint(s) skipped, resuming from {path.name}", flush=True)
         return state, path
     raise CheckpointError("every checkpoint is unreadable: " + "; ".join(errors))
+
+
+def _best_iteration(run_dir: Path) -> str:
+    """The iteration in <run_dir>/best_checkpoint.json (written by ``python -m platform.bench skills --every N --select``)."""
+    path = run_dir / "best_checkpoint.json"
+    if not path.is_file():
+        raise CheckpointError(f"which='best': {path} does not exist; write it with "
+                              f"python -m platform.bench skills --run {run_dir} --every 150 --select")
+    try:
+        return str(int(json.loads(path.read_text())["iteration"]))
+    except (ValueError, KeyError, TypeError) as err:
+        raise CheckpointError(f"{path} is not a checkpoint choice (expected a JSON object with 'iteration'): {err}") from err
 
 
 def rng_state() -> dict[str, Any]:
