@@ -25,7 +25,7 @@ def _make(overrides: list[str], clips=None):  # noqa: ANN001, ANN202
         (["reference.horizon=33"], "reference.horizon must be in [1, reference.pad_to=32], got 33"),
         (["randomization.friction=[1.2,0.4]"], "randomization.friction: low 1.2 > high 0.4"),
         (["env.num_envs=0"], "env.num_envs must be >= 1, got 0"),
-        (["+task.rewards=1"], "task.rewards: unknown key; allowed keys: name, init, action_mode"),
+        (["+task.rewards=1"], "task.rewards: unknown key; allowed keys: name, init, init_start_prob, action_mode"),
         (["+task.reward.weights.r_x=1"], "task.reward.weights.r_x: unknown key; allowed keys: r_v, r_h, r_b, r_tau, r_j"),
         (["task.action_mode=delta"], "task.action_mode is 'delta'; allowed: absolute, residual"),
         (["task.init=middle"], "task.init is 'middle'; allowed: random, start"),
