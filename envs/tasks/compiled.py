@@ -18,8 +18,8 @@ import numpy as np
 
 from envs import kernels
 from envs.go1 import constants as go1
-from envs.tasks.imitation import PRIVILEGED_DIM, ROBOT_STATE_DIM, Imitation
 from envs.reference import start_draws
+from envs.tasks.imitation import PRIVILEGED_DIM, ROBOT_STATE_DIM, Imitation
 from envs.tasks.randomization import SCALE_BAND
 from envs.tasks.rewards import TERMS
 from platform.motion.clip import X_REF_DIM

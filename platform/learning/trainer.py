@@ -68,16 +68,17 @@ class WeightAverage:
     the averaged parameters in place of the live ones, loadable as is (``load_run(..., weights="ema")``)."""
 
     def __init__(self, module: torch.nn.Module, decay: float) -> None:
-        self.module, self.decay = module, float(decay)
+        self.module = module
         self.names = [name for name, _ in module.named_parameters()]
         self.params = [p.detach().clone() for p in module.parameters()]
         self.updates = 0
-        self._avg = torch.optim.swa_utils.get_ema_multi_avg_fn(self.decay)
+        self._avg = torch.optim.swa_utils.get_ema_multi_avg_fn(float(decay))
 
     def update(self) -> None:
         live = [p.detach() for p in self.module.parameters()]
-        if self.updates == 0:
-            torch._foreach_copy_(self.params, live)
+        if self.updates == 0:  # as AveragedModel: the first update copies
+            for average, value in zip(self.params, live):
+                average.copy_(value)
         else:
             self._avg(self.params, live, self.updates)
         self.updates += 1
