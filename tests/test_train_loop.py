@@ -169,5 +169,8 @@ def test_select_best_takes_the_second_half_and_the_lowest_skill(tmp_path: Path) 
     run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
     with pytest.raises(CheckpointError, match="best_checkpoint.json"):
         load_run(run_dir, "best")
-    (run_dir / "best_checkpoint.json").write_text(json.dumps({"iteration": 1}))
-    assert load_run(run_dir, "best").iteration == 1
+    (run_dir / "best_checkpoint.json").write_text(json.dumps({"iteration": 1, "weights": "live"}))
+    assert (load_run(run_dir, "best").iteration, load_run(run_dir, "best").weights) == (1, "live")
+    (run_dir / "best_checkpoint.json").write_text("{}")
+    with pytest.raises(CheckpointError, match="not a checkpoint choice"):
+        load_run(run_dir, "best")

@@ -290,8 +290,9 @@ def main(argv: Sequence[str]) -> dict[str, Any]:
     stem = {"last": "bench_skills", "best": "bench_skills_best"}.get(args.which, f"bench_skills_it{args.which}")
     stem += output_suffix(args)
     if args.which == "best":
-        chosen = json.loads((run_dir / "best_checkpoint.json").read_text()) if (run_dir / "best_checkpoint.json").is_file() else {}
-        if chosen.get("seed") == args.seed:
+        from platform.learning.checkpoint import best_choice
+
+        if best_choice(run_dir).get("seed") == args.seed:
             print(f"WARNING: seed {args.seed} is the seed the best checkpoint was selected on: "
                   "these figures are not independent of the choice (use another --seed)", flush=True)
     result, _ = score_checkpoint(args, cfg, criteria, args.which, plot=run_dir / f"{stem}.png")

@@ -81,7 +81,7 @@ def load_checkpoint(run_dir: Path, which: str = "last") -> tuple[dict[str, Any],
     if not files:
         raise CheckpointError(f"no checkpoint under {checkpoint_dir(run_dir)} (expected ckpt_<iteration>.pt files)")
     if which == "best":
-        which = _best_iteration(Path(run_dir))
+        which = str(best_choice(Path(run_dir))["iteration"])
     if which != "last":
         if not which.isdigit():
             raise CheckpointError(f"which={which!r}: use 'last', 'best' or an iteration number")
@@ -103,14 +103,16 @@ def load_checkpoint(run_dir: Path, which: str = "last") -> tuple[dict[str, Any],
     raise CheckpointError("every checkpoint is unreadable: " + "; ".join(errors))
 
 
-def _best_iteration(run_dir: Path) -> str:
-    """The iteration in <run_dir>/best_checkpoint.json (written by ``python -m platform.bench skills --every N --select``)."""
+def best_choice(run_dir: Path) -> dict[str, Any]:
+    """<run_dir>/best_checkpoint.json (written by ``python -m platform.bench skills --every N --select``):
+    at least the chosen ``iteration`` (int) and the ``weights`` it was validated with."""
     path = run_dir / "best_checkpoint.json"
     if not path.is_file():
         raise CheckpointError(f"which='best': {path} does not exist; write it with "
                               f"python -m platform.bench skills --run {run_dir} --every 150 --select")
     try:
-        return str(int(json.loads(path.read_text())["iteration"]))
+        choice = json.loads(path.read_text())
+        return {**choice, "iteration": int(choice["iteration"]), "weights": str(choice.get("weights", "auto"))}
     except (ValueError, KeyError, TypeError) as err:
         raise CheckpointError(f"{path} is not a checkpoint choice (expected a JSON object with 'iteration'): {err}") from err
 
@@ -145,10 +147,13 @@ def load_run(run_dir: Path, which: str = "last", weights: str = "auto") -> Loade
     """The policy of a run: actor in eval mode, deterministic under ExplorationType.DETERMINISTIC.
 
     weights: "live" (the trained weights), "ema" (their moving average, trainer.ema_decay > 0), or
-    "auto" (the average where the checkpoint holds one, else the live weights).
+    "auto" (the average where the checkpoint holds one, else the live weights; for which="best", the
+    weights the choice was validated with).
     """
     if weights not in WEIGHTS:
         raise ValueError(f"weights={weights!r}: use one of {list(WEIGHTS)}")
+    if which == "best" and weights == "auto":  # the weights the choice was validated with
+        weights = best_choice(Path(run_dir))["weights"]
     state, path = load_checkpoint(Path(run_dir), which)
     if weights == "ema" and "model_ema" not in state:
         raise CheckpointError(f"{path} holds no weight average (model_ema): the run had trainer.ema_decay=0; use weights='live'")
