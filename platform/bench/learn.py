@@ -22,7 +22,7 @@ from hydra import compose, initialize_config_dir
 
 from envs.go1 import constants as go1
 from platform import keys
-from platform.learning.checkpoint import load_run, make_policy_env
+from platform.learning.checkpoint import WEIGHTS, load_run, make_policy_env
 from platform.learning.sampler import load_training_clips, skill_weighted_clips
 from platform.learning.trainer import read_metrics, train
 
@@ -41,7 +41,7 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--which", default="last",
                    help="with --eval-only: the checkpoint, 'last', 'best' (bench skills --select) or an iteration number")
-    p.add_argument("--weights", default="auto", choices=("auto", "live", "ema"),
+    p.add_argument("--weights", default="auto", choices=WEIGHTS,
                    help="the checkpoint's weights: their moving average where the run kept one (auto), or either")
     p.add_argument("--replay-baseline", action="store_true",
                    help="also evaluate the zero residual (the reference replayed through the PD loop), same episodes")
@@ -75,8 +75,7 @@ def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str
              replay_baseline: bool = False, which: str = "last", weights: str = "auto") -> dict[str, float]:
     """Tracking metrics of the run's checkpoint ``which`` (its ``weights``, see load_run): ``episodes`` RSI
     episodes on its training clips (only those of ``skill`` when given: the locomotion figures of a
-    multi-skill run). With
-    ``replay_baseline`` the same episodes (same seed) again with action 0, as ``replay_<metric>``:
+    multi-skill run). With ``replay_baseline`` the same episodes (same seed) again with action 0, as ``replay_<metric>``:
     in residual action mode that is the reference replayed through the PD loop, the bar a policy
     has to beat."""
     from evals.metrics import tracking_metrics
@@ -85,15 +84,15 @@ def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str
     run = load_run(run_dir, which, weights)
     torch.set_num_threads(int(run.cfg.trainer.get("torch_threads", 1) or 1))  # see README: threads
     skill_weights = {skill: 1.0} if skill else run.cfg.trainer.skill_weights
-    clips, weights = skill_weighted_clips(load_training_clips(run.cfg), skill_weights)
-    env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=weights)
+    clips, clip_weights = skill_weighted_clips(load_training_clips(run.cfg), skill_weights)
+    env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=clip_weights)
     log = run_tracking(env, run.actor, int(round(seconds * 100)), progress=True)
     metrics = tracking_metrics(log)
     extra: dict[str, float] = {}
     if replay_baseline:
         if run.cfg.task.action_mode != "residual":
             raise ValueError(f"--replay-baseline needs task.action_mode=residual (this run: {run.cfg.task.action_mode})")
-        env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=weights)
+        env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=clip_weights)
         base = tracking_metrics(run_tracking(env, _zero_action, int(round(seconds * 100)), progress=True))
         extra = {f"replay_{k}": base[k] for k in (*METRICS, *DIAGNOSTICS)}
     return {"frames": run.frames, **{k: metrics[k] for k in METRICS},

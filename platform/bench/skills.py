@@ -39,6 +39,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from evals.rollout import TrackingLog
+from platform.learning.checkpoint import WEIGHTS
 from evals.skills import (
     SKILLS,
     Series,
@@ -60,7 +61,7 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--trials", type=int, default=100, help="episodes per skill (default 100)")
     p.add_argument("--seed", type=int, default=0, help="env seed: randomization draws, noise, pushes")
     p.add_argument("--which", default="last", help="checkpoint: 'last', 'best' (see --select) or an iteration number")
-    p.add_argument("--weights", default="auto", choices=("auto", "live", "ema"),
+    p.add_argument("--weights", default="auto", choices=WEIGHTS,
                    help="the checkpoint's weights: their moving average where the run kept one (auto), or either")
     p.add_argument("--every", type=int, default=0,
                    help="score every stored checkpoint at a multiple of this many iterations, and the last (a curve)")
