@@ -46,5 +46,7 @@ NEXT = "next"
 OBSERVATION_NORM = "observation_norm"  # (B, obs_dim): OBSERVATION after the running normalizer
 PRIVILEGED_NORM = "privileged_norm"  # (B, P): PRIVILEGED after its running normalizer
 CRITIC_INPUT = "critic_input"  # (B, obs_dim [+ P]): what the value network reads
+POLICY_ENCODED = "policy_encoded"  # (B, model.encoder): the actor's input projection (model.encoder > 0)
+CRITIC_ENCODED = "critic_encoded"  # (B, model.encoder): the critic's
 POLICY_FEATURES = "policy_features"  # (B, hidden): last LSTM layer output of the actor
 CRITIC_FEATURES = "critic_features"  # (B, hidden): last LSTM layer output of the critic

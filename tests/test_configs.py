@@ -63,6 +63,7 @@ def test_an_unknown_key_is_refused_by_name() -> None:
         ("trainer.rollout_steps=0", "trainer.rollout_steps"),
         ("algo.lr_schedule=cosine", "algo.lr_schedule"),
         ("model.std_final=2.0", "model.std_final"),
+        ("model.encoder=-1", "model.encoder"),
     ],
 )
 def test_an_impossible_value_names_the_key(override: str, key: str) -> None:

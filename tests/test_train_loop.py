@@ -174,3 +174,45 @@ def test_select_best_takes_the_second_half_and_the_lowest_skill(tmp_path: Path) 
     (run_dir / "best_checkpoint.json").write_text("{}")
     with pytest.raises(CheckpointError, match="not a checkpoint choice"):
         load_run(run_dir, "best")
+
+
+def test_overlap_learns_each_batch_one_update_behind(tmp_path: Path) -> None:
+    # trainer.overlap: batch k is collected by the parameters of update k - 1 while update k runs on a
+    # second thread; a drain (before each checkpoint) learns the pending batch and equalizes the two copies
+    from platform.learning.trainer import Trainer
+
+    cfg = _cfg(["+exp=locomotion", "logger=none", "trainer.overlap=true", "model.encoder=8", "trainer.total_frames=1000"])
+    trainer = Trainer(cfg, tmp_path)
+    trainer._restart_env()
+    params = lambda ac: [p.detach().clone() for p in ac.modules().parameters()]  # noqa: E731
+    start = params(trainer.ac)
+    first = trainer._iteration()  # collects batch 1; nothing to learn yet
+    assert "loss/loss_objective" not in first and trainer._pending is not None
+    assert all(torch.equal(a, b) for a, b in zip(params(trainer.ac), start))
+    assert all(torch.equal(a, b) for a, b in zip(params(trainer.behaviour), start))
+    second = trainer._iteration()  # learns batch 1 beside collecting batch 2 (by the start parameters)
+    assert second["loss/loss_objective"] == second["loss/loss_objective"] and second["update_s"] > 0
+    learned = params(trainer.ac)
+    assert not all(torch.equal(a, b) for a, b in zip(learned, start)), "the update moved the weights"
+    assert all(torch.equal(a, b) for a, b in zip(params(trainer.behaviour), learned)), "behaviour took them after"
+    # the normalizer: the behaviour copy folded both batches; the learner trained with batch 2's collection stats next
+    assert trainer.behaviour.obs_norm.count == 2 * 32 and trainer._pending[1]["obs.count"] == 32
+    trainer._drain(second)
+    assert trainer._pending is None
+    assert all(torch.equal(a, b) for a, b in zip(params(trainer.behaviour), params(trainer.ac)))
+    assert torch.equal(trainer.ac.obs_norm.mean, trainer.behaviour.obs_norm.mean) and trainer.ac.obs_norm.count == 64
+
+
+def test_csv_log_widens_its_header_when_new_keys_arrive(tmp_path: Path) -> None:
+    from platform.learning.config import LoggerConfig
+    from platform.learning.logging import MetricsLogger
+
+    logger = MetricsLogger(tmp_path, LoggerConfig(backend="csv"), _cfg([]), resume=False)
+    logger.log({"iteration": 1, "reward": 0.5})
+    logger.log({"iteration": 2, "reward": 0.6, "loss/kl": 0.01})
+    logger.close()
+    import csv
+
+    with (tmp_path / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert rows == [{"iteration": "1", "reward": "0.5", "loss/kl": ""}, {"iteration": "2", "reward": "0.6", "loss/kl": "0.01"}]

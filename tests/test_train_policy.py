@@ -20,9 +20,9 @@ IS_INIT[:, 0] = True
 IS_INIT[0, 3] = IS_INIT[2, 1] = IS_INIT[2, 4] = True
 
 
-def _ac():
+def _ac(encoder: int = 0):
     torch.manual_seed(0)
-    ac = build_actor_critic(ModelConfig(precision="fp32"), obs_dim=OBS, action_dim=2)  # exact comparisons
+    ac = build_actor_critic(ModelConfig(precision="fp32", encoder=encoder), obs_dim=OBS, action_dim=2)  # exact comparisons
     ac.obs_norm.update(torch.randn(100, OBS))
     return ac
 
@@ -56,9 +56,10 @@ def test_hidden_state_resets_for_exactly_the_envs_that_began_an_episode() -> Non
     assert not torch.allclose(loc[1, 3:], fresh1[0], atol=1e-4)
 
 
+@pytest.mark.parametrize("encoder", [0, 4])
 @torch.no_grad()
-def test_recurrent_mode_reproduces_the_rollout() -> None:
-    ac = _ac()
+def test_recurrent_mode_reproduces_the_rollout(encoder: int) -> None:
+    ac = _ac(encoder)
     obs = torch.randn(B, T, OBS)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         loc_seq = _sequential(ac, obs, IS_INIT)
@@ -80,3 +81,18 @@ def test_deterministic_actor_gives_the_mean_and_stochastic_samples_around_it() -
         s = ac.actor(td.clone())
     assert (s[keys.ACTION] - s[keys.LOC]).abs().max() > 1e-3  # std 1.0 at the start
     assert s[keys.SAMPLE_LOG_PROB].shape == (4,)
+
+
+def test_the_input_projection_is_a_rank_limited_lstm_input_matrix() -> None:
+    # model.encoder = E: each LSTM reads Linear(D -> E) of the normalized observation; the LSTM's
+    # input size is E, the critic has its own projection, and a bf16 input runs (and returns) bf16
+    ac = build_actor_critic(ModelConfig(encoder=5), obs_dim=OBS, action_dim=2)
+    lstms = [m.lstm for m in ac.actor.modules() if hasattr(m, "lstm")] + [m.lstm for m in ac.critic.modules() if hasattr(m, "lstm")]
+    assert [lstm.input_size for lstm in lstms] == [5, 5]
+    projections = [m for m in ac.modules().modules() if type(m).__name__ == "InputProjection"]
+    assert len(projections) == 2 and projections[0] is not projections[1]
+    assert projections[0].linear.weight.shape == (5, OBS)
+    y = projections[0](torch.randn(7, OBS).to(torch.bfloat16))
+    assert y.dtype == torch.bfloat16 and y.shape == (7, 5)
+    plain = build_actor_critic(ModelConfig(), obs_dim=OBS, action_dim=2)
+    assert not any(type(m).__name__ == "InputProjection" for m in plain.modules().modules())

@@ -10,6 +10,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 from platform.learning.trainer import read_metrics
 
 REPO = Path(__file__).resolve().parents[1]
@@ -17,10 +19,11 @@ ITERS = 16
 ARGS = ["+exp=locomotion", "env.num_envs=4", "env.threads=1", "trainer.torch_threads=1", "trainer.rollout_steps=8",
         f"trainer.total_frames={32 * ITERS}", "trainer.checkpoint_every=2", "trainer.progress_bar=false",
         "algo.epochs=2", "algo.minibatches=2", "logger=none", "seed=3"]
-TIMING = {"wall_s", "frames_per_s", "collect_s", "update_s"}
+TIMING = {"wall_s", "frames_per_s", "collect_s", "update_s", "iteration_s"}
 
 
 def _train(run_dir: Path, *extra: str) -> subprocess.Popen:
+    """platform.train with ARGS (+ extra) in run_dir, in the background."""
     cmd = [sys.executable, "-m", "platform.train", *ARGS, f"hydra.run.dir={run_dir}", *extra]
     return subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -29,10 +32,12 @@ def _without_timing(metrics: list[dict]) -> list[dict]:
     return [{k: v for k, v in m.items() if k not in TIMING} for m in metrics]
 
 
-def test_sigkill_then_resume_continues_like_an_uninterrupted_run(tmp_path: Path) -> None:
-    reference = _train(tmp_path / "uninterrupted")
+@pytest.mark.parametrize("extra", [[], ["trainer.overlap=true", "model.encoder=8"]], ids=["plain", "overlap"])
+def test_sigkill_then_resume_continues_like_an_uninterrupted_run(tmp_path: Path, extra: list[str]) -> None:
+    # trainer.overlap: the update runs on a second thread; its results must not depend on the timing
+    reference = _train(tmp_path / "uninterrupted", *extra)
     killed_dir = tmp_path / "killed"
-    victim = _train(killed_dir)
+    victim = _train(killed_dir, *extra)
     ckpt = killed_dir / "checkpoints" / "ckpt_000004.pt"
     deadline = time.time() + 400
     while not ckpt.exists() and victim.poll() is None and time.time() < deadline:

@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         frames = 0
         for _ in range(args.iterations):
             m = trainer._iteration()
-            train_s += m["collect_s"] + m["update_s"]
+            train_s += m["iteration_s"]  # wall time (with trainer.overlap the update runs beside the collection)
             collect_s, update_s = collect_s + m["collect_s"], update_s + m["update_s"]
             frames += trainer.num_envs * trainer.tr.rollout_steps
             env_s += _env_only(trainer, trainer.tr.rollout_steps)
@@ -93,7 +93,8 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "env_frames_per_s": frames / env_s,
         "ratio": env_s / train_s,
         "collect_frames_per_s": frames / collect_s,
-        "update_share": update_s / train_s,
+        "update_share": update_s / train_s,  # with trainer.overlap: the update thread's time over the wall time
+        "overlap": bool(trainer.tr.overlap),
         "torchrl_collector_frames_per_s": torchrl_fps,
         "num_envs": trainer.num_envs,
         "rollout_steps": trainer.tr.rollout_steps,

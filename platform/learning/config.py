@@ -33,6 +33,7 @@ class ModelConfig:
     normalize_observations: bool = True  # running mean/var normalizer, saved with the policy
     recurrent_backend: str = "segments"  # recurrent (training) mode: segments (ours) | pad | scan (TorchRL's)
     precision: str = "bf16"  # bf16 | fp32: the training-mode LSTM under CPU bf16 autocast (segments only)
+    encoder: int = 0  # > 0: a linear input projection to this width before each LSTM (a rank-limited input matrix); 0: none
 
 
 @dataclass
@@ -90,6 +91,7 @@ class TrainerConfig:
     auto_resume: bool = True  # a run dir that already holds checkpoints is resumed (SLURM requeue)
     skill_weights: dict[str, float] = field(default_factory=dict)  # per-skill clip weights; empty: equal
     ema_decay: float = 0.0  # > 0: also keep an exponential moving average of the weights (per iteration), saved as model_ema
+    overlap: bool = False  # true: the PPO update of batch k runs on a second thread while batch k + 1 is collected (one update of policy lag)
 
 
 SCHEMAS: dict[str, type] = {
@@ -133,6 +135,8 @@ def _check_values(group: str, typed: Any) -> None:
     for key in _POSITIVE.get(group, ()):
         if not typed[key] > 0:
             raise ConfigError(f"{group}.{key}={typed[key]!r} must be > 0")
+    if group == "model" and (not isinstance(typed.encoder, int) or typed.encoder < 0):
+        raise ConfigError(f"model.encoder={typed.encoder!r} must be an integer >= 0 (0: the LSTM reads the observation)")
     if group == "model" and typed.std_final > typed.std_init:
         raise ConfigError(f"model.std_final={typed.std_final} must be <= model.std_init={typed.std_init}")
     if group == "trainer" and not 0.0 <= typed.ema_decay < 1.0:

@@ -87,10 +87,27 @@ class MetricsLogger:
             self._write_csv(metrics)
 
     def _write_csv(self, metrics: dict[str, float]) -> None:
-        new = not self._csv_path.exists()
-        with self._csv_path.open("a", newline="") as f:
-            writer = csv.DictWriter(f, fieldnames=list(metrics), extrasaction="ignore")
-            if new:
+        """Appends a row; a key the header lacks (eval/..., the first losses) rewrites the file whole
+        with the wider header (temp file + rename), so no column is ever dropped."""
+        path = self._csv_path
+        header: list[str] = []
+        if path.exists():
+            with path.open(newline="") as f:
+                header = next(csv.reader(f), [])
+        missing = [k for k in metrics if k not in header]
+        if missing and header:
+            with path.open(newline="") as f:
+                rows = list(csv.DictReader(f))
+            tmp = path.with_suffix(".csv.tmp")
+            with tmp.open("w", newline="") as f:
+                writer = csv.DictWriter(f, fieldnames=header + missing)
+                writer.writeheader()
+                writer.writerows(rows)
+            os.replace(tmp, path)
+        fields = header + missing
+        with path.open("a", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")
+            if not header:
                 writer.writeheader()
             writer.writerow(metrics)
 

@@ -1,8 +1,13 @@
 """The LSTM policy and value network (paper section 5.1), as TorchRL modules.
 
-actor:  OBSERVATION -> running normalizer -> LSTMModule(2 x 64) -> Linear -> loc (B, 12)
+actor:  OBSERVATION -> running normalizer [-> Linear(model.encoder)] -> LSTMModule(2 x 64) -> Linear -> loc (B, 12)
         + a state-independent trainable std (B, 12) -> IndependentNormal -> ACTION, SAMPLE_LOG_PROB
-critic: OBSERVATION (+ PRIVILEGED) -> the same normalizer -> LSTMModule(2 x 64) -> Linear -> STATE_VALUE
+critic: OBSERVATION (+ PRIVILEGED) -> the same normalizer [-> Linear(model.encoder)] -> LSTMModule(2 x 64) -> Linear -> STATE_VALUE
+
+``model.encoder = E > 0`` puts a linear projection of the input to E numbers before each LSTM (its own
+for actor and critic, no activation): the LSTM's input-to-gate matrix, 4H x D, becomes the product of
+an E x D and a 4H x E matrix, a rank-E input matrix. With D = 638 and E = 64 the training pass of one
+network costs about 0.55 of the plain LSTM's (platform/learning/README.md, "Input projection").
 
 The std: ``std = clamp(exp(log_std), std_final, ceiling(progress))`` where ``log_std`` is a
 trainable parameter starting at log(std_init) and ``ceiling`` falls from std_init (progress 0)
@@ -175,9 +180,30 @@ def _lstms(module: nn.Module) -> list[LSTMModule]:
     return seen
 
 
-def _trunk(kind: str, cfg: ModelConfig, in_key: str, out_key: str, hidden: tuple, in_dim: int) -> TensorDictModule:
-    """LSTMModule (num_layers x hidden_size) or an MLP of the same widths, in_key -> out_key."""
+class InputProjection(nn.Module):
+    """Linear (D -> E) in front of an LSTM; a bfloat16 input (the bf16 update's normalized observation,
+    trainer: PPO.input_dtype) runs under CPU bf16 autocast and gives bf16, as the LSTM after it expects."""
+
+    def __init__(self, in_dim: int, out_dim: int) -> None:
+        super().__init__()
+        self.linear = _linear(in_dim, out_dim, 1.0)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dtype == torch.bfloat16:
+            with torch.autocast("cpu", dtype=torch.bfloat16):
+                return self.linear(x)
+        return self.linear(x)
+
+
+def _trunk(kind: str, cfg: ModelConfig, in_key: str, out_key: str, hidden: tuple, in_dim: int,
+           encoded_key: str | None = None) -> TensorDictModule:
+    """LSTMModule (num_layers x hidden_size) or an MLP of the same widths, in_key -> out_key; with
+    ``model.encoder`` > 0 the LSTM reads ``encoded_key``, an InputProjection of in_key."""
     if kind == "lstm":
+        projection = None
+        if cfg.encoder > 0 and encoded_key is not None:
+            projection = TensorDictModule(InputProjection(in_dim, cfg.encoder), in_keys=[in_key], out_keys=[encoded_key])
+            in_key, in_dim = encoded_key, cfg.encoder
         common = dict(
             input_size=in_dim,
             hidden_size=cfg.hidden_size,
@@ -186,8 +212,10 @@ def _trunk(kind: str, cfg: ModelConfig, in_key: str, out_key: str, hidden: tuple
             out_keys=[out_key, (keys.NEXT, *hidden[0]), (keys.NEXT, *hidden[1])],
         )
         if cfg.recurrent_backend == "segments":
-            return SegmentLSTMModule(**common, autocast_dtype=torch.bfloat16 if use_bf16(cfg) else None)
-        return LSTMModule(**common, recurrent_backend=cfg.recurrent_backend)
+            lstm = SegmentLSTMModule(**common, autocast_dtype=torch.bfloat16 if use_bf16(cfg) else None)
+        else:
+            lstm = LSTMModule(**common, recurrent_backend=cfg.recurrent_backend)
+        return lstm if projection is None else TensorDictSequential(projection, lstm)
     mlp = MLP(
         in_features=in_dim,
         out_features=cfg.hidden_size,
@@ -232,7 +260,8 @@ def build_actor_critic(cfg: ModelConfig, obs_dim: int, action_dim: int, privileg
     std_head = GaussianStd(action_dim, cfg.std_init, cfg.std_final)
     actor = ProbabilisticTensorDictSequential(
         norm,
-        _trunk(cfg.name, cfg, keys.OBSERVATION_NORM, keys.POLICY_FEATURES, (keys.POLICY_HIDDEN, keys.POLICY_CELL), obs_dim),
+        _trunk(cfg.name, cfg, keys.OBSERVATION_NORM, keys.POLICY_FEATURES, (keys.POLICY_HIDDEN, keys.POLICY_CELL), obs_dim,
+               keys.POLICY_ENCODED),
         TensorDictModule(_linear(cfg.hidden_size, action_dim, 0.01), in_keys=[keys.POLICY_FEATURES], out_keys=[keys.LOC]),
         TensorDictModule(std_head, in_keys=[keys.LOC], out_keys=[keys.LOC, keys.SCALE]),
         ProbabilisticTensorDictModule(
@@ -255,7 +284,7 @@ def build_actor_critic(cfg: ModelConfig, obs_dim: int, action_dim: int, privileg
         critic_in, critic_dim = keys.CRITIC_INPUT, obs_dim + privileged_dim
     critic_parts += [
         _trunk(cfg.critic if cfg.name == "lstm" else "mlp", cfg, critic_in, keys.CRITIC_FEATURES,
-               (keys.CRITIC_HIDDEN, keys.CRITIC_CELL), critic_dim),
+               (keys.CRITIC_HIDDEN, keys.CRITIC_CELL), critic_dim, keys.CRITIC_ENCODED),
         TensorDictModule(_linear(cfg.hidden_size, 1, 1.0), in_keys=[keys.CRITIC_FEATURES], out_keys=[keys.STATE_VALUE]),
     ]
     critic = TensorDictSequential(*critic_parts)

@@ -95,7 +95,15 @@ class PPO:
         return stats
 
     @torch.no_grad()
-    def _behaviour_log_prob(self, batch: TensorDictBase) -> None:
+    def behaviour_log_prob(self, batch: TensorDictBase, ac: ActorCritic | None = None) -> None:
+        """:meth:`_behaviour_log_prob` by ``ac`` (default: the trained one) on its own normalized inputs;
+        the overlapped trainer calls it with the behaviour copy that collected the batch."""
+        ac = ac or self.ac
+        with ac.normalized_once(batch, self.input_dtype):
+            self._behaviour_log_prob(batch, ac)
+
+    @torch.no_grad()
+    def _behaviour_log_prob(self, batch: TensorDictBase, ac: ActorCritic | None = None) -> None:
         """SAMPLE_LOG_PROB re-evaluated by the training-mode (bf16) actor on the whole batch.
 
         The rollout's actor runs in float32; under model.precision=bf16 the loss's actor differs from
@@ -103,12 +111,22 @@ class PPO:
         README.md), which would read as policy change. Taking the behaviour log-prob from the same
         arithmetic as the loss makes the ratio 1 (up to minibatch composition) before the first step.
         """
-        with set_recurrent_mode(self.ac.recurrent):
-            dist = self.ac.actor.get_dist(batch)
+        ac = ac or self.ac
+        with set_recurrent_mode(ac.recurrent):
+            dist = ac.actor.get_dist(batch)
             batch.set(keys.SAMPLE_LOG_PROB, dist.log_prob(batch.get(keys.ACTION)).reshape(batch.get(keys.SAMPLE_LOG_PROB).shape))
 
-    def update(self, batch: TensorDictBase, generator: torch.Generator | None = None) -> dict[str, float]:
+    @property
+    def reevaluates_behaviour(self) -> bool:
+        """True when the update takes SAMPLE_LOG_PROB from the training-mode (bf16) actor, not the rollout's."""
+        return self.input_dtype != torch.float32
+
+    def update(self, batch: TensorDictBase, generator: torch.Generator | None = None,
+               behaviour_done: bool = False) -> dict[str, float]:
         """cfg.epochs passes over batch (B, T), each in cfg.minibatches random groups of envs.
+
+        ``behaviour_done``: the batch's SAMPLE_LOG_PROB was already re-evaluated (:meth:`behaviour_log_prob`
+        by the policy that collected it: the overlapped trainer), so it is not re-evaluated here.
 
         Returns the mean of each loss statistic, the final lr and the number of gradient steps.
         """
@@ -117,7 +135,7 @@ class PPO:
         sums: dict[str, torch.Tensor] = {}
         steps = 0
         with self.ac.normalized_once(batch, self.input_dtype):
-            if self.input_dtype != torch.float32:
+            if self.reevaluates_behaviour and not behaviour_done:
                 self._behaviour_log_prob(batch)
             inputs = batch.select(*LOSS_INPUTS, strict=False)
             for _ in range(self.cfg.epochs):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDictBase
+from tensordict.nn import InteractionType, set_interaction_type
 from torchrl.envs import EnvBase
 
 from platform import keys
@@ -121,7 +122,15 @@ class Rollout:
 
     @torch.no_grad()
     def collect(self) -> TensorDictBase:
-        """T steps of every env: a (B, T) TensorDict of the keys PPO and the logs read."""
+        """T steps of every env: a (B, T) TensorDict of the keys PPO and the logs read.
+
+        The actor samples (InteractionType.RANDOM) for this thread alone: TorchRL's losses set the
+        interaction type process-wide in every forward, which with trainer.overlap runs on a second
+        thread during this loop."""
+        with set_interaction_type(InteractionType.RANDOM, thread_local=True):
+            return self._collect()
+
+    def _collect(self) -> TensorDictBase:
         if self.td is None:
             self.reset()
         td, frames, finals = self.td, [], []

@@ -6,9 +6,11 @@ owns the loop, logs and checkpoints; the algorithm (ppo.PPO) exposes small steps
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import random
+import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -124,7 +126,10 @@ class Trainer:
             self.ppo.input_dtype = torch.bfloat16
         self.skills = skill_names(self.clips)
         self.stats = EpisodeStats(self.num_envs, len(self.skills))
-        self.rollout = Rollout(self.env, self.ac, self.tr.rollout_steps, self.stats)
+        # trainer.overlap: the rollout runs a copy of the policy (the behaviour policy, one update behind)
+        self.behaviour = copy.deepcopy(self.ac) if self.tr.overlap else self.ac
+        self._pending: tuple[TensorDictBase, dict[str, torch.Tensor]] | None = None  # collected, not yet learned
+        self.rollout = Rollout(self.env, self.behaviour, self.tr.rollout_steps, self.stats)
         self.generator = torch.Generator().manual_seed(self.seed)
         self.iteration, self.frames, self.wall_s = 0, 0, 0.0
         self.ema = WeightAverage(self.ac.modules(), self.tr.ema_decay) if self.tr.ema_decay > 0 else None
@@ -152,7 +157,9 @@ class Trainer:
 
     def _apply_schedules(self) -> None:
         p = self.progress()
-        self.ac.std_head.set_ceiling(std_ceiling(p, self.mcfg.std_init, self.mcfg.std_final, self.mcfg.std_schedule))
+        ceiling = std_ceiling(p, self.mcfg.std_init, self.mcfg.std_final, self.mcfg.std_schedule)
+        self.ac.std_head.set_ceiling(ceiling)
+        self.behaviour.std_head.set_ceiling(ceiling)
         if self.acfg.lr_schedule == "linear":
             self.ppo.set_lr(max(self.acfg.lr_min, self.acfg.lr * (1.0 - p)))
 
@@ -173,6 +180,9 @@ class Trainer:
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.ac.modules().load_state_dict(state["model"])
+        if self.behaviour is not self.ac:
+            self.behaviour.modules().load_state_dict(state["model"])
+        self._pending = None
         self.ppo.load_state_dict(state["ppo"])
         self.iteration, self.frames, self.wall_s = int(state["iteration"]), int(state["frames"]), float(state["wall_s"])
         ckpt.set_rng_state(state["rng"])
@@ -192,6 +202,8 @@ class Trainer:
 
     # --- one iteration ----------------------------------------------------------------------------
     def _iteration(self) -> dict[str, float]:
+        if self.tr.overlap:
+            return self._overlapped_iteration()
         self._apply_schedules()
         t0 = time.perf_counter()
         batch = self.rollout.collect()
@@ -212,11 +224,98 @@ class Trainer:
         self.frames += frames
         self.wall_s += t2 - t0
         metrics = {"iteration": self.iteration, "frames": self.frames, "wall_s": round(self.wall_s, 3),
-                   "frames_per_s": frames / (t2 - t0), "collect_s": t1 - t0, "update_s": t2 - t1}
+                   "frames_per_s": frames / (t2 - t0), "collect_s": t1 - t0, "update_s": t2 - t1, "iteration_s": t2 - t0}
         metrics.update(self._batch_metrics(batch))
         metrics.update({f"loss/{k}": v for k, v in losses.items()})
         metrics.update({"action_std": float(self.ac.std_head.std().detach().mean()), "std_ceiling": float(self.ac.std_head.ceiling)})
         return metrics
+
+    # --- the overlapped loop (trainer.overlap) ----------------------------------------------------
+    def _learn(self, batch: TensorDictBase, norm_state: dict[str, torch.Tensor]) -> dict[str, float]:
+        """The PPO update of a batch the behaviour policy collected, on the trained policy (self.ac),
+        with the normalizer statistics that batch was collected under; then the weight average."""
+        _load_norm_state(self.ac, norm_state)
+        losses = self.ppo.update(batch, generator=self.generator, behaviour_done=self.ppo.reevaluates_behaviour)
+        if self.ema is not None:
+            self.ema.update()
+        return losses
+
+    def _sync_behaviour(self) -> None:
+        """The behaviour policy takes the trained parameters (its normalizer stays: it is a batch ahead)."""
+        with torch.no_grad():
+            torch._foreach_copy_(list(self.behaviour.modules().parameters()), list(self.ac.modules().parameters()))
+
+    def _overlapped_iteration(self) -> dict[str, float]:
+        """Collect batch k with the behaviour policy while a second thread runs the PPO update of batch
+        k - 1 (collected by the same behaviour parameters); then the behaviour policy takes the new
+        parameters. So batch k is collected one update behind the policy it trains, a fixed lag that
+        the PPO ratio corrects for (SAMPLE_LOG_PROB is the behaviour policy's; under bf16 re-evaluated
+        by the behaviour copy, here). Every result is independent of thread timing: each thread works
+        on its own modules and tensors, and the two meet only at the join. Batch k stays pending until
+        the next iteration, or :meth:`_drain` (before a checkpoint) learns it at once."""
+        self._apply_schedules()
+        t0 = time.perf_counter()
+        pending, self._pending = self._pending, None
+        out: dict[str, Any] = {}
+
+        def learner() -> None:
+            t = time.perf_counter()
+            try:
+                out["losses"] = self._learn(*pending)
+            except BaseException as error:  # noqa: BLE001 (re-raised on the main thread)
+                out["error"] = error
+            out["update_s"] = time.perf_counter() - t
+
+        thread = threading.Thread(target=learner, name="ppo-update", daemon=True) if pending is not None else None
+        if thread is not None:
+            thread.start()
+        try:
+            batch = self.rollout.collect()
+            self.ppo.compute_advantages(batch)
+            if self.ppo.reevaluates_behaviour:
+                self.ppo.behaviour_log_prob(batch, self.behaviour)
+            norm_state = _norm_state(self.behaviour)
+            self.behaviour.update_normalizers(batch.reshape(-1))
+        finally:
+            t1 = time.perf_counter()
+            if thread is not None:
+                thread.join()
+        if "error" in out:
+            raise out["error"]
+        self._sync_behaviour()
+        self._pending = (batch, norm_state)
+        t2 = time.perf_counter()
+        frames = batch.numel()
+        self.iteration += 1
+        self.frames += frames
+        self.wall_s += t2 - t0
+        metrics = {"iteration": self.iteration, "frames": self.frames, "wall_s": round(self.wall_s, 3),
+                   "frames_per_s": frames / (t2 - t0), "collect_s": t1 - t0, "update_s": out.get("update_s", 0.0),
+                   "iteration_s": t2 - t0}
+        metrics.update(self._batch_metrics(batch))
+        metrics.update({f"loss/{k}": v for k, v in out.get("losses", {}).items()})
+        metrics.update({"action_std": float(self.ac.std_head.std().detach().mean()), "std_ceiling": float(self.ac.std_head.ceiling)})
+        return metrics
+
+    def _drain(self, metrics: dict[str, float]) -> None:
+        """Learn the pending batch now (sequentially), so that nothing is pending and the behaviour and
+        trained policies are equal: the state a checkpoint saves and a resume starts from. The
+        iteration's metrics take this update's losses and time."""
+        if self._pending is None:
+            return
+        t = time.perf_counter()
+        batch, norm_state = self._pending
+        self._pending = None
+        losses = self._learn(batch, norm_state)
+        _load_norm_state(self.ac, _norm_state(self.behaviour))
+        self._sync_behaviour()
+        dt = time.perf_counter() - t
+        self.wall_s += dt
+        metrics.update({f"loss/{k}": v for k, v in losses.items()})
+        metrics["update_s"] = metrics.get("update_s", 0.0) + dt
+        metrics["iteration_s"] = metrics["iteration_s"] + dt
+        metrics["frames_per_s"] = batch.numel() / metrics["iteration_s"]
+        metrics["wall_s"] = round(self.wall_s, 3)
 
     def _batch_metrics(self, batch: TensorDictBase) -> dict[str, float]:
         nxt = batch.get(keys.NEXT)
@@ -267,6 +366,9 @@ class Trainer:
         try:
             while not self._done():
                 metrics = self._iteration()
+                checkpoint = self.iteration % self.tr.checkpoint_every == 0 or self._done()
+                if checkpoint:
+                    self._drain(metrics)  # trainer.overlap: learn the pending batch first
                 if self.evaluator is not None:
                     metrics.update(self.evaluator.maybe_run(self.iteration, logger))
                 logger.log(metrics)
@@ -274,7 +376,7 @@ class Trainer:
                 bar.update(metrics["frames"] - bar.n)
                 bar.set_postfix(fps=f"{metrics['frames_per_s']:.0f}", reward=f"{metrics['reward']:.3f}",
                                 std=f"{metrics['action_std']:.2f}")
-                if self.iteration % self.tr.checkpoint_every == 0 or self._done():
+                if checkpoint:
                     self._apply_schedules()  # the saved std ceiling is that of the progress reached
                     ckpt.save_checkpoint(self.run_dir, self.state_dict(), self.iteration, self.tr.keep_checkpoints)
                     self._restart_env()
@@ -282,6 +384,18 @@ class Trainer:
             bar.close()
             logger.close()
         return self.run_dir
+
+
+def _norm_state(ac: Any) -> dict[str, torch.Tensor]:
+    """A copy of the normalizers' statistics (observation, privileged)."""
+    norms = {"obs": ac.obs_norm, "priv": ac.priv_norm}
+    return {f"{n}.{k}": v.clone() for n, m in norms.items() if m is not None for k, v in m.state_dict().items()}
+
+
+def _load_norm_state(ac: Any, state: dict[str, torch.Tensor]) -> None:
+    for name, module in (("obs", ac.obs_norm), ("priv", ac.priv_norm)):
+        if module is not None:
+            module.load_state_dict({k.split(".", 1)[1]: v for k, v in state.items() if k.startswith(name + ".")})
 
 
 def _resume_config(cfg: DictConfig, resume_dir: Path) -> DictConfig:
