@@ -32,7 +32,8 @@ def _without_timing(metrics: list[dict]) -> list[dict]:
     return [{k: v for k, v in m.items() if k not in TIMING} for m in metrics]
 
 
-@pytest.mark.parametrize("extra", [[], ["trainer.overlap=true", "model.encoder=8"]], ids=["plain", "overlap"])
+@pytest.mark.parametrize("extra", [["trainer.overlap=false", "model.encoder=0"], ["trainer.overlap=true", "model.encoder=8"]],
+                         ids=["plain", "overlap"])
 def test_sigkill_then_resume_continues_like_an_uninterrupted_run(tmp_path: Path, extra: list[str]) -> None:
     # trainer.overlap: the update runs on a second thread; its results must not depend on the timing
     reference = _train(tmp_path / "uninterrupted", *extra)

@@ -11,4 +11,4 @@ std_schedule: exponential  # exponential | linear
 normalize_observations: true
 recurrent_backend: segments  # segments (one unpacked nn.LSTM call, platform/learning/segments.py) | pad | scan (TorchRL)
 precision: bf16  # bf16 | fp32: the training-mode LSTM under CPU bf16 autocast where the CPU has it (platform/learning/README.md)
-encoder: 0  # > 0: a linear input projection (D -> encoder) before each LSTM: a rank-limited input matrix, ~1.8x cheaper update at 64 (README)
+encoder: 64  # > 0: a linear input projection (D -> encoder) before each LSTM: a rank-limited input matrix; 0: the paper's plain LSTM (README "Input projection")

@@ -12,5 +12,5 @@ update_threads: 1  # torch threads during the PPO update (0: env.threads); 2 onl
 progress_bar: true
 auto_resume: true  # a run dir that already holds checkpoints is resumed, not overwritten (SLURM requeue)
 ema_decay: 0.0  # > 0 (e.g. 0.99): an exponential moving average of the policy's weights per iteration, in every checkpoint (model_ema)
-overlap: false  # true: the PPO update of batch k on a second thread while batch k + 1 is collected (one update of policy lag; README "Overlap")
+overlap: true  # true: the PPO update of batch k on a second thread while batch k + 1 is collected (one update of policy lag; README "Overlap")
 skill_weights: {}  # {locomotion: w, kick: w, jump: w}; empty: equal shares
