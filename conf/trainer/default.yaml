@@ -13,4 +13,5 @@ progress_bar: true
 auto_resume: true  # a run dir that already holds checkpoints is resumed, not overwritten (SLURM requeue)
 ema_decay: 0.0  # > 0 (e.g. 0.99): an exponential moving average of the policy's weights per iteration, in every checkpoint (model_ema)
 overlap: true  # true: the PPO update of batch k on a second thread while batch k + 1 is collected (one update of policy lag; README "Overlap")
+update_nice: 19  # with overlap: the update thread's nice value (19: it takes the cores the collection leaves idle and yields to MuJoCo's threads; 0: equal priority)
 skill_weights: {}  # {locomotion: w, kick: w, jump: w}; empty: equal shares

@@ -259,6 +259,7 @@ class Trainer:
         out: dict[str, Any] = {}
 
         def learner() -> None:
+            _lower_thread_priority(self.tr.update_nice)
             t = time.perf_counter()
             try:
                 out["losses"] = self._learn(*pending)
@@ -384,6 +385,18 @@ class Trainer:
             bar.close()
             logger.close()
         return self.run_dir
+
+
+def _lower_thread_priority(nice: int) -> None:
+    """Give the calling thread (Linux: its own scheduling entity) the nice value ``nice`` (> 0: it runs
+    when a core would otherwise idle, as during the collection's one-threaded policy steps, and
+    yields to MuJoCo's stepping threads). A no-op where the platform has no per-thread priority."""
+    if nice <= 0 or not hasattr(os, "setpriority"):
+        return
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)
+    except OSError:  # not permitted (a sandbox, another OS): run at the inherited priority
+        pass
 
 
 def _norm_state(ac: Any) -> dict[str, torch.Tensor]:
