@@ -219,14 +219,19 @@ class Trainer:
         if self.ema is not None:
             self.ema.update()
         t2 = time.perf_counter()
+        return self._finish_iteration(batch, losses, t2 - t0, t1 - t0, t2 - t1)
+
+    def _finish_iteration(self, batch: TensorDictBase, losses: dict[str, float] | None, iteration_s: float,
+                          collect_s: float, update_s: float) -> dict[str, float]:
+        """Count the iteration's frames and time; its metrics (losses: None when nothing was learned)."""
         frames = batch.numel()
         self.iteration += 1
         self.frames += frames
-        self.wall_s += t2 - t0
+        self.wall_s += iteration_s
         metrics = {"iteration": self.iteration, "frames": self.frames, "wall_s": round(self.wall_s, 3),
-                   "frames_per_s": frames / (t2 - t0), "collect_s": t1 - t0, "update_s": t2 - t1, "iteration_s": t2 - t0}
+                   "frames_per_s": frames / iteration_s, "collect_s": collect_s, "update_s": update_s, "iteration_s": iteration_s}
         metrics.update(self._batch_metrics(batch))
-        metrics.update({f"loss/{k}": v for k, v in losses.items()})
+        metrics.update({f"loss/{k}": v for k, v in (losses or {}).items()})
         metrics.update({"action_std": float(self.ac.std_head.std().detach().mean()), "std_ceiling": float(self.ac.std_head.ceiling)})
         return metrics
 
@@ -286,17 +291,7 @@ class Trainer:
         self._sync_behaviour()
         self._pending = (batch, norm_state)
         t2 = time.perf_counter()
-        frames = batch.numel()
-        self.iteration += 1
-        self.frames += frames
-        self.wall_s += t2 - t0
-        metrics = {"iteration": self.iteration, "frames": self.frames, "wall_s": round(self.wall_s, 3),
-                   "frames_per_s": frames / (t2 - t0), "collect_s": t1 - t0, "update_s": out.get("update_s", 0.0),
-                   "iteration_s": t2 - t0}
-        metrics.update(self._batch_metrics(batch))
-        metrics.update({f"loss/{k}": v for k, v in out.get("losses", {}).items()})
-        metrics.update({"action_std": float(self.ac.std_head.std().detach().mean()), "std_ceiling": float(self.ac.std_head.ceiling)})
-        return metrics
+        return self._finish_iteration(batch, out.get("losses"), t2 - t0, t1 - t0, out.get("update_s", 0.0))
 
     def _drain(self, metrics: dict[str, float]) -> None:
         """Learn the pending batch now (sequentially), so that nothing is pending and the behaviour and
