@@ -13,6 +13,8 @@ velocity error vector averaged over a centred window (0.3 s: about one stride of
 the slow part (the robot walking too fast or too slow, or veering) and drops the oscillation within a
 stride (the instantaneous trunk velocity of a legged robot swings with every footfall, while the
 reference's finite-difference velocity is smooth). The headline ``velocity_rmse_mps`` is not changed.
+Another gives its sign: ``forward_velocity_bias_mps``, the mean forward error (negative: the robot walks
+slower than its reference), overall and on the steps whose reference walks slowly (0.1-0.5 m/s).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 from evals.rollout import TrackingLog
 
 METRICS = ("velocity", "joint", "posture")
+SLOW_SPEED = (0.1, 0.5)  # m/s: the reference's forward speed of the slow walks (the library's "slow" states: 0.4)
 
 
 def velocity_error(log: TrackingLog) -> np.ndarray:
@@ -46,6 +49,16 @@ def velocity_drift_error(log: TrackingLog, window_s: float = 0.3) -> np.ndarray:
     count = c_alive[:, hi] - c_alive[:, lo]
     mean = (c_err[:, hi] - c_err[:, lo]) / np.maximum(count, 1.0)[..., None]
     return np.linalg.norm(mean, axis=-1)
+
+
+def forward_velocity_bias(log: TrackingLog, mask: np.ndarray, speed: tuple[float, float] | None = None) -> float:
+    """m/s: mean of (v_forward - v_hat_forward) over the counted steps (``mask``), optionally only where
+    the reference's forward speed lies in ``speed`` = [low, high); NaN if no step counts."""
+    err = log.velocity[..., 0] - log.velocity_ref[..., 0]
+    if speed is not None:
+        mask = mask & (log.velocity_ref[..., 0] >= speed[0]) & (log.velocity_ref[..., 0] < speed[1])
+    n = int(mask.sum())
+    return float(np.sum(np.where(mask, err, 0.0)) / n) if n else float("nan")
 
 
 def yaw_rate_error(log: TrackingLog) -> np.ndarray:
@@ -90,7 +103,8 @@ def tracking_metrics(log: TrackingLog, mask: np.ndarray | None = None) -> dict[s
         mask: optional (B, T) or (T,) bool: which steps count (combined with ``log.alive``).
     Returns:
         fall_rate (fraction of the B episodes that terminated: fall or drift), velocity_rmse_mps,
-        velocity_drift_rmse_mps (the 0.3 s-averaged velocity error: module docstring), yaw_rate_rmse_radps, joint_rmse_rad, posture_rmse_rad, mean_reward (per counted step),
+        velocity_drift_rmse_mps (the 0.3 s-averaged velocity error: module docstring), forward_velocity_bias_mps
+        and slow_forward_velocity_bias_mps (its sign, overall and at reference speeds 0.1-0.5 m/s), yaw_rate_rmse_radps, joint_rmse_rad, posture_rmse_rad, mean_reward (per counted step),
         steps (counted), episodes (B), mean_episode_s.
     """
     m = _combined_mask(log, mask)
@@ -99,6 +113,8 @@ def tracking_metrics(log: TrackingLog, mask: np.ndarray | None = None) -> dict[s
         "fall_rate": float(np.mean(log.fell)) if log.num_envs else float("nan"),
         "velocity_rmse_mps": rmse(velocity_error(log), m),
         "velocity_drift_rmse_mps": rmse(velocity_drift_error(log), m),
+        "forward_velocity_bias_mps": forward_velocity_bias(log, m),
+        "slow_forward_velocity_bias_mps": forward_velocity_bias(log, m, SLOW_SPEED),
         "yaw_rate_rmse_radps": rmse(yaw_rate_error(log), m),
         "joint_rmse_rad": rmse(joint_error(log), m),
         "posture_rmse_rad": rmse(posture_error(log), m),

@@ -39,6 +39,10 @@ def test_metrics_hand_worked() -> None:
     assert m["fall_rate"] == pytest.approx(0.5)  # 2 of 4 episodes terminated
     # |(0.5, 0) - (0.8, 0.4)| = sqrt(0.09 + 0.16) = 0.5 m/s at every step.
     assert m["velocity_rmse_mps"] == pytest.approx(0.5, abs=1e-6)
+    assert m["forward_velocity_bias_mps"] == pytest.approx(-0.3, abs=1e-6)  # 0.5 forward against 0.8: slower
+    assert math.isnan(m["slow_forward_velocity_bias_mps"])  # no reference step at 0.1-0.5 m/s
+    log.velocity_ref[0, :5, 0] = 0.4  # env 0's first 5 steps now a slow reference: 0.5 - 0.4
+    assert tracking_metrics(log)["slow_forward_velocity_bias_mps"] == pytest.approx(0.1, abs=1e-6)
     assert m["joint_rmse_rad"] == pytest.approx(REF_JOINT, abs=1e-6)  # zero joints vs 0.1 rad
     assert m["posture_rmse_rad"] == pytest.approx(REF_TILT, abs=1e-4)  # gravity tilted by 0.1 rad
     assert m["mean_reward"] == pytest.approx(1.0)

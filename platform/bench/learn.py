@@ -61,8 +61,8 @@ def _train(args: argparse.Namespace) -> Path:
 
 
 METRICS = ("fall_rate", "velocity_rmse_mps", "joint_rmse_rad", "posture_rmse_rad", "mean_reward")
-# printed beside them: the velocity error's slow part (0.3 s average: evals/metrics.py) and the yaw rate
-DIAGNOSTICS = ("velocity_drift_rmse_mps", "yaw_rate_rmse_radps")
+# printed beside them: the velocity error's slow part (0.3 s average: evals/metrics.py), its sign and the yaw rate
+DIAGNOSTICS = ("velocity_drift_rmse_mps", "forward_velocity_bias_mps", "slow_forward_velocity_bias_mps", "yaw_rate_rmse_radps")
 
 
 def _zero_action(td):  # noqa: ANN001, ANN202
