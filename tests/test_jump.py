@@ -51,9 +51,22 @@ def test_forces_obey_the_contact_model(solved: jump.JumpResult) -> None:
     assert np.abs(f[~c]).max() < 1e-9  # no force in flight
     fz = f[..., 2]
     assert fz.min() >= -1e-6 and fz.max() <= 250.0 + 1e-6  # unilateral, limited
-    assert np.all(np.abs(f[..., :2]) <= 0.6 * fz[..., None] + 1e-6)  # friction pyramid
+    assert np.all(np.abs(f[..., :2]) <= CFG.jump.mu * fz[..., None] + 1e-6)  # friction pyramid
     # the push-off carries more than the weight (12.74 kg * 9.81 = 125 N) at its peak
     assert fz.sum(axis=1).max() > 1.5 * 125.0
+
+
+def test_push_off_holds_on_the_most_slippery_training_ground(solved: jump.JumpResult) -> None:
+    """The horizontal force stays inside the friction cone of the lowest ground friction that
+    randomization=paper draws (U(0.4, 1.2)): at mu 0.6 the reference needed 0.41 and the policy's
+    jump fell short (0.375 m median) on every ground below 0.5 (platform/learning/README.md)."""
+    paper = OmegaConf.load(Path(__file__).resolve().parents[1] / "conf/randomization/paper.yaml")
+    f, c = solved.forces, solved.contact
+    total = f.sum(axis=1)  # (T, 3) over the four feet
+    pushing = total[:, 2] > 1.0
+    ratio = np.linalg.norm(total[pushing, :2], axis=-1) / total[pushing, 2]
+    assert ratio.max() < min(paper.friction)
+    assert np.all(np.linalg.norm(f[..., :2], axis=-1)[c] <= min(paper.friction) * f[..., 2][c] + 1e-6)
 
 
 def test_jump_starts_and_ends_in_the_stand_pose(solved: jump.JumpResult) -> None:

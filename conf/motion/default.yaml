@@ -48,7 +48,7 @@ jump:
   landing_s: 0.45  # four feet on the footholds moved distance_m forward
   rest_s: 0.3  # still stand before and after
   mass_kg: 12.7434  # Go1 total (go1.md)
-  mu: 0.6  # linearized friction pyramid, below the foot friction 0.8 for margin
+  mu: 0.3  # linearized friction pyramid: below the lowest ground friction of randomization=paper (0.4; the floor sets a contact's friction). At 0.6 the push-off slips on grounds below ~0.45 (platform/learning/README.md)
   max_force_n: 250.0  # per foot, normal
   reach_box_m: [0.12, 0.06]  # foot within +-x, +-y of its stand placement (trunk frame)
   reach_z_m: [-0.34, -0.16]  # ground point below the trunk origin (trunk frame): leg length range

@@ -61,7 +61,7 @@ class JumpConfig:
     landing_s: float = 0.45
     rest_s: float = 0.3  # still stand before and after
     mass_kg: float = go1.TOTAL_MASS
-    mu: float = 0.6  # friction coefficient of the pyramid (below the foot's 0.8 for margin)
+    mu: float = 0.3  # friction coefficient of the pyramid: below the lowest ground friction the randomization draws (0.4)
     max_force_n: float = 250.0  # per foot, normal
     reach_box_m: tuple[float, float] = (0.12, 0.06)  # x, y half sizes around the stand foothold, trunk frame
     reach_z_m: tuple[float, float] = (-0.34, -0.16)  # ground contact point below the trunk origin, trunk frame
