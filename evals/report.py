@@ -88,17 +88,13 @@ class EvaluateConfig:
 
 
 def load_motion_library(ecfg: EvaluateConfig, runs: Sequence[PolicyRun]) -> Any:
-    """The library named by ``library``, else the first run's motion library, else the default one."""
+    """The library named by ``library``, else the first run's (library.run_library: the one it trained on), else the default one."""
     from platform.motion import library
 
     if ecfg.library:
         return library.load_library(Path(ecfg.library))
     motion = runs[0].loaded.cfg.get("motion") if runs else None
-    if motion is not None and motion.get("library"):
-        return library.load_library(Path(motion.library))
-    motion_cfg = library.motion_config(motion)
-    cache = Path(motion_cfg.get("cache_dir", None) or REPO / ".cache" / "motion")
-    return library.load_library(library.ensure_default_library(cache, motion_cfg, progress=ecfg.progress))
+    return library.load_library(library.run_library(motion, progress=ecfg.progress))
 
 
 def library_sequences(lib: Any) -> list[ReferenceSequence]:

@@ -101,3 +101,39 @@ def test_bad_step_frequency_names_the_key() -> None:
     bad = OmegaConf.merge(CFG.gaits, {"speeds": {"slow": {"step_hz": 3.0}}})
     with pytest.raises(gaits.GaitConfigError, match="gaits.speeds.slow.step_hz"):
         gaits.gait_settings(bad)
+
+
+def _lateral(clip) -> np.ndarray:
+    """(T,) trunk position across the heading (m): y of a straight clip, which starts heading +x."""
+    return clip.base_pos[:, 1]
+
+
+def test_a_pace_sways_over_its_supporting_side_as_an_inverted_pendulum(generated) -> None:
+    states, _ = generated
+    slow, stance = gaits.state_clip("slow", gaits.gait_settings(CFG.gaits))  # stance (T, 4): FR FL RR RL
+    y = _lateral(slow)
+    left_only = stance[:, 1] & stance[:, 3] & ~stance[:, 0] & ~stance[:, 2]
+    right_only = stance[:, 0] & stance[:, 2] & ~stance[:, 1] & ~stance[:, 3]
+    # the trunk is left of its mean path while the left pair alone carries it, right for the right pair
+    assert y[left_only].mean() > y.mean() + 0.015 and y[right_only].mean() < y.mean() - 0.015
+    v = np.gradient(y) * slow.fps
+    assert 0.1 < np.sqrt(np.mean(v**2)) < 0.5  # m/s, about what a replay of a straight pace swings by
+    # y'' = (g / h) (y - p) at every interior frame: p = mean lateral offset of the stance feet
+    lateral = gaits.nominal_feet(gaits.gait_settings(CFG.gaits))[:, 1]
+    p = (stance * lateral).sum(1) / stance.sum(1)
+    acc = np.diff(y, 2) * slow.fps**2
+    y = y - y.mean() + p.mean()  # the clip is moved to start at y = 0; a periodic sway has p's mean
+    pendulum = 9.81 / CFG.gaits.trunk_height_m * (y[1:-1] - p[1:-1])
+    steady = (p[:-2] == p[1:-1]) & (p[1:-1] == p[2:])  # away from a foot's touch-down or lift-off
+    assert steady.mean() > 0.8
+    assert np.abs(acc - pendulum)[steady].max() < 0.02 * np.abs(pendulum).max()
+    # a trot (diagonal pairs) and the stand carry the trunk on both sides: no sway
+    for name in ("fast", "stand"):
+        assert np.ptp(_lateral(states[name])) < 1e-9
+
+
+def test_sway_none_keeps_the_trunk_on_its_path_and_a_bad_mode_names_the_key() -> None:
+    settings = gaits.gait_settings(OmegaConf.merge(CFG.gaits, {"sway": "none"}))
+    assert np.ptp(gaits.state_clip("slow", settings)[0].base_pos[:, 1]) < 1e-12
+    with pytest.raises(gaits.GaitConfigError, match="gaits.sway"):
+        gaits.gait_settings(OmegaConf.merge(CFG.gaits, {"sway": "wobble"}))

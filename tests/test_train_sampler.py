@@ -1,14 +1,20 @@
-"""Per-skill clip weights: a skill's share split among its clips, zero-weight skills left out."""
+"""Per-skill clip weights: a skill's share split among its clips, zero-weight skills left out; the
+library a run is pinned to."""
 
 from __future__ import annotations
 
 import dataclasses
+import shutil
+from pathlib import Path
 
 import pytest
+from omegaconf import DictConfig, OmegaConf
 
 from envs.demo_clips import demo_clips
 from platform.learning.config import ConfigError
-from platform.learning.sampler import skill_weighted_clips
+from platform.learning.sampler import load_training_clips, skill_weighted_clips
+from platform.motion import library
+from platform.motion.library import DEFAULT_CONFIG
 
 
 def _library():
@@ -39,3 +45,35 @@ def test_an_unknown_skill_is_named() -> None:
         skill_weighted_clips(_library(), {"backflip": 1.0})
     with pytest.raises(ConfigError, match="positive sum"):
         skill_weighted_clips(_library(), {"kick": 0.0})
+
+
+def _lib_cfg(**motion) -> DictConfig:
+    cfg = OmegaConf.create({"motion": OmegaConf.to_container(OmegaConf.load(DEFAULT_CONFIG))})
+    cfg.motion.update(motion)
+    return cfg
+
+
+def test_a_run_is_pinned_to_the_library_it_started_on(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The trainer writes the cached library's path into the run's config (motion.built_library),
+    so a resume or an evaluation reads the clips the run trained on even after the generator's
+    code or the config changed the cache key; a library given as motion.library wins."""
+    built = tmp_path / "library-built"
+    library.build_library(built, None, progress=False)
+    calls = []
+    monkeypatch.setattr(library, "ensure_default_library", lambda cache, cfg, progress=True: calls.append(cache) or built)
+    cfg = _lib_cfg(cache_dir=str(tmp_path / "cache"))
+    clips = load_training_clips(cfg)
+    assert calls and cfg.motion.built_library == str(built.resolve()) and {c.skill for c in clips} == {"locomotion", "kick", "jump"}
+    # the resumed run (its saved config) changed its gait config: the pinned library is read, nothing is built
+    calls.clear()
+    cfg.motion.gaits.speeds.slow.forward_mps = 0.3
+    assert library.run_library(cfg) == built and not calls
+    # an explicit library wins and is not pinned over
+    other = tmp_path / "mine"
+    shutil.copytree(built, other)
+    cfg2 = _lib_cfg(library=str(other))
+    load_training_clips(cfg2)
+    assert library.run_library(cfg2) == other and cfg2.motion.get("built_library") is None
+    # a pinned library deleted since: rebuilt from the config, said in the log
+    cfg3 = _lib_cfg(built_library=str(tmp_path / "gone"), cache_dir=str(tmp_path / "cache"))
+    assert library.run_library(cfg3) == built and calls

@@ -6,12 +6,14 @@ mocap_dir: null
 # where `ensure_default_library` builds and caches the library (a hash of these inputs names it)
 cache_dir: .cache/motion
 library: null  # a built library folder to use as is (training/evaluation read it instead of building)
+built_library: null  # set by the trainer: the cached library a run started on (its config.yaml; resume and evaluation read the same clips)
 demo: false  # train on envs.demo_clips instead of the library (platform/learning/sampler.py)
 
 gaits:
   trunk_height_m: 0.28
   stance_width_m: 0.0  # extra lateral foot offset outside the thigh joint (m)
   stance_forward_m: 0.0  # forward foot offset from the hip (m)
+  sway: lipm  # lipm: the trunk sways sideways over the supporting feet (linear inverted pendulum; a pace sways ~3 cm) | none (platform/motion/gaits.py)
   lift_fraction: 0.1  # share of a swing at each end that only lifts / sets down (no slip near the ground)
   blend_s: 1.0  # transitions blend every command over this long (smoothstep)
   loop_cycles: 2  # gait cycles in a looping state clip

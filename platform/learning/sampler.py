@@ -12,7 +12,7 @@ import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, open_dict
 
 from platform.learning.config import ConfigError
 from platform.motion.clip import Clip
@@ -45,8 +45,9 @@ def skill_weighted_clips(clips: Sequence[Clip], skill_weights: Mapping[str, floa
 def load_training_clips(cfg: DictConfig) -> list[Clip]:
     """The motion library's clips (built into its cache on first use), or the env's demo clips.
 
-    cfg.motion.library: a library folder to read as is; else the default library is built (once)
-    into cfg.motion.cache_dir by platform.motion.library.ensure_default_library. cfg.motion.demo
+    cfg.motion.library: a library folder to read as is; else ``motion.built_library`` (the library a
+    resumed run started on) or the default library, built once into cfg.motion.cache_dir
+    (platform.motion.library.run_library); its path is then pinned as cfg.motion.built_library. cfg.motion.demo
     = true (or no library module in this checkout) falls back to envs.demo_clips, said loudly.
     """
     motion = cfg.get("motion") or {}
@@ -56,10 +57,10 @@ def load_training_clips(cfg: DictConfig) -> list[Clip]:
         except ImportError:
             log.warning("platform.motion.library is not available: training on envs.demo_clips instead")
         else:
-            path = motion.get("library", None)
-            if path is None:
-                cache = Path(motion.get("cache_dir", None) or REPO / ".cache" / "motion")
-                path = library.ensure_default_library(cache, motion)
+            path = library.run_library(motion)
+            if not motion.get("library", None):
+                with open_dict(cfg):  # pinned: config.yaml names the clips this run trains on (resume, evaluation)
+                    cfg.motion.built_library = str(path.resolve())
             clips = list(library.load_library(Path(path)).clips.values())
             if not clips:
                 raise ConfigError(f"motion library {path} holds no clips")

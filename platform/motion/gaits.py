@@ -90,6 +90,7 @@ class GaitSettings:
     lift_fraction: float  # share of the swing at each end spent lifting / setting down vertically
     stance_width_m: float  # extra lateral foot offset outside the thigh joint
     stance_forward_m: float  # forward foot offset from the hip
+    sway: str = "lipm"  # "lipm": lateral trunk sway of the linear inverted pendulum over the stance feet; "none"
 
 
 def _get(cfg: Mapping[str, Any], key: str, where: str) -> Any:
@@ -150,7 +151,18 @@ def gait_settings(cfg: Mapping[str, Any], fps: float = 100.0) -> GaitSettings:
         lift_fraction=float(_get(cfg, "lift_fraction", "gaits")),
         stance_width_m=float(_get(cfg, "stance_width_m", "gaits")),
         stance_forward_m=float(_get(cfg, "stance_forward_m", "gaits")),
+        sway=_sway_mode(cfg),
     )
+
+
+SWAY_MODES: tuple[str, ...] = ("lipm", "none")
+
+
+def _sway_mode(cfg: Mapping[str, Any]) -> str:
+    mode = str(cfg.get("sway", "lipm"))
+    if mode not in SWAY_MODES:
+        raise GaitConfigError(f"motion config: 'gaits.sway' is {mode!r}; allowed: {', '.join(SWAY_MODES)}")
+    return mode
 
 
 # --- the command profile ----------------------------------------------------------------------
@@ -318,6 +330,69 @@ def foot_trajectories(profile: Profile, phi: np.ndarray, settings: GaitSettings)
     return feet, ~swing
 
 
+GRAVITY = 9.81  # m/s^2
+
+
+def _periodic_extension(x: np.ndarray, head: int, tail: int, reps: int) -> np.ndarray:
+    """x (M,) with ``reps`` copies of its second ``head`` frames (the first cycle of a timeline has no
+    swing that began before it) before it and of its last ``tail`` frames after it."""
+    first = x[head : 2 * head] if len(x) >= 2 * head else x[:head]
+    return np.concatenate([np.tile(first, reps), x, np.tile(x[-tail:], reps)])
+
+
+def _smoothed(p: np.ndarray, head: int, tail: int, w: float, dt: float) -> np.ndarray:
+    """p (M,) convolved with the normalized kernel exp(-w |t|), p extended periodically past its ends."""
+    half = int(math.ceil(12.0 / (w * dt)))  # kernel support: exp(-12) of its peak
+    j = np.arange(-half, half + 1)
+    kernel = np.exp(-w * np.abs(j) * dt)
+    kernel /= kernel.sum()
+    reps = int(math.ceil(half / min(head, tail))) + 1
+    ext = _periodic_extension(p, head, tail, reps)
+    return np.convolve(ext, kernel, mode="same")[reps * head : reps * head + len(p)]
+
+
+def _period(dphi: float) -> int:
+    return max(1, int(round(1.0 / dphi))) if dphi > 0 else 1
+
+
+def lateral_sway(stance: np.ndarray, profile: Profile, settings: GaitSettings, keep: slice = slice(None)) -> np.ndarray:
+    """(M,) sideways trunk offset (m, yaw frame, + left) of the linear inverted pendulum over the
+    stance feet: the bounded solution of y'' = w^2 (y - p), w^2 = g / trunk height, where p (M,) is
+    the mean lateral offset (trunk frame, nominal) of the feet in stance.
+
+    The bounded solution is p smoothed by the kernel (w / 2) exp(-w |t|): the trunk leans over the
+    supporting side, furthest at mid-support. A trot (diagonal pairs, p = 0) and the stand do not
+    sway; a pace (lateral pairs, p = +-0.13 m) sways by 5 cm, as the physics makes any trunk do that
+    is carried by one side at a time (without it a replay of a pace swings sideways at 0.2 m/s rms
+    against a reference that goes straight: platform/learning/README.md). The timeline's second and
+    last gait cycles are repeated beyond its ends (its padding is steady loops), so a state's loop
+    sways periodically. The solution anticipates (the pendulum leans before the stepping changes),
+    so in a transition cut at ``keep`` the sway is faded, over its first and last gait cycle, into
+    the steady sway of the loops it joins: its first and last frames equal theirs exactly.
+    """
+    if settings.sway == "none":
+        return np.zeros(len(stance))
+    lateral = nominal_feet(settings)[:, 1]
+    count = stance.sum(axis=1)
+    p = np.where(count > 0, (stance * lateral).sum(axis=1) / np.maximum(count, 1), 0.0)
+    w = math.sqrt(GRAVITY / float(np.mean(profile.height)))
+    dt = 1.0 / settings.fps
+    m = len(p)
+    head, tail = _period(profile.dphi[0]), _period(profile.dphi[-1])
+    y = _smoothed(p, head, tail, w, dt)
+    start, stop, _ = keep.indices(m)
+    if start > 2 * head or stop < m - tail:  # a cut inside padding: join the steady loops at its ends
+        k = np.arange(m)
+        steady_a = _smoothed(p[head + (k - head) % head] if m >= 2 * head else p[k % head], head, head, w, dt)
+        steady_b = _smoothed(p[m - tail + (k - (m - tail)) % tail], tail, tail, w, dt)
+        k = np.arange(m)
+        fade_a = 1.0 - smoothstep((k - start) / head)  # 1 at the cut's first frame, 0 one cycle later
+        fade_b = smoothstep((k - (stop - 1 - tail)) / tail)  # 0 one cycle before its last frame, 1 there
+        y = y + fade_a * (steady_a - y)
+        y = y + fade_b * (steady_b - y)
+    return y
+
+
 def motion_from_profile(
     profile: Profile, phi: np.ndarray, settings: GaitSettings, name: str, keep: slice = slice(None)
 ) -> dict[str, np.ndarray]:
@@ -326,10 +401,12 @@ def motion_from_profile(
     Every foot in the frames ``keep`` (the part cut into a clip) must be within its leg's reach.
     """
     xy, yaw = integrate_trunk(profile, settings.fps)
+    feet, stance = foot_trajectories(profile, phi, settings)  # footholds from the trunk path without sway
+    sway = lateral_sway(stance, profile, settings, keep)
+    xy = xy + sway[:, None] * np.stack([-np.sin(yaw), np.cos(yaw)], axis=-1)
     base_pos = np.concatenate([xy, profile.height[:, None]], axis=-1)
     zero = np.zeros_like(yaw)
     base_quat = quat_from_euler(zero, zero, yaw)
-    feet, stance = foot_trajectories(profile, phi, settings)
     joints = joints_by_ik(
         base_pos, base_quat, feet, f"gait {name}", "lower the speed or yaw rate, or raise the step frequency", GaitConfigError, keep
     )

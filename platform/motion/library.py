@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import logging
 import os
 import shutil
 import tempfile
@@ -35,6 +36,8 @@ from platform.motion import clip as clip_format
 from platform.motion import gaits
 from platform.motion.clip import Clip
 
+log = logging.getLogger(__name__)
+
 GRAPH_FILE = "graph.json"
 GRAPH_VERSION = 1
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -45,7 +48,7 @@ _CODE_FILES = ("gaits.py", "kick.py", "jump.py", "library.py", "clip.py", "kinem
 
 
 #: motion config keys that say where a library lies or whether to use one, not what it holds
-_NOT_INPUTS = ("cache_dir", "library", "demo")
+_NOT_INPUTS = ("cache_dir", "library", "built_library", "demo")
 
 
 class LibraryError(ValueError):
@@ -341,3 +344,21 @@ def ensure_default_library(cache_dir: Path, cfg: Mapping[str, Any] | None = None
     if not (root / GRAPH_FILE).is_file():
         build_library(root, cfg, progress=progress, replace=False)
     return root
+
+
+def run_library(cfg: Mapping[str, Any] | None, progress: bool = True) -> Path:
+    """The library a run trains on and is evaluated on: ``motion.library`` when given; else
+    ``motion.built_library``, the cached library the run was started on (the trainer pins it in the
+    run's config.yaml, so a resume or an evaluation after the generator code changed reads the same
+    clips), while it still exists; else the default library for the config, built once.
+    """
+    motion = motion_config(cfg)
+    if motion.get("library", None):
+        return Path(str(motion.library))
+    pinned = motion.get("built_library", None)
+    if pinned:
+        if (Path(str(pinned)) / GRAPH_FILE).is_file():
+            return Path(str(pinned))
+        log.warning("motion.built_library %s no longer exists: building the library from the run's motion config", pinned)
+    cache = _resolve_dir(motion.get("cache_dir", None), REPO_ROOT / ".cache" / "motion")
+    return ensure_default_library(cache, motion, progress=progress)
