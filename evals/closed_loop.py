@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from envs.go1 import constants as go1
 from evals.rollout import TrackingLog, run_tracking
@@ -121,7 +121,7 @@ def track_reference(
     *,
     num_envs: int,
     seed: int,
-    randomization: str | None,
+    randomization: str | DictConfig | None,
     progress: bool = True,
 ) -> TrackingLog:
     """``num_envs`` episodes of ``run``'s policy tracking ``reference`` from its frame 0."""
@@ -143,7 +143,7 @@ def evaluate_scenarios(
     *,
     num_envs: int,
     seeds: Sequence[int],
-    randomization: str | None,
+    randomization: str | DictConfig | None,
     progress: bool = True,
 ) -> list[ScenarioEval]:
     """Every run on every scenario reference, for every evaluation seed.
@@ -154,7 +154,8 @@ def evaluate_scenarios(
             skill); a run is evaluated on a scenario only if it trained on the scenario's skill.
         num_envs: parallel episodes per (run, scenario, seed).
         seeds: evaluation seeds (env seeds: randomization draws, observation noise, pushes).
-        randomization: preset name ("none", "paper") or None for the run's own.
+        randomization: preset name ("none", "paper"), a preset's config (checkpoint.randomization_preset)
+            or None for the run's own.
     """
     out = []
     for run in runs:

@@ -242,6 +242,27 @@ def test_bench_skills_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[s
     with pytest.raises(SystemExit):
         main(["skills", "--run", str(run), "--every", "2", "--which", "1"])
     assert "--every takes a positive number of iterations and no --which" in capsys.readouterr().err
+    # one skill on a changed preset: its own file, the change recorded
+    main(["skills", "--run", str(run), "--trials", "2", "--library", str(lib), "--no-progress", "--skills", "jump",
+          "--randomization-set", "friction=[0.4,0.5]", "--randomization-set", "push.enabled=false"])
+    changed = list(Path(run).glob("bench_skills_jump_paper-*.json"))
+    assert len(changed) == 1 and json.loads(changed[0].read_text())["randomization_set"] == ["friction=[0.4,0.5]", "push.enabled=false"]
+    assert "kick_trials" not in json.loads(changed[0].read_text())
+    assert json.loads((Path(run) / "bench_skills.json").read_text()) == saved
+    with pytest.raises(ValueError, match="no key 'frction'"):
+        main(["skills", "--run", str(run), "--library", str(lib), "--randomization-set", "frction=[0.4,0.5]"])
+
+
+def test_randomization_preset_applies_changes() -> None:
+    from platform.learning.checkpoint import randomization_preset
+
+    cfg = randomization_preset("paper", ["friction=[0.4,0.5]", "push.enabled=false", "mass_std=0.0"])
+    assert list(cfg.friction) == [0.4, 0.5] and cfg.push.enabled is False and cfg.mass_std == 0.0
+    assert cfg.size_std == 0.05  # untouched
+    with pytest.raises(ValueError, match="is no preset"):
+        randomization_preset("papr")
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        randomization_preset("paper", ["friction"])
 
 
 def test_curve_iterations_takes_the_multiples_and_the_last() -> None:

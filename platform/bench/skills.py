@@ -28,6 +28,7 @@ the required rate as a line): how a skill was learned, and whether it held.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import tempfile
@@ -70,6 +71,9 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
                         "with the highest lowest skill success (ties: the later); load it as which='best'")
     p.add_argument("--skills", default=None, help="comma-separated subset of kick,jump (default: those the run trained)")
     p.add_argument("--randomization", default="paper", help="conf/randomization preset (default paper)")
+    p.add_argument("--randomization-set", action="append", default=[], metavar="KEY=VALUE",
+                   help="change one entry of the preset (repeatable), e.g. friction=[0.4,0.5] or push.enabled=false: "
+                        "which randomization a skill is sensitive to")
     p.add_argument("--library", type=Path, default=None, help="motion library folder (default: the run's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. skills.kick_pitch_deg=30")
@@ -193,6 +197,7 @@ def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria
     """Every chosen skill of checkpoint ``which`` of args.run: (the result dict, the motion library)."""
     from evals.closed_loop import PolicyRun
     from evals.report import EvaluateConfig, load_motion_library
+    from platform.learning.checkpoint import randomization_preset
 
     run = PolicyRun.load(args.run, which, weights=args.weights)
     skills = chosen_skills(run, args.skills)
@@ -201,12 +206,14 @@ def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria
                                                  progress=not args.no_progress), [run])
     result: dict[str, Any] = {"run": str(args.run), "frames": run.loaded.frames, "iteration": run.loaded.iteration,
                               "weights": run.loaded.weights, "trials": args.trials, "seed": args.seed, "randomization": args.randomization,
+                              **({"randomization_set": list(args.randomization_set)} if args.randomization_set else {}),
                               **thresholds(criteria)}
+    randomization = randomization_preset(args.randomization, args.randomization_set)
     logs = {}
     for skill in skills:
         reference = skill_reference(lib, skill, criteria, int(cfg.get("scenario_seed", 0)))
         trials, log = run_skill(run, skill, reference, criteria, trials=args.trials, seed=args.seed,
-                                randomization=args.randomization, progress=not args.no_progress)
+                                randomization=randomization, progress=not args.no_progress)
         logs[skill] = (log, reference)
         summary = summarize(trials, criteria)
         print(f"[iteration {run.loaded.iteration}] " + _line(summary, skill), flush=True)
@@ -255,9 +262,17 @@ def select_best(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def output_suffix(args: argparse.Namespace) -> str:
-    """What the file names add for a non-default seed or weights, so that no figure overwrites another:
-    '' (seed 0, auto), '_seed1', '_live', '_seed1_ema', ..."""
-    return (f"_seed{args.seed}" if args.seed != 0 else "") + (f"_{args.weights}" if args.weights != "auto" else "")
+    """What the file names add for a non-default seed, weights, skills or randomization, so that no figure
+    overwrites another: '' (seed 0, auto, every skill, paper), '_seed1', '_live', '_seed1_ema', '_jump',
+    '_none', '_paper-3f9a1c' (a hash of the --randomization-set changes), ..."""
+    suffix = (f"_seed{args.seed}" if args.seed != 0 else "") + (f"_{args.weights}" if args.weights != "auto" else "")
+    if args.skills:
+        suffix += "_" + "-".join(s.strip() for s in args.skills.split(",") if s.strip())
+    if args.randomization != "paper" or args.randomization_set:
+        suffix += f"_{args.randomization}"
+        if args.randomization_set:
+            suffix += "-" + hashlib.sha1("\n".join(args.randomization_set).encode()).hexdigest()[:6]
+    return suffix
 
 
 def main(argv: Sequence[str]) -> dict[str, Any]:

@@ -166,18 +166,37 @@ def load_run(run_dir: Path, which: str = "last", weights: str = "auto") -> Loade
                      weights="ema" if use_ema else "live")
 
 
-def _with_overrides(cfg: DictConfig, init: str, randomization: str | None) -> DictConfig:
+def randomization_preset(name: str, changes: Sequence[str] = ()) -> DictConfig:
+    """conf/randomization/<name>.yaml with dotlist ``changes`` (e.g. ``friction=[0.4,0.5]``,
+    ``push.enabled=false``) applied; an unknown preset or key is an error naming it."""
+    preset = REPO / "conf" / "randomization" / f"{name}.yaml"
+    if not preset.is_file():
+        allowed = sorted(p.stem for p in preset.parent.glob("*.yaml"))
+        raise ValueError(f"randomization={name!r} is no preset; allowed: {allowed}")
+    cfg = OmegaConf.load(preset)
+    OmegaConf.set_struct(cfg, True)
+    for change in changes:
+        key = change.split("=", 1)[0]
+        if "=" not in change:
+            raise ValueError(f"randomization change {change!r}: write KEY=VALUE, e.g. friction=[0.4,0.5]")
+        try:
+            cfg.merge_with_dotlist([change])
+        except Exception as err:  # omegaconf's ConfigKeyError / ValidationError
+            raise ValueError(f"randomization change {change!r}: no key {key!r} in preset {name!r} "
+                             f"(keys: {sorted(OmegaConf.to_container(cfg))})") from err
+    return cfg
+
+
+def _with_overrides(cfg: DictConfig, init: str, randomization: str | DictConfig | None) -> DictConfig:
     cfg = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
     if init not in ("start", "random"):
         raise ValueError(f"init={init!r}: use 'start' (frame 0 of each clip) or 'random' (reference state initialization)")
     if "task" in cfg and cfg.task is not None:
         cfg.task.init = init
-    if randomization is not None:
-        preset = REPO / "conf" / "randomization" / f"{randomization}.yaml"
-        if not preset.is_file():
-            allowed = sorted(p.stem for p in preset.parent.glob("*.yaml"))
-            raise ValueError(f"randomization={randomization!r} is no preset; allowed: {allowed}")
-        cfg.randomization = OmegaConf.load(preset)
+    if isinstance(randomization, DictConfig):
+        cfg.randomization = OmegaConf.create(OmegaConf.to_container(randomization))
+    elif randomization is not None:
+        cfg.randomization = randomization_preset(randomization)
     return cfg
 
 
@@ -199,13 +218,13 @@ def make_policy_env(
     num_envs: int,
     seed: int,
     init: str = "start",
-    randomization: str | None = None,
+    randomization: str | DictConfig | None = None,
     clip_weights: Sequence[float] | None = None,
 ) -> TransformedEnv:
     """The env the policy was trained in (config, InitTracker, recurrent-state primer).
 
     Observation normalization lives inside the actor (its RunningNorm), so it travels with it.
-    init: "start" (frame 0 of each clip) or "random"; randomization: a preset name or None (the
+    init: "start" (frame 0 of each clip) or "random"; randomization: a preset name, a preset's config (randomization_preset) or None (the
     run's own); clip_weights: per-clip sampling weights (None: uniform).
     """
     from envs.factory import make_env
