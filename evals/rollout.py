@@ -29,7 +29,8 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+from tensordict.nn import InteractionType, set_interaction_type
+from torchrl.envs.utils import step_mdp
 from tqdm import trange
 
 from platform import keys
@@ -267,7 +268,7 @@ def _run(env: EnvBase, actor: Actor, num_steps: int, progress: bool, dt: float, 
     alive = torch.ones(batch, dtype=torch.bool)
     present: dict[str, bool] | None = None
     read = body_reader(env)
-    with torch.inference_mode(), set_exploration_type(ExplorationType.DETERMINISTIC):
+    with torch.inference_mode(), set_interaction_type(InteractionType.DETERMINISTIC, thread_local=True):
         td = env.reset()
         for t in trange(num_steps, desc="tracking", disable=not progress, leave=False):
             td = actor(td)

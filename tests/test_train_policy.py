@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 from tensordict import TensorDict
+from tensordict.nn import InteractionType, set_interaction_type
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import set_recurrent_mode
 
@@ -77,7 +78,9 @@ def test_deterministic_actor_gives_the_mean_and_stochastic_samples_around_it() -
     with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
         a = ac.actor(td.clone())
     assert torch.equal(a[keys.ACTION], a[keys.LOC])
-    with torch.no_grad():
+    # sampling named for this thread: TorchRL's losses set the interaction type process-wide while they
+    # run, so a test must not rely on what another thread's (an earlier test's) loss left set
+    with torch.no_grad(), set_interaction_type(InteractionType.RANDOM, thread_local=True):
         s = ac.actor(td.clone())
     assert (s[keys.ACTION] - s[keys.LOC]).abs().max() > 1e-3  # std 1.0 at the start
     assert s[keys.SAMPLE_LOG_PROB].shape == (4,)

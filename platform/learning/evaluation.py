@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import torch
 from torchrl.envs import EnvBase
-from torchrl.envs.utils import ExplorationType, set_exploration_type
+from tensordict.nn import InteractionType, set_interaction_type
 
 from platform.learning.config import LoggerConfig, TrainerConfig
 
@@ -74,7 +74,7 @@ class Evaluator:
     def video(self, iteration: int) -> Path:
         env, actor = self._env(), self.trainer.ac.actor
         frames = []
-        with torch.inference_mode(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        with torch.inference_mode(), set_interaction_type(InteractionType.DETERMINISTIC, thread_local=True):
             td = env.reset()
             for _ in range(self.lg.video_steps):
                 actor(td)
