@@ -316,7 +316,7 @@ def episode_start_kernel(
     friction_draw: np.ndarray, u_clip: np.ndarray, clip_cdf: np.ndarray, u_start: np.ndarray,
     clip_index: np.ndarray, clip_time: np.ndarray, step_count: np.ndarray, fresh: np.ndarray,
     friction: np.ndarray, trunk_mass_scale: np.ndarray, trunk_body: int,
-    offsets: np.ndarray, lengths: np.ndarray, loop: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarray,
+    offsets: np.ndarray, lengths: np.ndarray, loop: np.ndarray, start_span: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarray,
     joint_pos: np.ndarray, base_lin_vel: np.ndarray, base_ang_vel: np.ndarray, joint_vel: np.ndarray,
     root_qpos: np.ndarray, joint_qpos: np.ndarray, root_qvel: np.ndarray, joint_qvel: np.ndarray,
     mass_scale: np.ndarray, size_scale: np.ndarray, qpos: np.ndarray, qvel: np.ndarray,
@@ -325,8 +325,8 @@ def episode_start_kernel(
 
     - scales (k, nbody) / (k, ngeom) = clip(1 + std * normal, band), 1 on fixed entries (mass_normal /
       size_normal of 0 rows: scale 1 everywhere); friction[env] = friction_draw (if k draws);
-    - clip = searchsorted(clip_cdf, u_clip, side="right"), start frame floor(u_start * span) (span L on a
-      looping clip, L - 1 else; no u_start: frame 0); clip_index, clip_time, step_count = 0, fresh, trunk mass scale;
+    - clip = searchsorted(clip_cdf, u_clip, side="right"), start frame floor(u_start * span) (span =
+      start_span[clip]: ClipBank.start_span; no u_start: frame 0); clip_index, clip_time, step_count = 0, fresh, trunk mass scale;
     - qpos (k, nq), qvel (k, nv): the reference state at the start frame (Imitation.reference_state).
     """
     k = env_ids.shape[0]
@@ -351,8 +351,7 @@ def episode_start_kernel(
             c += 1
         t = 0
         if u_start.shape[0] > 0:
-            span = lengths[c] if loop[c] else lengths[c] - 1
-            t = np.int64(np.floor(u_start[i] * span))
+            t = np.int64(np.floor(u_start[i] * start_span[c]))
         clip_index[e], clip_time[e], step_count[e], fresh[e] = c, t, 0, True
         g = offsets[c] + local_time(c, t, lengths, loop)
         qpos[i, :] = 0.0

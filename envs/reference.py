@@ -34,7 +34,9 @@ class ClipBank:
     base_pos (F, 3) m world; base_quat (F, 4) w x y z; joint_pos (F, 12) rad;
     base_lin_vel (F, 3) m/s world; base_ang_vel (F, 3) rad/s trunk frame; joint_vel (F, 12) rad/s:
     what reference state initialization writes into the simulator (float64).
-    offsets, lengths: (C,) int64; loop: (C,) bool; skill_index: (C,) int64 into ``skills``.
+    offsets, lengths: (C,) int64; loop: (C,) bool; skill_index: (C,) int64 into ``skills``;
+    start_span: (C,) int64, the frames reference state initialization starts on (0 .. span - 1):
+    L on a looping clip, L - 1 else (the last frame ends the episode), or the clip's ``start_frames``.
     """
 
     names: tuple[str, ...]
@@ -50,6 +52,7 @@ class ClipBank:
     lengths: np.ndarray
     loop: np.ndarray
     skill_index: np.ndarray
+    start_span: np.ndarray
     #: horizon -> :meth:`extended_frames` (built on first use; the bank's arrays never change)
     _window_cache: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
@@ -125,12 +128,13 @@ class ClipBank:
                      start_prob: float = 0.0) -> np.ndarray:
         """Initial clip times (k,): uniform over the frames from which a step is possible, or 0.
 
-        Looping clips: any frame 0 .. L-1. Non-looping clips: 0 .. L-2 (the last frame ends the episode).
+        Looping clips: any frame 0 .. L-1. Non-looping clips: 0 .. L-2 (the last frame ends the episode);
+        a clip with ``start_frames`` S: 0 .. S - 1 (``start_span``).
         With ``start_prob`` > 0, that share of the random starts is moved to frame 0 (:func:`start_draws`).
         """
         if not random_time:
             return np.zeros_like(clip_index)
-        span = np.where(self.loop[clip_index], self.lengths[clip_index], self.lengths[clip_index] - 1)
+        span = self.start_span[clip_index]
         return np.floor(start_draws(rng, clip_index.shape[0], start_prob) * span).astype(np.int64)
 
 
@@ -179,7 +183,17 @@ def build_clip_bank(clips: Sequence[Clip]) -> ClipBank:
         lengths=lengths,
         loop=np.array([c.loop for c, _ in derived], dtype=bool),
         skill_index=np.array([skills.index(c.skill) for c, _ in derived], dtype=np.int64),
+        start_span=np.array([_start_span(c) for c, _ in derived], dtype=np.int64),
     )
+
+
+def _start_span(clip: Clip) -> int:
+    full = clip.num_frames if clip.loop else clip.num_frames - 1
+    if clip.start_frames is None:
+        return full
+    if not 1 <= clip.start_frames <= full:
+        raise ClipError(f"clip {clip.name!r}: start_frames {clip.start_frames} not in [1, {full}]")
+    return int(clip.start_frames)
 
 
 def normalize_weights(weights: Sequence[float] | None, num_clips: int) -> np.ndarray:

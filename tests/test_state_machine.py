@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from platform import keys
 from platform.motion import library, state_machine
 from platform.motion.clip import derive, load
 from platform.motion.gaits import TRANSITION_PAIRS
@@ -135,3 +136,54 @@ def test_capture_library_joins_are_blended(tmp_path: Path, mocap_dir: Path) -> N
     for order in (1, 2):
         own = max(np.abs(np.diff(c.joint_pos, order, axis=0)).max() for c in lib.clips.values())
         assert np.abs(np.diff(ref.joint_pos, order, axis=0)).max() <= own
+
+
+def test_a_transition_continues_into_its_loop_as_the_machine_plays_it() -> None:
+    """bench learn's 10-second episodes: transition A->B, then B's loop wrap after wrap, placed
+    continuously; reference state initialization stays on the transition's own frames."""
+    from omegaconf import OmegaConf
+
+    from platform.motion import gaits
+    from platform.motion.library import DEFAULT_CONFIG
+    from platform.motion.state_machine import continued_clip, continued_transitions
+
+    settings = gaits.gait_settings(OmegaConf.load(DEFAULT_CONFIG).gaits)
+    loop, _ = gaits.state_clip("slow-left", settings)
+    trans, _ = gaits.transition_clip("fast", "slow-left", settings)
+    n, lb = trans.num_frames, loop.num_frames
+    c = continued_clip(trans, loop, 3 * lb + 7)
+    assert c.num_frames == n + 3 * lb + 7 and not c.loop and c.start_frames == n - 1
+    # the loop part is B's joints frame for frame (the generator's transition ends in B's last frame)
+    np.testing.assert_array_equal(c.joint_pos[n:], loop.joint_pos[np.arange(3 * lb + 7) % lb])
+    # continuous: no joint or trunk step at the join or at a wrap beyond the loop's own steps
+    x = derive(c).x_ref
+    own = derive(loop).x_ref
+    assert np.abs(np.diff(c.joint_pos[n - 5 :], axis=0)).max() <= np.abs(np.diff(loop.joint_pos, axis=0)).max() + 1e-9
+    assert np.abs(np.diff(x[n - 2 :, :3], axis=0)).max() <= np.abs(np.diff(own[:, :3], axis=0)).max() + 1e-3
+    # loops and clips with no end state among the clips stay as they are
+    out = continued_transitions([loop, trans], 50)
+    assert out[0] is loop and out[1].num_frames == n + 50
+    assert continued_transitions([trans], 50)[0] is trans
+
+
+def test_rsi_starts_only_on_a_continued_clips_own_frames() -> None:
+    from omegaconf import OmegaConf
+
+    from envs.config import compose_config
+    from envs.factory import make_env
+    from envs.reference import build_clip_bank
+    from platform.motion import gaits
+    from platform.motion.library import DEFAULT_CONFIG
+    from platform.motion.state_machine import continued_clip
+
+    settings = gaits.gait_settings(OmegaConf.load(DEFAULT_CONFIG).gaits)
+    loop, _ = gaits.state_clip("fast", settings)
+    trans, _ = gaits.transition_clip("stand", "fast", settings)
+    c = continued_clip(trans, loop, 1000)
+    bank = build_clip_bank([c])
+    assert bank.start_span.tolist() == [trans.num_frames - 1]
+    starts = bank.sample_start(np.zeros(4000, np.int64), np.random.default_rng(0), True)
+    assert starts.max() < trans.num_frames - 1 and starts.max() > 0.9 * trans.num_frames
+    env = make_env(compose_config(["env.threads=1", "task.init=random"]), [c], num_envs=256, seed=0)
+    times = env.reset()[keys.CLIP_TIME].numpy()
+    assert times.max() < trans.num_frames - 1 and len(np.unique(times)) > 50

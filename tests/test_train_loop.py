@@ -124,6 +124,15 @@ def test_bench_learn_eval_only_with_the_replay_baseline(tmp_path: Path, capsys: 
     assert saved.keys() == result.keys()
     assert all(saved[k] == pytest.approx(v, abs=1e-4) for k, v in result.items() if isinstance(v, float))
     assert (run_dir / "learning_curve.png").stat().st_size > 0
+    assert result["protocol"] == "continue"
+    # 4-second episodes: a transition runs on into its end state's loop; under clip-end it stops at its last frame
+    lengths = {}
+    for protocol in ("continue", "clip-end"):
+        learn.main(["--eval-only", str(run_dir), "--episodes", "24", "--seconds", "4", "--eval-skill", "locomotion",
+                    "--protocol", protocol])
+        lengths[protocol] = json.loads(capsys.readouterr().out.strip().splitlines()[-1])["mean_episode_s"]
+    assert lengths["continue"] > lengths["clip-end"] + 0.5
+    assert (run_dir / "bench_learn_locomotion_clip-end.json").is_file()
 
 
 def test_weight_average_is_saved_and_loads_as_the_policy(tmp_path: Path) -> None:

@@ -108,7 +108,7 @@ class CompiledImitation(Imitation):
             size_normal, float(cfg.size_std), self._fixed_geoms, SCALE_BAND[0], SCALE_BAND[1],
             friction, u_clip, self._clip_cdf, u_start,
             s.clip_index, s.clip_time, s.step_count, s.fresh, s.friction, s.trunk_mass_scale, int(index.trunk_body),
-            bank.offsets, bank.lengths, bank.loop, bank.base_pos, bank.base_quat, bank.joint_pos,
+            bank.offsets, bank.lengths, bank.loop, bank.start_span, bank.base_pos, bank.base_quat, bank.joint_pos,
             bank.base_lin_vel, bank.base_ang_vel, bank.joint_vel, *self._reference_columns,
             mass_scale, size_scale, qpos, qvel,
         )  # fmt: skip

@@ -4,6 +4,11 @@ Trains with the preset's defaults for M minutes of training wall time (trainer.m
 std and lr schedules run over that budget), then evaluates --episodes episodes of 10 s (1000
 policy steps) from reference state initialization on the training clips, deterministic policy,
 the training randomization, with evals.rollout.run_tracking + evals.metrics.tracking_metrics.
+``--protocol continue`` (the default): a clip that ends in a state (a transition A->B, 2-4 s) runs on
+into that state's loop as the state machine would play it (platform.motion.state_machine.
+continued_clip), the RSI start still on the clip's own frames, so an episode lasts the 10 s unless the
+robot falls or drifts; ``--protocol clip-end`` ends the episode at the clip's last frame instead
+(mean episode ~2.1 s: the figures of runs before 2026-12-15 06:50 UTC).
 Writes <run_dir>/learning_curve.png and <run_dir>/bench_learn.json; the last line printed is a
 JSON object with frames, fall_rate, velocity_rmse_mps, joint_rmse_rad, posture_rmse_rad,
 mean_reward. ``--eval-only RUN_DIR`` skips training and evaluates an existing run.
@@ -27,6 +32,7 @@ from platform.learning.sampler import load_training_clips, skill_weighted_clips
 from platform.learning.trainer import read_metrics, train
 
 REPO = Path(__file__).resolve().parents[2]
+PROTOCOLS = ("continue", "clip-end")
 CURVE_KEYS = ("reward", "reward/r_j", "reward/r_v", "episode_length", "eval/fall_rate", "eval/joint_rmse_rad")
 
 
@@ -47,6 +53,12 @@ def _parse(argv: list[str]) -> argparse.Namespace:
                    help="also evaluate the zero residual (the reference replayed through the PD loop), same episodes")
     p.add_argument("--eval-skill", default=None,
                    help="evaluate on this skill's training clips only (e.g. locomotion for a multi_skill run)")
+    p.add_argument("--library", type=Path, default=None,
+                   help="with --eval-only: the motion library to evaluate on (default: the run's; give it for runs "
+                        "started before 2026-12-15 06:00 UTC, which did not pin theirs)")
+    p.add_argument("--protocol", default="continue", choices=PROTOCOLS,
+                   help="continue: a transition runs on into its end state's loop for the whole episode (default); "
+                        "clip-end: the episode ends at the clip's last frame")
     p.add_argument("overrides", nargs="*", help="extra Hydra overrides for training")
     return p.parse_args(argv)
 
@@ -72,32 +84,42 @@ def _zero_action(td):  # noqa: ANN001, ANN202
 
 
 def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str | None = None,
-             replay_baseline: bool = False, which: str = "last", weights: str = "auto") -> dict[str, float]:
+             replay_baseline: bool = False, which: str = "last", weights: str = "auto",
+             protocol: str = "continue", library: Path | None = None) -> dict[str, float]:
     """Tracking metrics of the run's checkpoint ``which`` (its ``weights``, see load_run): ``episodes`` RSI
     episodes on its training clips (only those of ``skill`` when given: the locomotion figures of a
     multi-skill run). With ``replay_baseline`` the same episodes (same seed) again with action 0, as ``replay_<metric>``:
     in residual action mode that is the reference replayed through the PD loop, the bar a policy
-    has to beat."""
+    has to beat. ``protocol``: module docstring; ``library``: a motion library folder instead of the run's."""
     from evals.metrics import tracking_metrics
     from evals.rollout import run_tracking
 
     run = load_run(run_dir, which, weights)
     torch.set_num_threads(int(run.cfg.trainer.get("torch_threads", 1) or 1))  # see README: threads
     skill_weights = {skill: 1.0} if skill else run.cfg.trainer.skill_weights
+    if library is not None:
+        run.cfg.motion.library = str(library)
     clips, clip_weights = skill_weighted_clips(load_training_clips(run.cfg), skill_weights)
+    if protocol not in PROTOCOLS:
+        raise ValueError(f"protocol={protocol!r}: use one of {PROTOCOLS}")
+    steps = int(round(seconds * 100))
+    if protocol == "continue":
+        from platform.motion.state_machine import continued_transitions
+
+        clips = continued_transitions(list(clips), steps + 1)
     env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=clip_weights)
-    log = run_tracking(env, run.actor, int(round(seconds * 100)), progress=True)
+    log = run_tracking(env, run.actor, steps, progress=True)
     metrics = tracking_metrics(log)
     extra: dict[str, float] = {}
     if replay_baseline:
         if run.cfg.task.action_mode != "residual":
             raise ValueError(f"--replay-baseline needs task.action_mode=residual (this run: {run.cfg.task.action_mode})")
         env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=clip_weights)
-        base = tracking_metrics(run_tracking(env, _zero_action, int(round(seconds * 100)), progress=True))
+        base = tracking_metrics(run_tracking(env, _zero_action, steps, progress=True))
         extra = {f"replay_{k}": base[k] for k in (*METRICS, *DIAGNOSTICS)}
     return {"frames": run.frames, **{k: metrics[k] for k in METRICS},
             **{k: metrics[k] for k in DIAGNOSTICS}, "mean_episode_s": metrics["mean_episode_s"],
-            "episodes": metrics["episodes"], "iteration": run.iteration, "weights": run.weights, "eval_skill": skill or "training clips", **extra}
+            "episodes": metrics["episodes"], "iteration": run.iteration, "weights": run.weights, "eval_skill": skill or "training clips", "protocol": protocol, **extra}
 
 
 def _skills_in(rows: list[dict]) -> list[str]:
@@ -148,10 +170,11 @@ def main(argv: list[str]) -> None:
     if args.eval_only is None and (args.which != "last" or args.weights != "auto"):
         raise SystemExit("--which and --weights choose what --eval-only evaluates; a training run is evaluated at its end")
     result = evaluate(Path(run_dir), args.episodes, args.seconds, args.seed, args.eval_skill, args.replay_baseline,
-                      args.which, args.weights)
+                      args.which, args.weights, args.protocol, args.library)
     plot_curve(Path(run_dir))
     name = "bench_learn" + (f"_{args.eval_skill}" if args.eval_skill else "")
     name += {"last": "", "best": "_best"}.get(args.which, f"_it{args.which}") + (f"_{args.weights}" if args.weights != "auto" else "")
+    name += "_clip-end" if args.protocol == "clip-end" else ""
     name += ".json"
     tmp = Path(run_dir) / (name + ".tmp")
     tmp.write_text(json.dumps(result, indent=1))

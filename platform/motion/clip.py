@@ -53,6 +53,10 @@ class Clip:
     base_quat: np.ndarray  # (T, 4) w x y z
     joint_pos: np.ndarray  # (T, 12)
     skill: str = "locomotion"
+    #: in memory only (not saved): reference state initialization starts on frames 0 .. start_frames - 1
+    #: only (None: every frame a step can follow). A clip continued past its end (``continued_clip``)
+    #: keeps its RSI starts on the original frames.
+    start_frames: int | None = None
 
     @property
     def num_frames(self) -> int:
@@ -221,6 +225,7 @@ def resample(clip: Clip, fps: float = 100.0) -> Clip:
     return dataclasses.replace(
         clip,
         fps=float(fps),
+        start_frames=None if clip.start_frames is None else max(1, int(round(clip.start_frames * fps / clip.fps))),
         base_pos=lerp(clip.base_pos),
         base_quat=quat_normalize(lerp(quat)),
         joint_pos=lerp(clip.joint_pos),

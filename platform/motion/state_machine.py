@@ -103,6 +103,60 @@ def _place(frames: np.ndarray, placement: np.ndarray) -> np.ndarray:
     return out
 
 
+def _loop_entry(info: _ClipInfo, prev: _ClipInfo, at: np.ndarray) -> tuple[int, np.ndarray]:
+    """Entry frame of loop ``info`` after clip ``prev`` (best continuation of its last two
+    frames' joints and joint steps) and the placement putting that frame at planar pose ``at``."""
+    q, dq = prev.frames[-1, 7:], prev.frames[-1, 7:] - prev.frames[-2, 7:]
+    loop_q = info.frames[:, 7:]
+    before = np.roll(loop_q, 1, axis=0)  # frame j - 1 (wrapping)
+    cost = np.abs(before - q).sum(1) + np.abs(before - np.roll(loop_q, 2, axis=0) - dq).sum(1)
+    j = int(np.argmin(cost))
+    return j, _compose(at, _inverse(info.planar[j]))
+
+
+def continued_clip(clip: Clip, loop: Clip, frames: int) -> Clip:
+    """``clip`` followed by ``frames`` frames of the looping clip ``loop``, placed as the state machine
+    places a loop after a clip: its entry frame by the best continuation of the clip's last joints, then
+    wrap after wrap, each placed by the loop's end step (so a transition A->B runs on into B's loop as
+    the machine would play it). No blend at the join (the generator's transitions end exactly in their
+    loop's pose; a captured one may not). The result does not loop and keeps reference state
+    initialization on the original frames (``start_frames``): what ``bench learn`` evaluates 10-second
+    episodes on, where a transition alone lasts 2-4 s.
+    """
+    if not loop.loop:
+        raise ValueError(f"continued_clip: {loop.name!r} does not loop")
+    if abs(clip.fps - loop.fps) > 1e-9:
+        raise ValueError(f"continued_clip: {clip.name!r} at {clip.fps} fps, {loop.name!r} at {loop.fps} fps")
+    head = _clip_info(clip, "transition", clip.name, loop.name)
+    info = _clip_info(loop, "state", loop.name, loop.name)
+    j, placement = _loop_entry(info, head, _compose(head.planar[-1], head.end_step))
+    parts, left, n = [], int(frames), len(info.frames)
+    while left > 0:
+        take = min(left, n - j)
+        parts.append(_place(info.frames[j : j + take], placement))
+        left -= take
+        if j + take == n:  # the wrap: the frame after the last sits one end step on
+            placement = _compose(_compose(_compose(placement, info.planar[-1]), info.end_step), _inverse(info.planar[0]))
+            j = 0
+    tail = np.concatenate(parts, axis=0) if parts else np.zeros((0, 19))
+    start = clip.start_frames if clip.start_frames is not None else clip.num_frames - (0 if clip.loop else 1)
+    return Clip(clip.name, clip.source, clip.fps, False,
+                np.concatenate([clip.base_pos, tail[:, :3]]), np.concatenate([clip.base_quat, tail[:, 3:7]]),
+                np.concatenate([clip.joint_pos, tail[:, 7:]]), clip.skill, start_frames=int(start))
+
+
+def continued_transitions(clips: list[Clip], frames: int) -> list[Clip]:
+    """``clips`` with every clip that ends in a state whose loop is among them continued into that loop
+    for ``frames`` frames (:func:`continued_clip`): a transition "A->B" into B's loop, a kick or a
+    jump into the stand. Looping clips and clips whose end state is absent are returned as they are."""
+    loops = {c.name: c for c in clips if c.loop}
+    out = []
+    for c in clips:
+        target = c.name.split("->", 1)[1] if "->" in c.name else (STAND if c.skill in ("kick", "jump") else None)
+        out.append(continued_clip(c, loops[target], frames) if not c.loop and target in loops else c)
+    return out
+
+
 @dataclasses.dataclass(frozen=True)
 class _Cursor:
     """Where playback stands: the next frame to emit is frame ``frame`` of clip ``clip`` placed by ``placement``."""
@@ -219,14 +273,7 @@ class StateMachine:
         return hop, target
 
     def _enter_loop(self, info: _ClipInfo, prev: _ClipInfo, at: np.ndarray) -> tuple[int, np.ndarray]:
-        """Entry frame of loop ``info`` after clip ``prev`` (best continuation of its last two
-        frames' joints and joint steps) and the placement putting that frame at planar pose ``at``."""
-        q, dq = prev.frames[-1, 7:], prev.frames[-1, 7:] - prev.frames[-2, 7:]
-        loop_q = info.frames[:, 7:]
-        before = np.roll(loop_q, 1, axis=0)  # frame j - 1 (wrapping)
-        cost = np.abs(before - q).sum(1) + np.abs(before - np.roll(loop_q, 2, axis=0) - dq).sum(1)
-        j = int(np.argmin(cost))
-        return j, _compose(at, _inverse(info.planar[j]))
+        return _loop_entry(info, prev, at)
 
     def _residual(self, cur: _Cursor) -> np.ndarray:
         """The part of the current blend offset still to be applied at the next frame."""
