@@ -381,7 +381,7 @@ def lateral_sway(stance: np.ndarray, profile: Profile, settings: GaitSettings, k
     head, tail = _period(profile.dphi[0]), _period(profile.dphi[-1])
     y = _smoothed(p, head, tail, w, dt)
     start, stop, _ = keep.indices(m)
-    if start > 2 * head or stop < m - tail:  # a cut inside padding: join the steady loops at its ends
+    if (start, stop) != (0, m):  # a clip cut from the timeline: its ends join the steady loops exactly
         k = np.arange(m)
         steady_a = _smoothed(p[head + (k - head) % head] if m >= 2 * head else p[k % head], head, head, w, dt)
         steady_b = _smoothed(p[m - tail + (k - (m - tail)) % tail], tail, tail, w, dt)
