@@ -189,11 +189,9 @@ def build_clip_bank(clips: Sequence[Clip]) -> ClipBank:
 
 def _start_span(clip: Clip) -> int:
     full = clip.num_frames if clip.loop else clip.num_frames - 1
-    if clip.start_frames is None:
-        return full
-    if not 1 <= clip.start_frames <= full:
+    if not 1 <= clip.start_span <= full:
         raise ClipError(f"clip {clip.name!r}: start_frames {clip.start_frames} not in [1, {full}]")
-    return int(clip.start_frames)
+    return clip.start_span
 
 
 def normalize_weights(weights: Sequence[float] | None, num_clips: int) -> np.ndarray:

@@ -63,6 +63,14 @@ class Clip:
         return int(self.base_pos.shape[0])
 
     @property
+    def start_span(self) -> int:
+        """Frames reference state initialization may start on: ``start_frames``, else every frame a step
+        can follow (all of a looping clip, all but the last of another)."""
+        if self.start_frames is not None:
+            return int(self.start_frames)
+        return self.num_frames if self.loop else self.num_frames - 1
+
+    @property
     def duration(self) -> float:
         return self.num_frames / self.fps
 

@@ -385,7 +385,6 @@ def lateral_sway(stance: np.ndarray, profile: Profile, settings: GaitSettings, k
         k = np.arange(m)
         steady_a = _smoothed(p[head + (k - head) % head] if m >= 2 * head else p[k % head], head, head, w, dt)
         steady_b = _smoothed(p[m - tail + (k - (m - tail)) % tail], tail, tail, w, dt)
-        k = np.arange(m)
         fade_a = 1.0 - smoothstep((k - start) / head)  # 1 at the cut's first frame, 0 one cycle later
         fade_b = smoothstep((k - (stop - 1 - tail)) / tail)  # 0 one cycle before its last frame, 1 there
         y = y + fade_a * (steady_a - y)

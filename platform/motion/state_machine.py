@@ -139,10 +139,9 @@ def continued_clip(clip: Clip, loop: Clip, frames: int) -> Clip:
             placement = _compose(_compose(_compose(placement, info.planar[-1]), info.end_step), _inverse(info.planar[0]))
             j = 0
     tail = np.concatenate(parts, axis=0) if parts else np.zeros((0, 19))
-    start = clip.start_frames if clip.start_frames is not None else clip.num_frames - (0 if clip.loop else 1)
     return Clip(clip.name, clip.source, clip.fps, False,
                 np.concatenate([clip.base_pos, tail[:, :3]]), np.concatenate([clip.base_quat, tail[:, 3:7]]),
-                np.concatenate([clip.joint_pos, tail[:, 7:]]), clip.skill, start_frames=int(start))
+                np.concatenate([clip.joint_pos, tail[:, 7:]]), clip.skill, start_frames=clip.start_span)
 
 
 def continued_transitions(clips: list[Clip], frames: int) -> list[Clip]:
