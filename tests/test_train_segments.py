@@ -3,6 +3,7 @@ TorchRL's pad backend, on trajectories that restart mid-row and start from recor
 
 from __future__ import annotations
 
+import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.modules import LSTMModule, set_recurrent_mode
@@ -62,6 +63,11 @@ def test_sequential_mode_equals_torchrl() -> None:
         assert torch.allclose(a[key], b[key], atol=1e-6), key
 
 
+@pytest.mark.skipif(
+    not torch.ops.mkldnn._is_mkldnn_bf16_supported(),
+    reason="needs a CPU with native bf16 (AVX-512-BF16 / AMX): oneDNN has no bf16 LSTM elsewhere, and "
+    "model.precision=bf16 falls back to float32 there (policy.use_bf16)",
+)
 def test_bf16_autocast_stays_close_and_returns_float32() -> None:
     ours, _ = _modules()
     fast = SegmentLSTMModule(input_size=5, hidden_size=8, num_layers=2, autocast_dtype=torch.bfloat16, **KEYS)
