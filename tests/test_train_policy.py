@@ -12,7 +12,7 @@ from torchrl.modules import set_recurrent_mode
 
 from platform import keys
 from platform.learning.config import ModelConfig
-from platform.learning.policy import build_actor_critic
+from platform.learning.policy import _LeanParts, build_actor_critic
 
 B, T, OBS = 3, 6, 10
 # episode starts: env 0 restarts at t = 3, env 1 never, env 2 at t = 1 and t = 4
@@ -99,3 +99,47 @@ def test_the_input_projection_is_a_rank_limited_lstm_input_matrix() -> None:
     assert y.dtype == torch.bfloat16 and y.shape == (7, 5)
     plain = build_actor_critic(ModelConfig(), obs_dim=OBS, action_dim=2)
     assert not any(type(m).__name__ == "InputProjection" for m in plain.modules().modules())
+
+
+@pytest.mark.parametrize(
+    "options",
+    [dict(encoder=0), dict(encoder=4), dict(encoder=4, privileged_critic=True), dict(name="mlp")],
+    ids=["lstm", "encoder", "privileged", "mlp"],
+)
+@torch.no_grad()
+def test_the_lean_rollout_step_gives_the_modules_numbers_from_the_same_draws(options: dict) -> None:
+    """ActorCritic.rollout_step (plain tensor ops) == actor(td) then critic(td): same actions from the
+    same random draws, same log-probabilities, values and next recurrent states, bit for bit."""
+    torch.manual_seed(0)
+    priv = 3 if options.get("privileged_critic") else 0
+    ac = build_actor_critic(ModelConfig(precision="fp32", **options), obs_dim=OBS, action_dim=2, privileged_dim=priv)
+    ac.obs_norm.update(torch.randn(100, OBS))
+    if ac.priv_norm is not None:
+        ac.priv_norm.update(torch.randn(100, priv))
+    b = 5
+    source = {keys.OBSERVATION: torch.randn(b, OBS), keys.IS_INIT: torch.tensor([[True], [False], [False], [True], [False]])}
+    if priv:
+        source[keys.PRIVILEGED] = torch.randn(b, priv)
+    if ac.recurrent:
+        for key in (keys.POLICY_HIDDEN, keys.POLICY_CELL, keys.CRITIC_HIDDEN, keys.CRITIC_CELL):
+            source[key] = torch.randn(b, 2, 64)
+    td = TensorDict(source, [b])
+    assert _LeanParts.of(ac) is not None  # these networks take the lean path
+    lean, modules = td.clone(), td.clone()
+    with set_interaction_type(InteractionType.RANDOM, thread_local=True):
+        torch.manual_seed(1)
+        ac.rollout_step(lean)
+        torch.manual_seed(1)
+        ac.actor(modules)
+        ac.critic(modules)
+    written = [keys.ACTION, keys.SAMPLE_LOG_PROB, keys.STATE_VALUE]
+    if ac.recurrent:
+        written += [(keys.NEXT, *k) for k in (keys.POLICY_HIDDEN, keys.POLICY_CELL, keys.CRITIC_HIDDEN, keys.CRITIC_CELL)]
+    for key in written:
+        assert torch.equal(lean[key], modules[key]), key
+    # the value of a carried state (the rollout's V(s_{t+1}) after a truncation)
+    carried = td.clone()
+    carried.set(keys.IS_INIT, torch.zeros(b, 1, dtype=torch.bool))
+    assert torch.equal(ac.critic_values(td.clone()), ac.critic(carried)[keys.STATE_VALUE])
+    ac.lean = False  # the modules themselves
+    assert torch.equal(ac.critic_values(td.clone()), ac.critic(carried.clone())[keys.STATE_VALUE])

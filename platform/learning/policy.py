@@ -28,6 +28,7 @@ import warnings
 from dataclasses import dataclass
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import (
     InteractionType,
     ProbabilisticTensorDictModule,
@@ -135,6 +136,50 @@ class ActorCritic:
     std_head: GaussianStd
     recurrent: bool
     normalize: bool = True  # model.normalize_observations: False keeps the normalizer at identity
+    lean: bool = True  # the rollout's sequential steps as plain tensor ops (:meth:`rollout_step`)
+
+    @torch.no_grad()
+    def rollout_step(self, td: TensorDictBase) -> TensorDictBase:
+        """``actor(td)`` then ``critic(td)`` on the env's (B,) TensorDict under InteractionType.RANDOM,
+        as the rollout runs them: ACTION, SAMPLE_LOG_PROB, STATE_VALUE and the next recurrent states,
+        the same numbers from the same random draws, in plain tensor ops on the same modules.
+
+        The modules' path also writes the intermediates (normalized input, LSTM features, loc, scale),
+        which nothing after the step reads; it costs 3-4 ms of TensorDict plumbing per step of 256
+        envs against about 4 ms of arithmetic (platform/learning/README.md, "Lean rollout step").
+        Where the networks are not ones :class:`_LeanParts` knows, or the input lacks the recurrent
+        state, the modules run."""
+        parts = _LeanParts.of(self) if self.lean else None
+        if parts is None or td.ndim != 1 or not parts.has_state(td):
+            self.actor(td)
+            self.critic(td)
+            return td
+        x = self.obs_norm(td.get(keys.OBSERVATION))
+        keep = (~td.get(keys.IS_INIT).reshape(-1)).to(x.dtype).reshape(1, -1, 1)
+        loc, scale = self.std_head(parts.actor_head(parts.actor_trunk(td, x, keep)))
+        dist = IndependentNormal(loc, scale)
+        action = dist.rsample()
+        td.set(keys.ACTION, action)
+        td.set(keys.SAMPLE_LOG_PROB, dist.log_prob(action))
+        td.set(keys.STATE_VALUE, parts.critic_head(parts.critic_trunk(td, self._critic_input(td, x), keep)))
+        return td
+
+    @torch.no_grad()
+    def critic_values(self, td: TensorDictBase) -> torch.Tensor:
+        """V (k, 1) of OBSERVATION (+ PRIVILEGED) with the carried critic state (no episode start) of a
+        (k,) TensorDict: ``critic(td)``'s value, in plain tensor ops where :meth:`rollout_step` has them."""
+        parts = _LeanParts.of(self) if self.lean else None
+        if parts is None or td.ndim != 1 or not parts.has_state(td):
+            td.set(keys.IS_INIT, torch.zeros(td.shape[0], 1, dtype=torch.bool))
+            return self.critic(td).get(keys.STATE_VALUE)
+        x = self.obs_norm(td.get(keys.OBSERVATION))
+        keep = torch.ones((1, td.shape[0], 1), dtype=x.dtype)
+        return parts.critic_head(parts.critic_trunk(td, self._critic_input(td, x), keep))
+
+    def _critic_input(self, td: TensorDictBase, x: torch.Tensor) -> torch.Tensor:
+        if self.priv_norm is None:
+            return x
+        return _critic_input(x, self.priv_norm(td.get(keys.PRIVILEGED)))
 
     def modules(self) -> nn.ModuleDict:
         """Everything with parameters or buffers, for state dicts and optimizers."""
@@ -170,6 +215,79 @@ class ActorCritic:
         self.obs_norm.update(td.get(keys.OBSERVATION))
         if self.priv_norm is not None:
             self.priv_norm.update(td.get(keys.PRIVILEGED))
+
+
+class _LeanTrunk:
+    """A trunk (optional input projection, then a SegmentLSTMModule or an MLP) as plain calls."""
+
+    def __init__(self, module: nn.Module) -> None:
+        self.projection, self.lstm, self.mlp = None, None, None
+        if isinstance(module, TensorDictSequential) and not isinstance(module, LSTMModule):
+            inner = list(module.module)
+            if len(inner) != 2 or not isinstance(inner[0].module, InputProjection):
+                raise _NotLean
+            self.projection, module = inner[0].module, inner[1]
+        if type(module) is SegmentLSTMModule:
+            self.lstm = module
+        elif type(module) is TensorDictModule and isinstance(module.module, MLP):
+            self.mlp = module.module
+        else:
+            raise _NotLean
+
+    def state_keys(self) -> tuple:
+        return tuple(self.lstm.in_keys[1:3]) if self.lstm is not None else ()
+
+    def __call__(self, td: TensorDictBase, x: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
+        """Features (B, H) of input x (B, D); an LSTM reads its state from td (zeroed where keep is 0)
+        and writes the next one there, as SegmentLSTMModule's sequential step."""
+        if self.mlp is not None:
+            return self.mlp(x)
+        if self.projection is not None:
+            x = self.projection(x)
+        lstm = self.lstm
+        h_key, c_key = lstm.in_keys[1:3]
+        h = td.get(h_key).transpose(0, 1) * keep
+        c = td.get(c_key).transpose(0, 1) * keep
+        y, (h, c) = lstm.lstm(x.unsqueeze(1), (h, c))
+        td.set(lstm.out_keys[1], h.transpose(0, 1))
+        td.set(lstm.out_keys[2], c.transpose(0, 1))
+        return y.squeeze(1)
+
+
+class _NotLean(Exception):
+    """The networks are not the shapes _LeanParts knows."""
+
+
+class _LeanParts:
+    """The layers of build_actor_critic's actor and critic, found once per ActorCritic (cached on it)."""
+
+    def __init__(self, ac: ActorCritic) -> None:
+        actor, critic = list(ac.actor.module), list(ac.critic.module)
+        if len(actor) != 5 or not isinstance(actor[3].module, GaussianStd):
+            raise _NotLean
+        self.actor_trunk, self.actor_head = _LeanTrunk(actor[1]), actor[2].module
+        critic = critic[3:] if ac.priv_norm is not None else critic[1:]
+        if len(critic) != 2:
+            raise _NotLean
+        self.critic_trunk, self.critic_head = _LeanTrunk(critic[0]), critic[1].module
+        if not isinstance(self.actor_head, nn.Linear) or not isinstance(self.critic_head, nn.Linear):
+            raise _NotLean
+        self.keys = self.actor_trunk.state_keys() + self.critic_trunk.state_keys()
+
+    def has_state(self, td: TensorDictBase) -> bool:
+        return all(key in td.keys(include_nested=True) for key in self.keys)
+
+    @staticmethod
+    def of(ac: ActorCritic) -> _LeanParts | None:
+        cached = ac.__dict__.get("_lean_parts")
+        if cached is None or cached[0] is not ac.actor or cached[1] is not ac.critic:
+            try:
+                parts = _LeanParts(ac)
+            except _NotLean:
+                parts = None
+            cached = (ac.actor, ac.critic, parts)
+            ac.__dict__["_lean_parts"] = cached
+        return cached[2]
 
 
 def _lstms(module: nn.Module) -> list[LSTMModule]:

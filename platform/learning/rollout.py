@@ -2,10 +2,12 @@
 
 A plain loop over ``env.step_and_maybe_reset`` (what TorchRL's Collector (SyncDataCollector) does inside,
 without its per-batch bookkeeping; `bench train` measures both). Per step: actor and critic in
-sequential mode (the observation normalizer is frozen during a rollout; the trainer folds the whole
-batch into it after the PPO update, so collection and update see the same normalizer), step (+ partial auto-reset),
-then, for GAE, V(s_{t+1}): the next recorded value, or for a truncated env V(final observation)
-(computed on those envs only), and V(s_T) once per rollout.
+sequential mode (``ActorCritic.rollout_step``: the modules' numbers in plain tensor ops; the observation
+normalizer is frozen during a rollout; the trainer folds the whole batch into it after the PPO update,
+so collection and update see the same normalizer), step (+ partial auto-reset). For GAE, V(s_{t+1}) is
+the next recorded value, except for a truncated env, V(final observation), and at the end, V(s_T): the
+inputs of those (the final observations and the critic states they follow) are kept during the loop
+and valued in ONE critic call after it (the parameters and the normalizer do not change in between).
 """
 
 from __future__ import annotations
@@ -94,15 +96,14 @@ class Rollout:
         self.td = self.env.reset()
         self.stats.reset_running()
 
-    @torch.no_grad()
-    def _critic_on_next(self, step: TensorDictBase, rows: torch.Tensor | None = None) -> torch.Tensor:
-        """V(s_{t+1}) (k, 1) on the step's next observation with the carried critic state (rows: which envs)."""
+    @staticmethod
+    def _critic_inputs(step: TensorDictBase, rows: torch.Tensor | None = None) -> TensorDictBase:
+        """What V(s_{t+1}) reads of the step's next entries: observation (+ privileged) and the carried
+        critic state, for envs ``rows`` (all when None); a copy, since the env reuses nothing but the
+        rollout keeps these past the step."""
         nxt = step.get(keys.NEXT)
         td = nxt.select(keys.OBSERVATION, keys.PRIVILEGED, keys.CRITIC_HIDDEN, keys.CRITIC_CELL, strict=False)
-        if rows is not None:
-            td = td[rows]
-        td.set(keys.IS_INIT, torch.zeros(td.shape[0], 1, dtype=torch.bool))
-        return self.ac.critic(td).get(keys.STATE_VALUE)
+        return td[rows] if rows is not None else td.clone()
 
     @staticmethod
     def _next_values(frames: list[TensorDictBase], last_value: torch.Tensor, final_values: list[tuple]) -> None:
@@ -133,20 +134,24 @@ class Rollout:
     def _collect(self) -> TensorDictBase:
         if self.td is None:
             self.reset()
-        td, frames, finals = self.td, [], []
+        td, frames, finals, inputs = self.td, [], [], []
         for _ in range(self.steps):
-            self.ac.actor(td)
-            self.ac.critic(td)
+            self.ac.rollout_step(td)
             step, td = self.env.step_and_maybe_reset(td)
             nxt = step.get(keys.NEXT)
             truncated = nxt.get(keys.TRUNCATED).reshape(-1) & ~nxt.get(keys.TERMINATED).reshape(-1)
             rows = truncated.nonzero().flatten() if bool(truncated.any()) else None
-            finals.append((rows, self._critic_on_next(step, rows) if rows is not None else None))
+            if rows is not None:
+                inputs.append(self._critic_inputs(step, rows))
+            finals.append(rows)
             self.stats.add_step(nxt.get(keys.REWARD).reshape(-1), nxt.get(keys.DONE).reshape(-1), _skill_of(step))
             root = step.select(*_ROOT_KEYS, strict=False)
             root.set(keys.NEXT, nxt.select(*_NEXT_KEYS, strict=False))
             frames.append(root.clone())
-        last = self._critic_on_next(step)
-        self._next_values(frames, last, finals)
+        inputs.append(self._critic_inputs(step))
+        values = self.ac.critic_values(torch.cat(inputs, 0))  # the final observations, then s_T of every env
+        last = values[values.shape[0] - td.shape[0]:]
+        cuts = iter(torch.split(values[: values.shape[0] - td.shape[0]], [r.numel() for r in finals if r is not None]))
+        self._next_values(frames, last, [(rows, next(cuts) if rows is not None else None) for rows in finals])
         self.td = td
         return torch.stack(frames, dim=1)
