@@ -243,6 +243,10 @@ def test_bench_env_prints_the_figures_as_its_last_line(capsys: pytest.CaptureFix
     assert 0 < result["env_main_thread_ms_outside_physics"] < result["env_cpu_ms_per_step"]
     # outside MuJoCo's C call alone it also counts BatchedPhysics.step's own Python
     assert result["env_main_thread_ms_outside_physics"] < result["env_main_thread_ms_outside_mujoco"]
+    # what the figure depends on besides the code: the CPU, bf16, and how busy the host was meanwhile
+    assert result["cpu_model"] and result["cpus"] >= 1 and isinstance(result["bf16_native"], bool)
+    if "host_busy_share" in result:  # Linux: read from /proc/stat around the run
+        assert 0 < result["host_busy_share"] <= 1 and 0 <= result["host_steal_share"] < 1
 
 
 def test_bad_env_ids_are_errors_naming_them() -> None:

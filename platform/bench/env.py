@@ -23,6 +23,8 @@ import numpy as np
 from mujoco import rollout
 from tqdm import tqdm
 
+from platform.bench.host import HostClock
+
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 WARMUP_STEPS = 20
 ACTION_BANK = 64  # random actions drawn before timing and cycled through
@@ -305,6 +307,7 @@ def run(args: argparse.Namespace) -> dict:
     import torch
 
     torch.set_num_threads(args.torch_threads)
+    host = HostClock()
     cfg = compose_config(args.num_envs, args.threads)
     if args.subject == "ceiling":
         env = CeilingSide(cfg, args.seed, resets_per_step=args.ceiling_resets)
@@ -346,6 +349,7 @@ def run(args: argparse.Namespace) -> dict:
         "substeps": env.physics.substeps,
         "subject": args.subject,
         "torch_threads": args.torch_threads,
+        **host.figures(),
     }
     env.close()
     raw.close()

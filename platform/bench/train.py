@@ -19,6 +19,7 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from platform import keys
+from platform.bench.host import HostClock
 from platform.learning.trainer import Trainer
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
@@ -75,6 +76,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         overrides.append(f"env.threads={args.threads}")
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
         cfg = compose("config", overrides=overrides)
+    host = HostClock()
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(cfg, Path(tmp))
         trainer._restart_env()
@@ -102,6 +104,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "minibatches": trainer.acfg.minibatches,
         "threads": int(cfg.env.threads),
         "frames": frames,
+        **host.figures(),
     }
 
 
