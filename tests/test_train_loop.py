@@ -225,3 +225,25 @@ def test_csv_log_widens_its_header_when_new_keys_arrive(tmp_path: Path) -> None:
     with (tmp_path / "metrics.csv").open() as f:
         rows = list(csv.DictReader(f))
     assert rows == [{"iteration": "1", "reward": "0.5", "loss/kl": ""}, {"iteration": "2", "reward": "0.6", "loss/kl": "0.01"}]
+
+
+@pytest.mark.parametrize("extra", [[], ["algo.entropy_coeff=0.01", "model.privileged_critic=true"]], ids=["defaults", "entropy+privileged"])
+def test_the_parallel_critic_learns_exactly_what_the_joint_loss_learns(extra: list[str], tmp_path: Path) -> None:
+    # algo.parallel_critic: the critic's loss and backward on a second thread; same weights, same statistics
+    from platform.learning.trainer import Trainer
+
+    results = []
+    for parallel in ("true", "false"):
+        cfg = _cfg(["+exp=locomotion", "logger=none", "model.encoder=8", "env.num_envs=8", "algo.epochs=2",
+                    f"algo.parallel_critic={parallel}", *extra])
+        trainer = Trainer(cfg, tmp_path / parallel)
+        trainer._restart_env()
+        assert (trainer.ppo.actor_loss is not None) == (parallel == "true")
+        batch = trainer.rollout.collect()
+        trainer.ppo.compute_advantages(batch)
+        stats = trainer.ppo.update(batch, generator=trainer.generator)
+        trainer.ppo.close()
+        results.append(([p.detach().clone() for p in trainer.ac.modules().parameters()], stats))
+    (split, split_stats), (joint, joint_stats) = results
+    assert all(torch.equal(a, b) for a, b in zip(split, joint))
+    assert split_stats == joint_stats and "loss/loss_critic" not in split_stats and split_stats["loss_critic"] > 0

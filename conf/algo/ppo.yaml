@@ -15,3 +15,4 @@ desired_kl: 0.01
 lr_min: 1.0e-5
 lr_max: 1.0e-2
 max_grad_norm: 1.0
+parallel_critic: true  # each gradient step's critic loss + backward on a second thread beside the actor's: the same numbers, both cores (README "Parallel critic")

@@ -56,6 +56,7 @@ class AlgoConfig:
     lr_min: float = 1.0e-5
     lr_max: float = 1.0e-2
     max_grad_norm: float = 1.0
+    parallel_critic: bool = True  # the critic's loss and backward on a second thread beside the actor's (the same numbers)
 
 
 @dataclass

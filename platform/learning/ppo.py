@@ -16,6 +16,9 @@ splits rows at is_init and starts each from the recorded hidden state).
 
 from __future__ import annotations
 
+import concurrent.futures
+from collections.abc import Callable
+
 import torch
 from tensordict import TensorDictBase
 from torchrl.modules import set_recurrent_mode
@@ -59,6 +62,23 @@ class PPO:
             terminated=keys.TERMINATED,
         )
         self.loss.set_keys(action=keys.ACTION, sample_log_prob=keys.SAMPLE_LOG_PROB, **value_keys)
+        # algo.parallel_critic: the actor's terms from a second loss without the critic (the same actor module),
+        # the critic's from self.loss.loss_critic on a worker thread; the two graphs share no parameter
+        self.actor_loss: ClipPPOLoss | None = None
+        if cfg.parallel_critic and cfg.critic_coeff > 0:
+            self.actor_loss = ClipPPOLoss(
+                ac.actor,
+                None,  # no critic: with one, critic_coeff=None means 1.0 (TorchRL), and its loss would count twice
+                clip_epsilon=cfg.clip_epsilon,
+                entropy_bonus=cfg.entropy_coeff > 0,
+                entropy_coeff=cfg.entropy_coeff if cfg.entropy_coeff > 0 else None,
+                critic_coeff=None,
+                normalize_advantage=cfg.normalize_advantage,
+                functional=False,
+            )
+            self.actor_loss.set_keys(action=keys.ACTION, sample_log_prob=keys.SAMPLE_LOG_PROB, **value_keys)
+        self._critic_thread: concurrent.futures.ThreadPoolExecutor | None = None
+        self.thread_init: Callable[[], None] | None = None  # run once in the critic's thread (the trainer: its priority)
         self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None, vectorized=False)
         self.gae.set_keys(**value_keys)
         self.optimizer = torch.optim.Adam(ac.modules().parameters(), lr=cfg.lr, fused=True)
@@ -83,11 +103,52 @@ class PPO:
             self.set_lr(min(self.cfg.lr_max, self.lr * 1.5))
 
     def _minibatch_step(self, mb: TensorDictBase) -> dict[str, torch.Tensor]:
+        if self.actor_loss is not None:
+            return self._split_minibatch_step(mb)
         with set_recurrent_mode(self.ac.recurrent):
             out = self.loss(mb)
         total = sum(out[k] for k in LOSS_KEYS if k in out.keys())
         self.optimizer.zero_grad(set_to_none=True)
         total.backward()
+        return self._finish_step(out)
+
+    def _critic_part(self, mb: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """ClipPPOLoss's critic term on mb (reduced as its forward reduces it), backpropagated here."""
+        with set_recurrent_mode(self.ac.recurrent):  # a context variable: each thread sets its own
+            loss, _, explained = self.loss.loss_critic(mb.clone(False))
+        loss = self.loss._reduce_loss(loss, mb).squeeze(-1)
+        loss.backward()
+        return loss.detach(), explained
+
+    def _split_minibatch_step(self, mb: TensorDictBase) -> dict[str, torch.Tensor]:
+        """:meth:`_minibatch_step` with the critic's loss and backward on a second thread beside the actor's.
+
+        The actor's terms (objective, entropy) and the critic's depend on disjoint parameters, so the
+        gradients of their sum are each term's own: this step gives the numbers of the joint loss, bit for
+        bit (tests/test_ppo.py), in about the time of the larger half when a second core is free."""
+        if self._critic_thread is None:
+            self._critic_thread = concurrent.futures.ThreadPoolExecutor(
+                max_workers=1, thread_name_prefix="ppo-critic", initializer=self.thread_init or _one_torch_thread)
+        self.optimizer.zero_grad(set_to_none=True)
+        critic = self._critic_thread.submit(self._critic_part, mb)
+        try:
+            with set_recurrent_mode(self.ac.recurrent):
+                out = self.actor_loss(mb)
+            sum(out[k] for k in LOSS_KEYS if k in out.keys()).backward()
+        finally:
+            loss_critic, explained = critic.result()  # joined (and its error raised) whatever happened here
+        out.set("loss_critic", loss_critic)
+        if explained is not None:
+            out.set("explained_variance", explained)
+        return self._finish_step(out)
+
+    def close(self) -> None:
+        """Stop the critic's thread (a new one starts if the object is used again)."""
+        if self._critic_thread is not None:
+            self._critic_thread.shutdown(wait=True)
+            self._critic_thread = None
+
+    def _finish_step(self, out: TensorDictBase) -> dict[str, torch.Tensor]:
         grad_norm = torch.nn.utils.clip_grad_norm_(self.ac.modules().parameters(), self.cfg.max_grad_norm)
         self.optimizer.step()
         stats = {k: out[k].detach().mean() for k in (*LOSS_KEYS, "kl_approx", "clip_fraction", "explained_variance") if k in out.keys()}
@@ -157,3 +218,8 @@ class PPO:
     def load_state_dict(self, state: dict) -> None:
         self.optimizer.load_state_dict(state["optimizer"])
         self.set_lr(state["lr"])
+
+
+def _one_torch_thread() -> None:
+    """The critic thread's torch setting: one intra-op thread (OpenMP's setting is per thread)."""
+    torch.set_num_threads(1)

@@ -121,6 +121,9 @@ class Trainer:
         self.ac = build_actor_critic(self.mcfg, **self.dims)
         ckpt.policy_transforms(self.env, self.ac)
         self.ppo = PPO(self.acfg, self.ac)
+        if self.tr.overlap:  # the critic's thread beside the update's: the same low priority, one torch thread
+            nice = self.tr.update_nice
+            self.ppo.thread_init = lambda: (_lower_thread_priority(nice), torch.set_num_threads(1))
         if use_bf16(self.mcfg) and self.mcfg.name == "lstm" and self.mcfg.critic == "lstm":
             # every reader of the normalized observation is a bf16 LSTM: hand it bf16 directly
             self.ppo.input_dtype = torch.bfloat16
@@ -379,6 +382,7 @@ class Trainer:
         finally:
             bar.close()
             logger.close()
+            self.ppo.close()
         return self.run_dir
 
 
