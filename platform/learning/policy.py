@@ -145,7 +145,7 @@ class ActorCritic:
         the same numbers from the same random draws, in plain tensor ops on the same modules.
 
         The modules' path also writes the intermediates (normalized input, LSTM features, loc, scale),
-        which nothing after the step reads; it costs 3-4 ms of TensorDict plumbing per step of 256
+        which nothing after the step reads; it cost about 4.5 ms of TensorDict plumbing per step of 256
         envs against about 4 ms of arithmetic (platform/learning/README.md, "Lean rollout step").
         Where the networks are not ones :class:`_LeanParts` knows, or the input lacks the recurrent
         state, the modules run."""

@@ -125,7 +125,7 @@ class PPO:
 
         The actor's terms (objective, entropy) and the critic's depend on disjoint parameters, so the
         gradients of their sum are each term's own: this step gives the numbers of the joint loss, bit for
-        bit (tests/test_ppo.py), in about the time of the larger half when a second core is free."""
+        bit (tests/test_train_loop.py), in about the time of the larger half when a second core is free."""
         if self._critic_thread is None:
             self._critic_thread = concurrent.futures.ThreadPoolExecutor(
                 max_workers=1, thread_name_prefix="ppo-critic", initializer=self.thread_init or _one_torch_thread)

@@ -99,11 +99,11 @@ class Rollout:
     @staticmethod
     def _critic_inputs(step: TensorDictBase, rows: torch.Tensor | None = None) -> TensorDictBase:
         """What V(s_{t+1}) reads of the step's next entries: observation (+ privileged) and the carried
-        critic state, for envs ``rows`` (all when None); a copy, since the env reuses nothing but the
-        rollout keeps these past the step."""
+        critic state, for envs ``rows`` (all when None). The env writes fresh tensors every step, so
+        these stay valid after the loop goes on."""
         nxt = step.get(keys.NEXT)
         td = nxt.select(keys.OBSERVATION, keys.PRIVILEGED, keys.CRITIC_HIDDEN, keys.CRITIC_CELL, strict=False)
-        return td[rows] if rows is not None else td.clone()
+        return td[rows] if rows is not None else td
 
     @staticmethod
     def _next_values(frames: list[TensorDictBase], last_value: torch.Tensor, final_values: list[tuple]) -> None:
