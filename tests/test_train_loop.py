@@ -247,3 +247,15 @@ def test_the_parallel_critic_learns_exactly_what_the_joint_loss_learns(extra: li
     (split, split_stats), (joint, joint_stats) = results
     assert all(torch.equal(a, b) for a, b in zip(split, joint))
     assert split_stats == joint_stats and "loss/loss_critic" not in split_stats and split_stats["loss_critic"] > 0
+
+
+def test_bench_train_prints_the_figures_as_its_last_line(capsys: pytest.CaptureFixture) -> None:
+    from platform.bench.train import main
+
+    main(["--num-envs", "4", "--threads", "1", "--iterations", "1", "trainer.rollout_steps=8"])
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["frames"] == 4 * 8 and result["num_envs"] == 4 and result["rollout_steps"] == 8
+    assert result["train_frames_per_s"] > 0 and result["env_frames_per_s"] > 0
+    assert result["ratio"] == pytest.approx(result["train_frames_per_s"] / result["env_frames_per_s"], rel=1e-3)
+    assert result["overlap"] is True and result["parallel_critic"] is True and result["epochs"] == 3
+    assert result["cpu_model"] and isinstance(result["bf16_native"], bool)

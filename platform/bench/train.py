@@ -90,6 +90,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
             frames += trainer.num_envs * trainer.tr.rollout_steps
             env_s += _env_only(trainer, trainer.tr.rollout_steps)
         torchrl_fps = _torchrl_collector(trainer, 2)
+        trainer.ppo.close()
     return {
         "train_frames_per_s": frames / train_s,
         "env_frames_per_s": frames / env_s,
@@ -102,6 +103,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "rollout_steps": trainer.tr.rollout_steps,
         "epochs": trainer.acfg.epochs,
         "minibatches": trainer.acfg.minibatches,
+        "parallel_critic": trainer.ppo.actor_loss is not None,
         "threads": int(cfg.env.threads),
         "frames": frames,
         **host.figures(),
