@@ -21,6 +21,7 @@ from collections.abc import Callable
 
 import torch
 from tensordict import TensorDictBase
+from torch import nn
 from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
@@ -41,17 +42,6 @@ class PPO:
 
     def __init__(self, cfg: AlgoConfig, ac: ActorCritic) -> None:
         self.cfg, self.ac = cfg, ac
-        self.loss = ClipPPOLoss(
-            ac.actor,
-            ac.critic,
-            clip_epsilon=cfg.clip_epsilon,
-            entropy_bonus=cfg.entropy_coeff > 0,
-            entropy_coeff=cfg.entropy_coeff if cfg.entropy_coeff > 0 else None,
-            critic_coeff=cfg.critic_coeff,
-            loss_critic_type=cfg.loss_critic_type,
-            normalize_advantage=cfg.normalize_advantage,
-            functional=False,
-        )
         # the keys the loss and GAE share (TorchRL's set_keys), named once
         value_keys = dict(
             value=keys.STATE_VALUE,
@@ -61,22 +51,27 @@ class PPO:
             done=keys.DONE,
             terminated=keys.TERMINATED,
         )
-        self.loss.set_keys(action=keys.ACTION, sample_log_prob=keys.SAMPLE_LOG_PROB, **value_keys)
-        # algo.parallel_critic: the actor's terms from a second loss without the critic (the same actor module),
-        # the critic's from self.loss.loss_critic on a worker thread; the two graphs share no parameter
-        self.actor_loss: ClipPPOLoss | None = None
-        if cfg.parallel_critic and cfg.critic_coeff > 0:
-            self.actor_loss = ClipPPOLoss(
+
+        def clip_loss(critic: nn.Module | None) -> ClipPPOLoss:
+            loss = ClipPPOLoss(
                 ac.actor,
-                None,  # no critic: with one, critic_coeff=None means 1.0 (TorchRL), and its loss would count twice
+                critic,
                 clip_epsilon=cfg.clip_epsilon,
                 entropy_bonus=cfg.entropy_coeff > 0,
                 entropy_coeff=cfg.entropy_coeff if cfg.entropy_coeff > 0 else None,
-                critic_coeff=None,
+                critic_coeff=cfg.critic_coeff if critic is not None else None,
+                loss_critic_type=cfg.loss_critic_type,
                 normalize_advantage=cfg.normalize_advantage,
                 functional=False,
             )
-            self.actor_loss.set_keys(action=keys.ACTION, sample_log_prob=keys.SAMPLE_LOG_PROB, **value_keys)
+            loss.set_keys(action=keys.ACTION, sample_log_prob=keys.SAMPLE_LOG_PROB, **value_keys)
+            return loss
+
+        self.loss = clip_loss(ac.critic)
+        # algo.parallel_critic: the actor's terms from a second loss without a critic (the same actor module;
+        # given a critic, critic_coeff=None would mean 1.0 in TorchRL and count its loss twice), the critic's
+        # from self.loss.loss_critic on a worker thread; the two graphs share no parameter
+        self.actor_loss = clip_loss(None) if cfg.parallel_critic and cfg.critic_coeff > 0 else None
         self._critic_thread: concurrent.futures.ThreadPoolExecutor | None = None
         self.thread_init: Callable[[], None] | None = None  # run once in the critic's thread (the trainer: its priority)
         self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None, vectorized=False)
