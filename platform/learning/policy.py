@@ -247,14 +247,7 @@ class _LeanTrunk:
             return self.mlp(x)
         if self.projection is not None:
             x = self.projection(x)
-        lstm = self.lstm
-        h_key, c_key = lstm.in_keys[1:3]
-        h = td.get(h_key).transpose(0, 1) * keep
-        c = td.get(c_key).transpose(0, 1) * keep
-        y, (h, c) = lstm.lstm(x.unsqueeze(1), (h, c))
-        td.set(lstm.out_keys[1], h.transpose(0, 1))
-        td.set(lstm.out_keys[2], c.transpose(0, 1))
-        return y.squeeze(1)
+        return self.lstm.step_state(td, x, keep)
 
 
 class _NotLean(Exception):

@@ -103,16 +103,20 @@ class SegmentLSTMModule(LSTMModule):
         x (B, D); hidden (B, layers, H) zeroed where is_init (B, 1); writes out (B, H) and the next
         hidden (B, layers, H) under out_keys[1:].
         """
-        value_key, h_key, c_key, init_key = self.in_keys
-        x = tensordict.get(value_key)
-        keep = (~tensordict.get(init_key).reshape(-1)).to(x.dtype).reshape(1, -1, 1)
-        h = tensordict.get(h_key).transpose(0, 1) * keep  # (layers, B, H), a new contiguous tensor
-        c = tensordict.get(c_key).transpose(0, 1) * keep
+        x = tensordict.get(self.in_keys[0])
+        keep = (~tensordict.get(self.in_keys[3]).reshape(-1)).to(x.dtype).reshape(1, -1, 1)
+        tensordict.set(self.out_keys[0], self.step_state(tensordict, x, keep))
+        return tensordict
+
+    def step_state(self, tensordict: TensorDictBase, x: torch.Tensor, keep: torch.Tensor) -> torch.Tensor:
+        """One sequential step of x (B, D) from the state in tensordict, zeroed where keep (1, B, 1) is 0;
+        writes the next state (B, layers, H) under out_keys[1:] and returns the output (B, H)."""
+        h = tensordict.get(self.in_keys[1]).transpose(0, 1) * keep  # (layers, B, H), a new contiguous tensor
+        c = tensordict.get(self.in_keys[2]).transpose(0, 1) * keep
         y, (h, c) = self.lstm(x.unsqueeze(1), (h, c))
-        tensordict.set(self.out_keys[0], y.squeeze(1))
         tensordict.set(self.out_keys[1], h.transpose(0, 1))
         tensordict.set(self.out_keys[2], c.transpose(0, 1))
-        return tensordict
+        return y.squeeze(1)
 
     def _run(self, x: torch.Tensor, h0: torch.Tensor, c0: torch.Tensor, zero: torch.Tensor) -> torch.Tensor:
         """nn.LSTM on x (S, L, D) from (h0, c0) (S, layers, H), zeroed where ``zero`` (S,); -> (S, L, H)."""
