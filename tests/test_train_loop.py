@@ -259,3 +259,14 @@ def test_bench_train_prints_the_figures_as_its_last_line(capsys: pytest.CaptureF
     assert result["ratio"] == pytest.approx(result["train_frames_per_s"] / result["env_frames_per_s"], rel=1e-3)
     assert result["overlap"] is True and result["parallel_critic"] is True and result["epochs"] == 3
     assert result["cpu_model"] and isinstance(result["bf16_native"], bool)
+
+
+def test_bench_lstm_times_every_variant(capsys: pytest.CaptureFixture) -> None:
+    from platform.bench.lstm import main
+
+    main(["--repeats", "1"])
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert result["repeats"] == 1 and result["minibatch_gflop_per_s"] > 0
+    for name in ("minibatch_75x24_ms", "no_recurrence_1800x1_ms", "segments_300x24_ms", "aten_75x24_ms", "python_loop_75x24_ms"):
+        assert result[name] > 0
+    assert torch.backends.mkldnn.enabled  # the ATen variant gives oneDNN back

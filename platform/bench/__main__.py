@@ -10,6 +10,7 @@ SUITES = {
     "train": "platform.bench.train",  # training frames/s vs env-only frames/s
     "learn": "platform.bench.learn",  # train for M minutes, then evaluate tracking
     "skills": "platform.bench.skills",  # kick and jump success rates of a trained run (training issue 4)
+    "lstm": "platform.bench.lstm",  # one training pass of the policy's LSTM on this CPU (why the update costs what it does)
 }
 
 

@@ -67,7 +67,7 @@ class RunningNorm(nn.Module):
         x = x.reshape(-1, self.mean.shape[0]).to(self.mean.dtype)
         n = float(x.shape[0])
         # two passes of column sums: torch's one-pass var over dim 0 of a tall (N, D) batch ran at ~0.1 G
-        # numbers/s (32 ms for a 6144 x 638 rollout, one thread), the sums at ~1.5 G/s (9 ms)
+        # numbers/s (34 ms for a 6144 x 638 rollout, one thread), the sums at ~0.4 G/s (9 ms)
         batch_mean = x.sum(0) / n
         batch_var = (x - batch_mean).square_().sum(0) / n
         total = self.count + n
