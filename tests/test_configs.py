@@ -64,6 +64,8 @@ def test_an_unknown_key_is_refused_by_name() -> None:
         ("algo.lr_schedule=cosine", "algo.lr_schedule"),
         ("model.std_final=2.0", "model.std_final"),
         ("model.encoder=-1", "model.encoder"),
+        ("trainer.failure_sampling=-1", "trainer.failure_sampling"),
+        ("trainer.failure_sampling_decay=1.0", "trainer.failure_sampling_decay"),
     ],
 )
 def test_an_impossible_value_names_the_key(override: str, key: str) -> None:

@@ -256,7 +256,8 @@ def test_bench_train_prints_the_figures_as_its_last_line(capsys: pytest.CaptureF
     result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert result["frames"] == 4 * 8 and result["num_envs"] == 4 and result["rollout_steps"] == 8
     assert result["train_frames_per_s"] > 0 and result["env_frames_per_s"] > 0
-    assert result["ratio"] == pytest.approx(result["train_frames_per_s"] / result["env_frames_per_s"], rel=1e-3)
+    # (the JSON rounds to 4 decimals: a tiny run's ratio of ~0.05 carries 1e-3 of relative rounding)
+    assert result["ratio"] == pytest.approx(result["train_frames_per_s"] / result["env_frames_per_s"], rel=1e-3, abs=1e-4)
     assert result["overlap"] is True and result["parallel_critic"] is True and result["epochs"] == 3
     assert result["cpu_model"] and isinstance(result["bf16_native"], bool)
 
@@ -270,3 +271,38 @@ def test_bench_lstm_times_every_variant(capsys: pytest.CaptureFixture) -> None:
     for name in ("minibatch_75x24_ms", "no_recurrence_1800x1_ms", "segments_300x24_ms", "aten_75x24_ms", "python_loop_75x24_ms"):
         assert result[name] > 0
     assert torch.backends.mkldnn.enabled  # the ATen variant gives oneDNN back
+
+
+def test_failure_sampling_moves_the_clip_weights_to_the_clips_that_fall(tmp_path: Path) -> None:
+    # trainer.failure_sampling: each clip's weight x (1 + strength x its termination rate), set on the env
+    from tensordict import TensorDict
+
+    from platform.learning.trainer import Trainer
+
+    cfg = _cfg(["+exp=multi_skill", "logger=none", "trainer.failure_sampling=2.0", "trainer.failure_sampling_decay=0.0"])
+    trainer = Trainer(cfg, tmp_path)
+    skills = [c.skill for c in trainer.clips]
+    kick, loco = skills.index("kick"), skills.index("locomotion")
+    base = torch.tensor(trainer.clip_weights, dtype=torch.float64)
+    # one batch (2 envs x 3 steps): two kick episodes ended, one of them by a fall; one locomotion episode, no fall
+    clip = torch.tensor([[kick, kick, loco], [kick, loco, loco]])
+    done = torch.tensor([[True, False, True], [True, False, False]]).unsqueeze(-1)
+    terminated = torch.tensor([[True, False, False], [False, False, False]]).unsqueeze(-1)
+    nxt = TensorDict({keys.CLIP_INDEX: clip, keys.DONE: done, keys.TERMINATED: terminated}, batch_size=[2, 3])
+    out: dict[str, float] = {}
+    trainer._clip_outcomes(nxt, out)
+    assert out["kick/termination_rate"] == 0.5 and out["locomotion/termination_rate"] == 0.0
+    assert "jump/termination_rate" not in out  # no jump episode ended
+    expected = base.clone()
+    expected[kick] *= 1.0 + 2.0 * 0.5
+    expected /= expected.sum()
+    probs = torch.as_tensor(trainer._clip_env.task.clip_probs, dtype=torch.float64)
+    assert torch.allclose(probs, expected), "the env's next resets draw from the new weights"
+    kick_share = sum(float(w) for w, s in zip(expected, skills) if s == "kick")
+    assert out["kick/sample_share"] == pytest.approx(kick_share) and kick_share > float(base[[s == "kick" for s in skills]].sum())
+    assert sum(out[f"{s}/sample_share"] for s in set(skills)) == pytest.approx(1.0)
+    # a whole run: the state is saved in each checkpoint and the shares are logged
+    run_dir = train(_cfg(["+exp=multi_skill", "logger=none", "trainer.failure_sampling=2.0"]), run_dir=tmp_path / "run")
+    state, _ = load_checkpoint(run_dir)
+    assert len(state["failure_sampling"]["rate"]) == len(trainer.clips)
+    assert all("kick/sample_share" in m for m in read_metrics(run_dir))

@@ -19,6 +19,9 @@ ITERS = 16
 ARGS = ["+exp=locomotion", "env.num_envs=4", "env.threads=1", "trainer.torch_threads=1", "trainer.rollout_steps=8",
         f"trainer.total_frames={32 * ITERS}", "trainer.checkpoint_every=2", "trainer.progress_bar=false",
         "algo.epochs=2", "algo.minibatches=2", "logger=none", "seed=3"]
+# trainer.failure_sampling's clip weights, which a resume must restore; a tight joint-error rule makes episodes
+# end early within the tiny budget, so that the weights move before the checkpoint the resume starts from
+FAILURES = ["trainer.failure_sampling=3.0", "task.termination.max_joint_error=0.08"]
 TIMING = {"wall_s", "frames_per_s", "collect_s", "update_s", "iteration_s"}
 
 
@@ -32,7 +35,7 @@ def _without_timing(metrics: list[dict]) -> list[dict]:
     return [{k: v for k, v in m.items() if k not in TIMING} for m in metrics]
 
 
-@pytest.mark.parametrize("extra", [["trainer.overlap=false", "model.encoder=0"], ["trainer.overlap=true", "model.encoder=8"]],
+@pytest.mark.parametrize("extra", [["trainer.overlap=false", "model.encoder=0"], ["trainer.overlap=true", "model.encoder=8", *FAILURES]],
                          ids=["plain", "overlap"])
 def test_sigkill_then_resume_continues_like_an_uninterrupted_run(tmp_path: Path, extra: list[str]) -> None:
     # trainer.overlap: the update runs on a second thread; its results must not depend on the timing

@@ -7,6 +7,7 @@ import dataclasses
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from omegaconf import DictConfig, OmegaConf
 
@@ -77,3 +78,24 @@ def test_a_run_is_pinned_to_the_library_it_started_on(tmp_path: Path, monkeypatc
     # a pinned library deleted since: rebuilt from the config, said in the log
     cfg3 = _lib_cfg(built_library=str(tmp_path / "gone"), cache_dir=str(tmp_path / "cache"))
     assert library.run_library(cfg3) == built and calls
+
+
+def test_failure_weights_lean_towards_the_clips_that_fail() -> None:
+    from platform.learning.sampler import FailureWeights
+
+    fw = FailureWeights([0.5, 0.25, 0.25], strength=2.0, decay=0.5)
+    assert fw.weights() == pytest.approx([0.5, 0.25, 0.25])  # nothing seen yet: the configured weights
+    fw.observe(np.array([4, 2, 0]), np.array([0, 1, 0]))  # clip 1 fails half its episodes; clip 2 ended none
+    assert fw.rate == pytest.approx([0.0, 0.5, 0.0])  # a clip's first figure starts its average
+    assert fw.weights() == pytest.approx(np.array([0.5, 0.25 * 2, 0.25]) / 1.25)
+    fw.observe(np.array([0, 2, 1]), np.array([0, 0, 1]))
+    assert fw.rate == pytest.approx([0.0, 0.5 * 0.5 + 0.5 * 0.0, 1.0])  # clip 0 ended none: kept
+    assert fw.weights() == pytest.approx(np.array([0.5, 0.25 * 1.5, 0.25 * 3.0]) / 1.625)
+    again = FailureWeights([0.5, 0.25, 0.25], strength=2.0, decay=0.5)
+    again.load_state_dict(fw.state_dict())
+    assert again.weights() == pytest.approx(fw.weights())
+    with pytest.raises(ValueError, match="2 clips, this run trains on 3"):
+        again.load_state_dict({"rate": [0.0, 0.0], "seen": [False, False]})
+    off = FailureWeights([2.0, 1.0, 1.0], strength=0.0, decay=0.5)
+    off.observe(np.array([1, 1, 1]), np.array([1, 0, 1]))
+    assert off.weights() == pytest.approx([0.5, 0.25, 0.25])

@@ -15,3 +15,5 @@ ema_decay: 0.0  # > 0 (e.g. 0.99): an exponential moving average of the policy's
 overlap: true  # true: the PPO update of batch k on a second thread while batch k + 1 is collected (one update of policy lag; README "Overlap")
 update_nice: 19  # with overlap: the update thread's nice value (19: it takes the cores the collection leaves idle and yields to MuJoCo's threads; 0: equal priority)
 skill_weights: {}  # {locomotion: w, kick: w, jump: w}; empty: equal shares
+failure_sampling: 0.0  # > 0 (e.g. 2): each clip's weight x (1 + this x its recent early-termination rate): more episodes for the clips the policy falls on (README "Failure sampling")
+failure_sampling_decay: 0.9  # moving average of each clip's termination rate over iterations (weight on the past)

@@ -94,6 +94,8 @@ class TrainerConfig:
     ema_decay: float = 0.0  # > 0: also keep an exponential moving average of the weights (per iteration), saved as model_ema
     overlap: bool = False  # true: the PPO update of batch k runs on a second thread while batch k + 1 is collected (one update of policy lag)
     update_nice: int = 19  # with overlap: the update thread's nice value (0-19; higher yields the cores to MuJoCo's stepping threads)
+    failure_sampling: float = 0.0  # > 0: each clip's sampling weight x (1 + this x its recent early-termination rate) (sampler.FailureWeights)
+    failure_sampling_decay: float = 0.9  # the per-iteration moving average of each clip's termination rate: weight on the past
 
 
 SCHEMAS: dict[str, type] = {
@@ -143,6 +145,10 @@ def _check_values(group: str, typed: Any) -> None:
         raise ConfigError(f"model.std_final={typed.std_final} must be <= model.std_init={typed.std_init}")
     if group == "trainer" and not 0.0 <= typed.ema_decay < 1.0:
         raise ConfigError(f"trainer.ema_decay={typed.ema_decay} must be in [0, 1) (0: no average)")
+    if group == "trainer" and not typed.failure_sampling >= 0.0:
+        raise ConfigError(f"trainer.failure_sampling={typed.failure_sampling} must be >= 0 (0: the fixed skill weights)")
+    if group == "trainer" and not 0.0 <= typed.failure_sampling_decay < 1.0:
+        raise ConfigError(f"trainer.failure_sampling_decay={typed.failure_sampling_decay} must be in [0, 1)")
     if group == "trainer" and not 0 <= typed.update_nice <= 19:
         raise ConfigError(f"trainer.update_nice={typed.update_nice} must be in [0, 19] (a thread may only lower its own priority)")
     if group == "trainer" and typed.max_minutes is not None and not typed.max_minutes > 0:

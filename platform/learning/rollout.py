@@ -40,6 +40,7 @@ _NEXT_KEYS = (
     keys.STATE_VALUE,
     keys.REWARD_TERMS,
     keys.SKILL_INDEX,
+    keys.CLIP_INDEX,  # the trainer's per-clip termination counts (trainer.failure_sampling)
 )
 
 

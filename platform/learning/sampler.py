@@ -4,6 +4,8 @@ The paper trains on fixed clips (reference state initialization on a random clip
 on the state machine. ``trainer.skill_weights`` maps a skill ("locomotion", "kick", "jump") to
 its share of episodes; a skill's share is split equally among its clips (a locomotion state and
 each transition count as one clip each). Skills with weight 0 are left out of the env.
+``trainer.failure_sampling`` > 0 then moves weight, during training, towards the clips whose episodes
+end in falls (:class:`FailureWeights`).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+import numpy as np
 from omegaconf import DictConfig, open_dict
 
 from platform.learning.config import ConfigError
@@ -68,3 +71,50 @@ def load_training_clips(cfg: DictConfig) -> list[Clip]:
     from envs.demo_clips import demo_clips
 
     return list(demo_clips())
+
+
+class FailureWeights:
+    """Clip sampling weights that lean towards the clips the policy currently fails (``trainer.failure_sampling``).
+
+    Each clip's early-termination rate (falls and drift among its episodes that ended) is tracked as an
+    exponential moving average over the iterations in which some of its episodes ended; its weight is then
+    ``base x (1 + strength x rate)``, normalized. So a skill that is being forgotten (its falls rising) gets
+    more of the episodes until it holds again, and a clip that never fails keeps its configured share
+    relative to the others. Failure-prioritized clip sampling of this kind is common in motion imitation
+    (e.g. PHC's hard-negative mining); the paper samples its fixed clips uniformly.
+
+    Args:
+        base: (C,) the configured per-clip weights (:func:`skill_weighted_clips`).
+        strength: >= 0; 0 gives the base weights.
+        decay: in [0, 1): the average's weight on the past per update.
+    """
+
+    def __init__(self, base: Sequence[float], strength: float, decay: float) -> None:
+        self.base = np.asarray(base, dtype=np.float64)
+        self.strength, self.decay = float(strength), float(decay)
+        self.rate = np.zeros_like(self.base)
+        self.seen = np.zeros(self.base.shape, dtype=bool)
+
+    def observe(self, ended: np.ndarray, failed: np.ndarray) -> None:
+        """One iteration's counts per clip (C,): episodes that ended, and of them those terminated early."""
+        has = ended > 0
+        rate = np.divide(failed, ended, out=np.zeros_like(self.rate), where=has)
+        old = has & self.seen
+        self.rate[old] = self.decay * self.rate[old] + (1.0 - self.decay) * rate[old]
+        new = has & ~self.seen
+        self.rate[new] = rate[new]  # the first figure of a clip starts its average
+        self.seen |= has
+
+    def weights(self) -> np.ndarray:
+        """(C,) the sampling weights now, summing to 1."""
+        w = self.base * (1.0 + self.strength * self.rate)
+        return w / w.sum()
+
+    def state_dict(self) -> dict[str, list]:
+        return {"rate": self.rate.tolist(), "seen": self.seen.tolist()}
+
+    def load_state_dict(self, state: Mapping[str, list]) -> None:
+        rate, seen = np.asarray(state["rate"], dtype=np.float64), np.asarray(state["seen"], dtype=bool)
+        if rate.shape != self.base.shape or seen.shape != self.base.shape:
+            raise ValueError(f"failure_sampling state holds {rate.shape[0]} clips, this run trains on {self.base.shape[0]}")
+        self.rate, self.seen = rate, seen

@@ -31,7 +31,7 @@ from platform.learning.logging import MetricsLogger
 from platform.learning.policy import build_actor_critic, std_ceiling, use_bf16
 from platform.learning.ppo import PPO
 from platform.learning.rollout import EpisodeStats, Rollout
-from platform.learning.sampler import load_training_clips, skill_weighted_clips
+from platform.learning.sampler import FailureWeights, load_training_clips, skill_weighted_clips
 from platform.motion.clip import Clip
 
 EnvFactory = Callable[..., EnvBase]  # (cfg, clips, clip_weights, *, num_envs, seed) -> env
@@ -129,6 +129,14 @@ class Trainer:
             self.ppo.input_dtype = torch.bfloat16
         self.skills = skill_names(self.clips)
         self.stats = EpisodeStats(self.num_envs, len(self.skills))
+        self.clip_skill = torch.as_tensor([self.skills.index(c.skill) for c in self.clips], dtype=torch.int64)
+        self._clip_env = getattr(self.env, "base_env", self.env)
+        self.failure = None  # trainer.failure_sampling: the clip weights follow each clip's falls
+        if self.tr.failure_sampling > 0:
+            if not hasattr(self._clip_env, "set_clip_weights"):
+                raise ConfigError(f"trainer.failure_sampling={self.tr.failure_sampling} needs an env with set_clip_weights; "
+                                  f"{type(self._clip_env).__name__} has none")
+            self.failure = FailureWeights(self.clip_weights, self.tr.failure_sampling, self.tr.failure_sampling_decay)
         # trainer.overlap: the rollout runs a copy of the policy (the behaviour policy, one update behind)
         self.behaviour = copy.deepcopy(self.ac) if self.tr.overlap else self.ac
         self._pending: tuple[TensorDictBase, dict[str, torch.Tensor]] | None = None  # collected, not yet learned
@@ -179,6 +187,7 @@ class Trainer:
             "rng": ckpt.rng_state(),
             "generator": self.generator.get_state(),
             **({"model_ema": self.ema.state_dict(), "ema_updates": self.ema.updates} if self.ema is not None else {}),
+            **({"failure_sampling": self.failure.state_dict()} if self.failure is not None else {}),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -192,6 +201,9 @@ class Trainer:
         self.generator.set_state(state["generator"])
         if self.ema is not None:
             self.ema.load_state_dict(state.get("model_ema"), int(state.get("ema_updates", 0)))
+        if self.failure is not None and "failure_sampling" in state:  # (a run that had it off starts it afresh)
+            self.failure.load_state_dict(state["failure_sampling"])
+            self._clip_env.set_clip_weights(self.failure.weights())
 
     def _restart_env(self) -> None:
         """Reseed by (seed, iteration) and reset every env: identical in resumed and fresh runs."""
@@ -330,6 +342,7 @@ class Trainer:
             by_skill = torch.bincount(skill, weights=value, minlength=len(self.skills)) / counts
             for i in torch.unique(skill).tolist():
                 out[f"{self.skills[i]}/reward/{name}"] = float(by_skill[i])
+        self._clip_outcomes(nxt, out)
         st = self.stats
         for i in torch.nonzero(st.count).flatten().tolist():
             out[f"{self.skills[i]}/episode_return"] = float(st.ret_sum[i] / st.count[i])
@@ -340,6 +353,31 @@ class Trainer:
             out["episode_length"] = float(st.len_sum.sum() / st.count.sum())
         st.clear()
         return out
+
+    def _clip_outcomes(self, nxt: TensorDictBase, out: dict[str, float]) -> None:
+        """Each skill's share of the batch's ended episodes that terminated early (falls, drift), in ``out``;
+        with trainer.failure_sampling, each clip's counts update the clip weights of the next resets, and
+        each skill's sampling share is logged."""
+        clip, done = nxt.get(keys.CLIP_INDEX, None), nxt.get(keys.DONE).reshape(-1)
+        if clip is None:
+            return
+        clip = clip.reshape(-1).long()[done]
+        failed = nxt.get(keys.TERMINATED).reshape(-1)[done].double()
+        c = len(self.clips)
+        ended, fell = torch.bincount(clip, minlength=c).double(), torch.bincount(clip, weights=failed, minlength=c).double()
+        by_skill = torch.zeros(len(self.skills), dtype=torch.float64)
+        ended_skill = by_skill.index_add(0, self.clip_skill, ended)
+        fell_skill = by_skill.index_add(0, self.clip_skill, fell)
+        for i in torch.nonzero(ended_skill).flatten().tolist():
+            out[f"{self.skills[i]}/termination_rate"] = float(fell_skill[i] / ended_skill[i])
+        if self.failure is None:
+            return
+        self.failure.observe(ended.numpy(), fell.numpy())
+        weights = self.failure.weights()
+        self._clip_env.set_clip_weights(weights)
+        share = by_skill.index_add(0, self.clip_skill, torch.from_numpy(weights))
+        for i in torch.unique(self.clip_skill).tolist():  # the skills this run trains on
+            out[f"{self.skills[i]}/sample_share"] = float(share[i])
 
     def _done(self) -> bool:
         return self.frames >= self.tr.total_frames or (bool(self.tr.max_minutes) and self.wall_s >= 60.0 * self.tr.max_minutes)
