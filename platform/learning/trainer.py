@@ -44,11 +44,13 @@ def default_env_factory(cfg: DictConfig, clips: Sequence[Clip], clip_weights: Se
     return make_env(cfg, clips, clip_weights, num_envs=num_envs, seed=seed)
 
 
-def skill_names(clips: Sequence[Clip]) -> tuple[str, ...]:
-    """Names for SKILL_INDEX values: the env's clip bank vocabulary (envs.reference)."""
+def skill_vocabulary(clips: Sequence[Clip]) -> tuple[tuple[str, ...], torch.Tensor]:
+    """Names for SKILL_INDEX values (the env's clip bank vocabulary, envs.reference) and each clip's
+    index among them (C,)."""
     from envs.reference import build_clip_bank
 
-    return tuple(build_clip_bank(clips).skills)
+    bank = build_clip_bank(clips)
+    return tuple(bank.skills), torch.as_tensor(bank.skill_index, dtype=torch.int64)
 
 
 def validate_config(cfg: DictConfig) -> dict[str, Any]:
@@ -127,9 +129,8 @@ class Trainer:
         if use_bf16(self.mcfg) and self.mcfg.name == "lstm" and self.mcfg.critic == "lstm":
             # every reader of the normalized observation is a bf16 LSTM: hand it bf16 directly
             self.ppo.input_dtype = torch.bfloat16
-        self.skills = skill_names(self.clips)
+        self.skills, self.clip_skill = skill_vocabulary(self.clips)
         self.stats = EpisodeStats(self.num_envs, len(self.skills))
-        self.clip_skill = torch.as_tensor([self.skills.index(c.skill) for c in self.clips], dtype=torch.int64)
         self._clip_env = getattr(self.env, "base_env", self.env)
         self.failure = None  # trainer.failure_sampling: the clip weights follow each clip's falls
         if self.tr.failure_sampling > 0:
