@@ -78,7 +78,8 @@ class SkillTrials:
 
     success, fell: (B,) bool; measures: name -> (B,) (e.g. ``pitch_deg``, ``foot_height_m``,
     ``forward_m``); reference: the same names -> the reference clip's own value; detail: extra
-    labels (e.g. ``foot``: the kicking foot's name).
+    labels (e.g. ``foot``: the kicking foot's name); fall_s: (B,) seconds from the skill's first step
+    to the step each trial fell on (``fall_time_s``), NaN for the trials that did not fall.
     """
 
     skill: str
@@ -87,6 +88,7 @@ class SkillTrials:
     measures: dict[str, np.ndarray]
     reference: dict[str, float]
     detail: dict[str, Any] = dataclasses.field(default_factory=dict)
+    fall_s: np.ndarray | None = None
 
     @property
     def trials(self) -> int:
@@ -222,6 +224,14 @@ def skill_start_step(reference: Clip, skill: str) -> int:
     return max(int(frames[0]) - 1, 0) if frames.size else 0
 
 
+def fall_time_s(alive: np.ndarray, fell: np.ndarray, start_step: int, dt: float) -> np.ndarray:
+    """(B,) seconds from log step ``start_step`` (the skill's first) to the step each trial fell on
+    (its last alive step; negative: before the skill began); NaN for the trials that did not fall."""
+    steps = alive.shape[1]
+    last = steps - 1 - np.argmax(alive[:, ::-1], axis=1)
+    return np.where(fell, (last - start_step) * dt, np.nan)
+
+
 # --- per skill ---------------------------------------------------------------------------------------
 
 
@@ -232,7 +242,8 @@ def kick_trials(series: Series, reference: Clip, criteria: SkillCriteria) -> Ski
     ref_series = Series.of_reference(reference)
     ref = kick_measures(ref_series.pitch_rad, ref_series.foot_height, ref_series.alive, foot)
     return SkillTrials("kick", kick_success(measures, series.fell, criteria), series.fell, measures,
-                       {k: float(v[0]) for k, v in ref.items()}, {"foot": go1.LEGS[foot]})
+                       {k: float(v[0]) for k, v in ref.items()}, {"foot": go1.LEGS[foot]},
+                       fall_time_s(series.alive, series.fell, skill_start_step(reference, "kick"), series.dt))
 
 
 def jump_trials(series: Series, reference: Clip, criteria: SkillCriteria) -> SkillTrials:
@@ -245,7 +256,8 @@ def jump_trials(series: Series, reference: Clip, criteria: SkillCriteria) -> Ski
 
     got, ref = measures(series), measures(Series.of_reference(reference))
     return SkillTrials("jump", jump_success(got["forward_m"], series.fell, criteria), series.fell, got,
-                       {k: float(v[0]) for k, v in ref.items()}, {"takeoff_step": takeoff})
+                       {k: float(v[0]) for k, v in ref.items()}, {"takeoff_step": takeoff},
+                       fall_time_s(series.alive, series.fell, takeoff, series.dt))
 
 
 TRIALS: dict[str, Callable[[Series, Clip, SkillCriteria], SkillTrials]] = {"kick": kick_trials, "jump": jump_trials}
@@ -260,7 +272,8 @@ def skill_trials(skill: str, log: TrackingLog, reference: Clip, criteria: SkillC
 
 def summarize(trials: SkillTrials, criteria: SkillCriteria) -> dict[str, Any]:
     """Flat figures ``<skill>_<name>``: success (count), trials, success_rate, fall_rate, pass
-    (success_rate >= required_rate), and per measure ``<m>_median``, ``<m>_p10``, ``ref_<m>``."""
+    (success_rate >= required_rate), fall_after_s (the median time into the skill the fallen trials fell, s after
+    its first step; NaN without falls), and per measure ``<m>_median``, ``<m>_p10``, ``ref_<m>``."""
     s, n = trials.skill, trials.trials
     out: dict[str, Any] = {
         f"{s}_success": int(trials.success.sum()),
@@ -269,6 +282,8 @@ def summarize(trials: SkillTrials, criteria: SkillCriteria) -> dict[str, Any]:
         f"{s}_fall_rate": float(trials.fell.mean()) if n else float("nan"),
         f"{s}_pass": bool(n and trials.success.mean() >= criteria.required_rate),
     }
+    falls = trials.fall_s[np.isfinite(trials.fall_s)] if trials.fall_s is not None else np.zeros(0)
+    out[f"{s}_fall_after_s"] = float(np.median(falls)) if falls.size else float("nan")
     for name, values in trials.measures.items():
         finite = values[np.isfinite(values)]
         out[f"{s}_{name}_median"] = float(np.median(finite)) if finite.size else float("nan")

@@ -21,6 +21,7 @@ from envs.go1 import constants as go1
 from evals.rollout import BodyReader, TrackingLog, run_tracking
 from evals.skills import (
     SkillCriteria,
+    fall_time_s,
     kicking_foot,
     longest_flight_s,
     skill_start_step,
@@ -99,6 +100,23 @@ def test_kick_pitch_36_passes_34_fails_and_a_fall_fails() -> None:
     feet[0, 2, 0] = 0.44
     pitch[0, 2] = 40
     assert not skill_trials("kick", hand_log(pitch[:1], feet[:1]), ref, CRITERIA).success[0]
+
+
+def test_fall_time_counts_from_the_skills_first_step() -> None:
+    # 4 trials x 6 steps; the skill begins at step 2: trial 1 falls on its 5th step (index 4), trial 2 on
+    # its 1st (index 0, before the skill), trials 0 and 3 never
+    alive = np.ones((4, 6), bool)
+    alive[1, 5:] = False
+    alive[2, 1:] = False
+    fell = np.array([False, True, True, False])
+    np.testing.assert_allclose(fall_time_s(alive, fell, 2, 0.01), [np.nan, 0.02, -0.02, np.nan])
+    # the summary's median is over the fallen trials only; none fell: NaN
+    trials = skill_trials("kick", hand_log(np.full((3, 5), 36.0), np.full((3, 5, 4), 0.5), fell_at=[0, 4, 2]),
+                          kick_clip(), CRITERIA)  # an unlabelled clip: the skill begins at step 0
+    np.testing.assert_allclose(trials.fall_s, [np.nan, 0.03, 0.01])
+    assert summarize(trials, CRITERIA)["kick_fall_after_s"] == pytest.approx(0.02)
+    calm = skill_trials("kick", hand_log(np.full((2, 5), 36.0), np.full((2, 5, 4), 0.5)), kick_clip(), CRITERIA)
+    assert np.isnan(summarize(calm, CRITERIA)["kick_fall_after_s"])
 
 
 def test_kick_pitch_is_the_x_axis_elevation_not_inflated_by_roll() -> None:

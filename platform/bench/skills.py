@@ -188,8 +188,10 @@ def _line(summary: dict[str, Any], skill: str) -> str:
     parts = [f"{m} median {summary[f'{skill}_{m}_median']:.3f} (p10 {summary[f'{skill}_{m}_p10']:.3f}, "
              f"reference {summary[f'{skill}_ref_{m}']:.3f})" for m in measures]
     verdict = "PASS" if summary[f"{skill}_pass"] else "fail"
+    when = summary.get(f"{skill}_fall_after_s", float("nan"))
+    when = f" (median {when:.2f} s after the {skill} began)" if when == when else ""
     return (f"{skill}: {summary[f'{skill}_success']}/{summary[f'{skill}_trials']} successes ({verdict}), "
-            f"fall rate {summary[f'{skill}_fall_rate']:.2f}; " + "; ".join(parts))
+            f"fall rate {summary[f'{skill}_fall_rate']:.2f}{when}; " + "; ".join(parts))
 
 
 def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria, which: str, lib: Any = None,
