@@ -4,8 +4,12 @@ task:
   action_mode: residual
   action_scale: 0.1  # more authority than locomotion's 0.05 for the dynamic skills (README)
   init_start_prob: 0.2  # a fifth of the episodes from frame 0: the skills from their first frame, as evaluated
+motion:
+  jump:
+    distance_m: 0.5  # the reference asks 0.05 m more than the paper's 0.45: the policy lands 5-10 % short of its reference (runs K, L: 0.39-0.43 m of 0.45, right at the 0.40 m bar); with 0.5 run N landed 0.44-0.52 m (medians over training; platform/learning/README.md, run N)
 trainer:
-  skill_weights: {locomotion: 0.45, kick: 0.3, jump: 0.25}  # kick 0.2 -> 0.3: the kick learned from stand in 2 h; jump 0.2 -> 0.25 (run H) (platform/learning/README.md)
+  skill_weights: {locomotion: 0.45, kick: 0.25, jump: 0.3}  # the base mix; failure sampling moves it to the skill that falls (run N, platform/learning/README.md)
+  failure_sampling: 2.0  # each clip's weight x (1 + 2 x its recent fall rate): the kick got 0.40 of the episodes while it was being learned, 0.25-0.27 once it held (run N)
   total_frames: 100000000
   max_minutes: 120
   ema_decay: 0.99  # the policy's weights averaged per iteration; the checkpoints' model_ema (runs E, F: README)

@@ -1,4 +1,4 @@
-# The 0.45 m forward jump from trajectory optimization (section 5.3), from stand and back.
+# The forward jump from trajectory optimization (section 5.3), from stand and back: the library's jump clip (0.45 m by default; exp/multi_skill asks 0.50 m).
 name: jump
 description: "forward jump from stand (trajectory optimization source)"
 commands: "stand:1,jump,stand:1"
