@@ -66,6 +66,7 @@ def test_an_unknown_key_is_refused_by_name() -> None:
         ("model.encoder=-1", "model.encoder"),
         ("trainer.failure_sampling=-1", "trainer.failure_sampling"),
         ("trainer.failure_sampling_decay=1.0", "trainer.failure_sampling_decay"),
+        ("trainer.skill_lead_in_s=-1", "trainer.skill_lead_in_s"),
     ],
 )
 def test_an_impossible_value_names_the_key(override: str, key: str) -> None:

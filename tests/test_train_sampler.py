@@ -99,3 +99,30 @@ def test_failure_weights_lean_towards_the_clips_that_fail() -> None:
     off = FailureWeights([2.0, 1.0, 1.0], strength=0.0, decay=0.5)
     off.observe(np.array([1, 1, 1]), np.array([1, 0, 1]))
     assert off.weights() == pytest.approx([0.5, 0.25, 0.25])
+
+
+def test_a_skill_lead_in_stands_first_then_plays_the_skill_clip() -> None:
+    """trainer.skill_lead_in_s: the kick and the jump as the state machine plays them after a stand, the way
+    bench skills evaluates them (stand, skill, stand), with reference state initialization over the stand and
+    the skill's own frames; locomotion clips, names, skills and order unchanged."""
+    from platform.learning.sampler import with_lead_in
+    from platform.motion.state_machine import lead_in_clip
+
+    lib = library.load_library(library.ensure_default_library(library.REPO_ROOT / ".cache/motion", None, progress=False))
+    plain = with_lead_in(lib, 0.0)
+    assert plain == list(lib.clips.values())
+    led = with_lead_in(lib, 1.5)
+    assert [(c.name, c.skill) for c in led] == [(c.name, c.skill) for c in plain]
+    for skill, name in lib.skills.items():
+        own, clip = lib.clips[name], next(c for c in led if c.name == name)
+        assert clip is not own and not clip.loop and clip.skill == skill
+        first = clip.start_span - own.start_span  # the skill's first frame: after the lead-in
+        assert 150 <= first <= 150 + 20  # 1.5 s of stand at 100 fps (the stand loop's exit point within 0.2 s)
+        stand = lib.clips[lib.states["stand"]].joint_pos
+        assert np.abs(clip.joint_pos[:first] - stand[0]).max() < 0.02  # standing still before the skill
+        # then the skill clip itself (joints are the clip's own; the machine only places it in the plane)
+        np.testing.assert_allclose(clip.joint_pos[first : first + own.num_frames], own.joint_pos, atol=1e-9)
+        np.testing.assert_allclose(clip.base_pos[first : first + own.num_frames, 2], own.base_pos[:, 2], atol=1e-9)
+        assert clip.num_frames >= first + own.num_frames + 100  # and a second of stand after it
+    with pytest.raises(ValueError, match="'backflip' is no skill"):
+        lead_in_clip(lib, "backflip", 1.0)

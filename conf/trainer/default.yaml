@@ -17,3 +17,4 @@ update_nice: 19  # with overlap: the update thread's nice value (19: it takes th
 skill_weights: {}  # {locomotion: w, kick: w, jump: w}; empty: equal shares
 failure_sampling: 0.0  # > 0 (e.g. 2): each clip's weight x (1 + this x its recent early-termination rate): more episodes for the clips the policy falls on (README "Failure sampling")
 failure_sampling_decay: 0.9  # moving average of each clip's termination rate over iterations (weight on the past)
+skill_lead_in_s: 0.0  # > 0 (e.g. 2): each skill clip (kick, jump) played by the state machine after 0 .. this many seconds of stand, the way bench skills evaluates it (README "Lead-in")

@@ -96,6 +96,7 @@ class TrainerConfig:
     update_nice: int = 19  # with overlap: the update thread's nice value (0-19; higher yields the cores to MuJoCo's stepping threads)
     failure_sampling: float = 0.0  # > 0: each clip's sampling weight x (1 + this x its recent early-termination rate) (sampler.FailureWeights)
     failure_sampling_decay: float = 0.9  # the per-iteration moving average of each clip's termination rate: weight on the past
+    skill_lead_in_s: float = 0.0  # > 0: the skill clips start after 0 .. this many seconds of stand, as evaluated (sampler.with_lead_in)
 
 
 SCHEMAS: dict[str, type] = {
@@ -147,6 +148,8 @@ def _check_values(group: str, typed: Any) -> None:
         raise ConfigError(f"trainer.ema_decay={typed.ema_decay} must be in [0, 1) (0: no average)")
     if group == "trainer" and not typed.failure_sampling >= 0.0:
         raise ConfigError(f"trainer.failure_sampling={typed.failure_sampling} must be >= 0 (0: the fixed skill weights)")
+    if group == "trainer" and not typed.skill_lead_in_s >= 0.0:
+        raise ConfigError(f"trainer.skill_lead_in_s={typed.skill_lead_in_s} must be >= 0 (0: the skill clips as they are)")
     if group == "trainer" and not 0.0 <= typed.failure_sampling_decay < 1.0:
         raise ConfigError(f"trainer.failure_sampling_decay={typed.failure_sampling_decay} must be in [0, 1)")
     if group == "trainer" and not 0 <= typed.update_nice <= 19:

@@ -64,13 +64,26 @@ def load_training_clips(cfg: DictConfig) -> list[Clip]:
             if not motion.get("library", None):
                 with open_dict(cfg):  # pinned: config.yaml names the clips this run trains on (resume, evaluation)
                     cfg.motion.built_library = str(path.resolve())
-            clips = list(library.load_library(Path(path)).clips.values())
-            if not clips:
+            lib = library.load_library(Path(path))
+            if not lib.clips:
                 raise ConfigError(f"motion library {path} holds no clips")
-            return clips
+            return with_lead_in(lib, float((cfg.get("trainer") or {}).get("skill_lead_in_s", 0.0)))
     from envs.demo_clips import demo_clips
 
     return list(demo_clips())
+
+
+def with_lead_in(lib, lead_in_s: float) -> list[Clip]:  # noqa: ANN001 (platform.motion.library.MotionLibrary)
+    """The library's clips, each skill clip (kick, jump) replaced by its lead-in clip when ``lead_in_s`` > 0
+    (``trainer.skill_lead_in_s``; :func:`platform.motion.state_machine.lead_in_clip`): the skill as the
+    state machine plays it after 0 .. ``lead_in_s`` seconds of stand, the way it is evaluated, rather than
+    only from its own frames. Names, skills and order are kept."""
+    if lead_in_s <= 0.0:
+        return list(lib.clips.values())
+    from platform.motion.state_machine import lead_in_clip
+
+    lead = {name: lead_in_clip(lib, skill, lead_in_s) for skill, name in lib.skills.items()}
+    return [lead.get(name, clip) for name, clip in lib.clips.items()]
 
 
 class FailureWeights:

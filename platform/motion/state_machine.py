@@ -460,6 +460,25 @@ def synthesize(library: MotionLibrary, script: str, seed: int = 0, max_seconds: 
     return Reference(**{f.name: getattr(base, f.name) for f in dataclasses.fields(Clip)}, labels=out)
 
 
+def lead_in_clip(library: MotionLibrary, skill: str, lead_in_s: float, tail_s: float = 1.0, seed: int = 0) -> Clip:
+    """Skill ``skill`` as the state machine plays it from stand, 'stand:LEAD,SKILL,stand:TAIL', as a training
+    clip: named, sourced and labelled as the skill's own clip, with reference state initialization on the
+    stand lead-in and on the skill clip's own start frames. An episode started in the lead-in stands for 0 to
+    ``lead_in_s`` seconds before the skill begins, as an evaluation from stand does (``conf/scenario``);
+    one started in the skill runs on through its return and ``tail_s`` of stand."""
+    if lead_in_s <= 0 or tail_s <= 0:
+        raise ValueError(f"lead_in_clip: lead_in_s and tail_s must be > 0, got {lead_in_s}, {tail_s}")
+    name = library.skills.get(skill)
+    if name is None:
+        raise ValueError(f"lead_in_clip: {skill!r} is no skill of the library; it has {sorted(library.skills)}")
+    own = library.clips[name]
+    ref = synthesize(library, f"{STAND}:{lead_in_s},{skill},{STAND}:{tail_s}", seed=seed)
+    first = int(np.flatnonzero(ref.labels["clip"] == name)[0])  # the skill's first frame, after the lead-in
+    span = int(round(own.start_span * ref.fps / own.fps))
+    return Clip(name, own.source, ref.fps, False, ref.base_pos, ref.base_quat, ref.joint_pos, own.skill,
+                start_frames=first + span)
+
+
 def save_reference(ref: Reference, path: Path) -> Path:
     """Write the reference whole: the clip fields plus its labels as ``label_<name>`` arrays
     (clip.load reads it as a plain Clip; :func:`load_labels` reads the labels)."""
