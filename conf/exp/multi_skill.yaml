@@ -12,5 +12,4 @@ trainer:
   failure_sampling: 2.0  # each clip's weight x (1 + 2 x its recent fall rate): the kick got 0.40 of the episodes while it was being learned, 0.25-0.27 once it held (run N)
   total_frames: 100000000
   max_minutes: 120
-  skill_lead_in_s: 2.0  # the kick and the jump also from 0-2 s of stand, as bench skills starts them: run N's kick fell at the top of the kick after a 1 s stand, not from its first frame (platform/learning/README.md, run P)
   ema_decay: 0.99  # the policy's weights averaged per iteration; the checkpoints' model_ema (runs E, F: README)
