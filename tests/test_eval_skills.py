@@ -334,3 +334,18 @@ def test_report_skill_table_from_scenario_evals() -> None:
               "predictability": {"fit": {}}, "horizons": [], "summary": [], "skills": rows,
               "skill_criteria": thresholds(CRITERIA)}
     assert "## Skill success" in markdown_tables(report)
+
+
+def test_bench_skills_reads_the_scenario_folder_it_is_given(tmp_path: Path) -> None:
+    """`bench skills scenario_dir=DIR`: the skill's scenario comes from DIR (as the report reads it), not conf/scenario."""
+    from platform.bench.skills import skill_reference
+    from platform.motion import library
+
+    lib = library.load_library(library.ensure_default_library(library.REPO_ROOT / ".cache/motion", None, progress=False))
+    criteria = SkillCriteria.from_mapping({"scenarios": {"kick": "kick"}})
+    plain = skill_reference(lib, "kick", criteria, 0)
+    (tmp_path / "kick.yaml").write_text('name: kick\ndescription: "a longer stand"\ncommands: "stand:2,kick,stand:1"\nstudy: false\nskill: kick\n')
+    longer = skill_reference(lib, "kick", criteria, 0, str(tmp_path))
+    assert longer.num_frames - plain.num_frames == pytest.approx(100, abs=20)  # one second more of stand
+    with pytest.raises(ValueError, match="no .*jump.yaml"):
+        skill_reference(lib, "jump", SkillCriteria.from_mapping({"scenarios": {"jump": "jump"}}), 0, str(tmp_path))

@@ -106,14 +106,16 @@ def chosen_skills(run: Any, requested: str | None) -> list[str]:
     return skills
 
 
-def skill_reference(lib: Any, skill: str, criteria: SkillCriteria, seed: int) -> Any:
-    """The skill's scenario reference (state machine from stand and back), with its frame labels."""
-    from evals.scenarios import load_scenario, synthesize_reference
+def skill_reference(lib: Any, skill: str, criteria: SkillCriteria, seed: int, scenario_dir: str | None = None) -> Any:
+    """The skill's scenario reference (state machine from stand and back), with its frame labels; the scenario
+    file is read from ``scenario_dir`` (conf/evaluate.yaml's key, as the report reads it; None: conf/scenario)."""
+    from evals.scenarios import SCENARIO_DIR, load_scenario, synthesize_reference
 
     if skill not in lib.clips:
         raise SystemExit(f"bench skills: the motion library {getattr(lib, 'root', '')} has no {skill!r} clip; "
                          f"it has skills {sorted(getattr(lib, 'skills', {}) or [])}")
-    return synthesize_reference(lib, load_scenario(criteria.scenarios[skill]), seed)
+    scenario = load_scenario(criteria.scenarios[skill], Path(scenario_dir) if scenario_dir else SCENARIO_DIR)
+    return synthesize_reference(lib, scenario, seed)
 
 
 def run_skill(run: Any, skill: str, reference: Any, criteria: SkillCriteria, *, trials: int, seed: int,
@@ -213,7 +215,7 @@ def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria
     randomization = randomization_preset(args.randomization, args.randomization_set)
     logs = {}
     for skill in skills:
-        reference = skill_reference(lib, skill, criteria, int(cfg.get("scenario_seed", 0)))
+        reference = skill_reference(lib, skill, criteria, int(cfg.get("scenario_seed", 0)), cfg.get("scenario_dir"))
         trials, log = run_skill(run, skill, reference, criteria, trials=args.trials, seed=args.seed,
                                 randomization=randomization, progress=not args.no_progress)
         logs[skill] = (log, reference)
