@@ -6,6 +6,9 @@
         per-step prediction errors and bins of one reference; last line JSON
     python -m platform.evaluate predictability-search [--library LIB] [key=value ...]
         the documented width x depth x lr search of the predictability MLP; last line JSON
+    python -m platform.evaluate average RUN_DIR --from ITER [--to ITER] --out DIR
+        a run folder whose checkpoint is the uniform average of RUN_DIR's checkpoints ITER..ITER (their
+        moving averages): trainer.swa_start's tail average, after the fact; last line JSON
 """
 
 from __future__ import annotations
@@ -79,6 +82,29 @@ def predictability_search(argv: Sequence[str]) -> list[dict[str, Any]]:
     return rows
 
 
+def average(argv: Sequence[str]) -> dict[str, Any]:
+    """The tail average of a run's stored checkpoints, as a new run folder; prints a JSON last line."""
+    parser = argparse.ArgumentParser(prog="python -m platform.evaluate average")
+    parser.add_argument("run", type=Path, help="a training run folder whose checkpoints were kept (trainer.keep_checkpoints)")
+    parser.add_argument("--from", dest="first", type=int, required=True, help="first iteration averaged")
+    parser.add_argument("--to", dest="last", type=int, default=None, help="last iteration averaged (default: the newest)")
+    parser.add_argument("--out", type=Path, required=True, help="a new folder for the averaged run")
+    parser.add_argument("--weights", default="auto", choices=("auto", "ema", "live"),
+                        help="which weights of each checkpoint: its moving average where it holds one (auto), or one of them")
+    args = parser.parse_args(list(argv))
+    from platform.learning.checkpoint import average_checkpoints, load_checkpoint
+
+    path = average_checkpoints(args.run, args.first, args.out, args.last, args.weights)
+    info = load_checkpoint(args.out)[0]["swa_from"]
+    its = info["iterations"]
+    result = {"out": str(args.out), "checkpoint": path.name, "averaged": len(its), "first": its[0], "last": its[-1],
+              "weights": info["weights"]}
+    print(f"{path}: the mean of {len(its)} checkpoints ({info['weights']}), iterations {its[0]} .. {its[-1]}; "
+          f"evaluate it with python -m platform.bench skills --run {args.out}")
+    print(json.dumps(result))
+    return result
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in ("-h", "--help"):
@@ -88,6 +114,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         predictability(argv[1:])
     elif argv and argv[0] == "predictability-search":
         predictability_search(argv[1:])
+    elif argv and argv[0] == "average":
+        average(argv[1:])
     else:
         report(argv)
     return 0

@@ -156,6 +156,46 @@ def test_weight_average_is_saved_and_loads_as_the_policy(tmp_path: Path) -> None
         load_run(run_dir, weights="best")
 
 
+@pytest.mark.parametrize("overlap", [False, True])
+def test_tail_average_is_the_mean_of_the_moving_average_from_swa_start_on(tmp_path: Path, overlap: bool) -> None:
+    # 4 iterations of 32 frames, trainer.swa_start=0.5: the batches that bring training to 2/4, 3/4 and 4/4
+    # of its frames are folded in, so the final tail average is the mean of checkpoints 2-4's EMA weights
+    run_dir = train(_cfg(["+exp=locomotion", "logger=none", "trainer.total_frames=128", "trainer.keep_checkpoints=10",
+                          "trainer.ema_decay=0.5", "trainer.swa_start=0.5", f"trainer.overlap={str(overlap).lower()}"]),
+                    run_dir=tmp_path)
+    states = [load_checkpoint(run_dir, str(i))[0] for i in (1, 2, 3, 4)]
+    assert "model_swa" not in states[0] and [s["swa_updates"] for s in states[1:]] == [1, 2, 3]
+    names = [n for n, _ in load_run(run_dir, weights="live").ac.modules().named_parameters()]
+    swa = states[3]["model_swa"]
+    for n in names:
+        torch.testing.assert_close(swa[n], sum(s["model_ema"][n] for s in states[1:]) / 3)
+    for n, v in states[3]["model"].items():  # buffers (normalizer, std ceiling) are the live ones
+        if n not in names:
+            assert torch.equal(swa[n], v), n
+    assert any(not torch.equal(swa[n], states[3]["model_ema"][n]) for n in names)
+    # evaluation loads the tail average where a checkpoint holds one, else the moving average
+    assert load_run(run_dir).weights == "swa"
+    loaded = dict(load_run(run_dir).ac.modules().named_parameters())
+    assert all(torch.equal(loaded[n], swa[n]) for n in names)
+    assert load_run(run_dir, "1").weights == "ema"
+    with pytest.raises(CheckpointError, match="swa_start"):
+        load_run(run_dir, "1", weights="swa")
+    # the same average built after the fact from the stored checkpoints (python -m platform.evaluate average)
+    from platform.evaluate import main as evaluate_main
+
+    evaluate_main(["average", str(run_dir), "--from", "2", "--out", str(tmp_path / "avg")])
+    after = load_run(tmp_path / "avg")
+    assert (after.weights, after.iteration) == ("swa", 4)
+    offline = dict(after.ac.modules().named_parameters())
+    for n in names:
+        torch.testing.assert_close(offline[n], swa[n])
+    assert sorted(p.name for p in run_dir.glob("checkpoints/*.pt")) == [f"ckpt_00000{i}.pt" for i in (1, 2, 3, 4)]
+    with pytest.raises(CheckpointError, match="new folder"):
+        evaluate_main(["average", str(run_dir), "--from", "2", "--out", str(run_dir)])
+    with pytest.raises(CheckpointError, match="between iterations 7"):
+        evaluate_main(["average", str(run_dir), "--from", "7", "--out", str(tmp_path / "none")])
+
+
 def test_a_run_without_the_average_refuses_weights_ema(tmp_path: Path) -> None:
     run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
     assert load_run(run_dir).weights == "live"
@@ -163,6 +203,10 @@ def test_a_run_without_the_average_refuses_weights_ema(tmp_path: Path) -> None:
         load_run(run_dir, weights="ema")
     with pytest.raises(Exception, match="ema_decay"):
         train(_cfg(["+exp=locomotion", "logger=none", "trainer.ema_decay=1.0"]), run_dir=tmp_path / "bad")
+    with pytest.raises(CheckpointError, match="swa_start"):
+        load_run(run_dir, weights="swa")
+    with pytest.raises(Exception, match="trainer.swa_start"):
+        train(_cfg(["+exp=locomotion", "logger=none", "trainer.swa_start=1.0"]), run_dir=tmp_path / "bad_swa")
 
 
 def test_select_best_takes_the_second_half_and_the_lowest_skill(tmp_path: Path) -> None:

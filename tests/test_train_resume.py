@@ -11,7 +11,9 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
+from platform.learning.checkpoint import load_checkpoint
 from platform.learning.trainer import read_metrics
 
 REPO = Path(__file__).resolve().parents[1]
@@ -35,7 +37,12 @@ def _without_timing(metrics: list[dict]) -> list[dict]:
     return [{k: v for k, v in m.items() if k not in TIMING} for m in metrics]
 
 
-@pytest.mark.parametrize("extra", [["trainer.overlap=false", "model.encoder=0"], ["trainer.overlap=true", "model.encoder=8", *FAILURES]],
+# the weight averages (EMA; the tail average from a quarter of the budget on), which a resume must restore
+AVERAGES = ["trainer.ema_decay=0.9", "trainer.swa_start=0.25"]
+
+
+@pytest.mark.parametrize("extra", [["trainer.overlap=false", "model.encoder=0"],
+                                   ["trainer.overlap=true", "model.encoder=8", *FAILURES, *AVERAGES]],
                          ids=["plain", "overlap"])
 def test_sigkill_then_resume_continues_like_an_uninterrupted_run(tmp_path: Path, extra: list[str]) -> None:
     # trainer.overlap: the update runs on a second thread; its results must not depend on the timing
@@ -64,3 +71,9 @@ def test_sigkill_then_resume_continues_like_an_uninterrupted_run(tmp_path: Path,
     assert after[start]["frames"] == 32 * (start + 1)  # the frame count goes on from the checkpoint
     uninterrupted = read_metrics(tmp_path / "uninterrupted")
     assert _without_timing(after[start:]) == _without_timing(uninterrupted[start:])
+    if AVERAGES[1] in extra:  # the averages go on from the checkpoint too: the final ones are bit for bit the same
+        final = [load_checkpoint(d, "last")[0] for d in (killed_dir, tmp_path / "uninterrupted")]
+        assert final[0]["swa_updates"] == final[1]["swa_updates"] == 13  # the batches that reached 4/16 .. 16/16
+        for key in ("model_ema", "model_swa"):
+            for name, value in final[1][key].items():
+                assert torch.equal(final[0][key][name], value), (key, name)

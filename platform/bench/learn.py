@@ -48,7 +48,7 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--which", default="last",
                    help="with --eval-only: the checkpoint, 'last', 'best' (bench skills --select) or an iteration number")
     p.add_argument("--weights", default="auto", choices=WEIGHTS,
-                   help="the checkpoint's weights: their moving average where the run kept one (auto), or either")
+                   help="the checkpoint's weights: its tail average, else its moving average, where it holds one (auto), or one of them")
     p.add_argument("--replay-baseline", action="store_true",
                    help="also evaluate the zero residual (the reference replayed through the PD loop), same episodes")
     p.add_argument("--eval-skill", default=None,

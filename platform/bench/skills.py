@@ -10,9 +10,9 @@ temp file + rename) and RUN_DIR/bench_skills.png (each skill's measured quantiti
 median and 10-90 % band of the trials, the reference, the threshold); the last line printed is
 the same JSON object. ``--which N`` (an earlier checkpoint) writes RUN_DIR/bench_skills_it<N>.json
 and .png instead, so the last checkpoint's figures are never overwritten; a seed other than 0 and
-``--weights live|ema`` add ``_seed<S>`` and ``_<weights>`` to the names. ``--weights`` (default
-auto) picks the checkpoint's moving average of the weights where the run kept one
-(trainer.ema_decay > 0), else its live weights.
+``--weights live|ema|swa`` add ``_seed<S>`` and ``_<weights>`` to the names. ``--weights`` (default
+auto) picks the checkpoint's tail average of the weights where it holds one (trainer.swa_start), else
+its moving average where the run kept one (trainer.ema_decay > 0), else its live weights.
 
 ``--every N --select`` also picks a checkpoint by validation: among those of the second half of
 training, the highest lowest skill success rate (ties to the later), written to
@@ -63,7 +63,7 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--seed", type=int, default=0, help="env seed: randomization draws, noise, pushes")
     p.add_argument("--which", default="last", help="checkpoint: 'last', 'best' (see --select) or an iteration number")
     p.add_argument("--weights", default="auto", choices=WEIGHTS,
-                   help="the checkpoint's weights: their moving average where the run kept one (auto), or either")
+                   help="the checkpoint's weights: its tail average, else its moving average, where it holds one (auto), or one of them")
     p.add_argument("--every", type=int, default=0,
                    help="score every stored checkpoint at a multiple of this many iterations, and the last (a curve)")
     p.add_argument("--select", action="store_true",

@@ -137,18 +137,20 @@ class LoadedRun:
     frames: int
     iteration: int
     path: Path  # the checkpoint file it came from
-    weights: str = "live"  # "live" or "ema" (see load_run)
+    weights: str = "live"  # "live", "ema" or "swa" (see load_run)
 
 
-WEIGHTS = ("auto", "live", "ema")
+WEIGHTS = ("auto", "live", "ema", "swa")
+_WEIGHT_KEYS = {"live": "model", "ema": "model_ema", "swa": "model_swa"}
 
 
 def load_run(run_dir: Path, which: str = "last", weights: str = "auto") -> LoadedRun:
     """The policy of a run: actor in eval mode, deterministic under ExplorationType.DETERMINISTIC.
 
-    weights: "live" (the trained weights), "ema" (their moving average, trainer.ema_decay > 0), or
-    "auto" (the average where the checkpoint holds one, else the live weights; for which="best", the
-    weights the choice was validated with).
+    weights: "live" (the trained weights), "ema" (their moving average, trainer.ema_decay > 0), "swa"
+    (the uniform tail average, trainer.swa_start), or "auto" (the tail average where the checkpoint holds
+    one, else the moving average where it holds one, else the live weights; for which="best", the weights
+    the choice was validated with).
     """
     if weights not in WEIGHTS:
         raise ValueError(f"weights={weights!r}: use one of {list(WEIGHTS)}")
@@ -157,13 +159,65 @@ def load_run(run_dir: Path, which: str = "last", weights: str = "auto") -> Loade
     state, path = load_checkpoint(Path(run_dir), which)
     if weights == "ema" and "model_ema" not in state:
         raise CheckpointError(f"{path} holds no weight average (model_ema): the run had trainer.ema_decay=0; use weights='live'")
-    use_ema = weights == "ema" or (weights == "auto" and "model_ema" in state)
+    if weights == "swa" and "model_swa" not in state:
+        raise CheckpointError(f"{path} holds no tail average (model_swa): the run had trainer.swa_start=null, or this "
+                              "checkpoint comes before it; use weights='ema' or 'live'")
+    if weights == "auto":
+        weights = next(w for w in ("swa", "ema", "live") if _WEIGHT_KEYS[w] in state)
     cfg = OmegaConf.create(state["cfg"])
     ac = build_actor_critic(typed_group(cfg, "model"), **state["dims"])
-    ac.modules().load_state_dict(state["model_ema" if use_ema else "model"])
+    ac.modules().load_state_dict(state[_WEIGHT_KEYS[weights]])
     ac.modules().eval()
     return LoadedRun(cfg=cfg, actor=ac.actor, ac=ac, frames=int(state["frames"]), iteration=int(state["iteration"]), path=path,
-                     weights="ema" if use_ema else "live")
+                     weights=weights)
+
+
+def average_checkpoints(run_dir: Path, first: int, out_dir: Path, last: int | None = None,
+                        weights: str = "auto") -> Path:
+    """A run folder at ``out_dir`` whose one checkpoint holds, as ``model_swa``, the uniform average of the stored
+    checkpoints of ``run_dir`` from iteration ``first`` to ``last`` (default: the newest), each taken as its
+    ``model_ema`` (weights="auto": where it holds one, else its live weights; or "ema" / "live"): the tail
+    average of ``trainer.swa_start`` built after the fact from a run that kept its checkpoints
+    (``trainer.keep_checkpoints``). Buffers (normalizer, std ceiling), config and counters are those of the last
+    checkpoint averaged, so ``load_run(out_dir)`` and every bench command load the average as that checkpoint's
+    policy. run_dir/config.yaml and metrics.jsonl are copied; nothing of run_dir is changed.
+    """
+    run_dir, out_dir = Path(run_dir), Path(out_dir)
+    if weights not in ("auto", "ema", "live"):
+        raise ValueError(f"weights={weights!r}: average 'auto', 'ema' or 'live' weights")
+    if out_dir.resolve() == run_dir.resolve() or list_checkpoints(out_dir):
+        raise CheckpointError(f"--out {out_dir} holds checkpoints (or is the run itself): give a new folder")
+    paths = [p for p in list_checkpoints(run_dir)
+             if int(CKPT_RE.search(p.name).group(1)) >= first and (last is None or int(CKPT_RE.search(p.name).group(1)) <= last)]
+    if not paths:
+        stored = [int(CKPT_RE.search(p.name).group(1)) for p in list_checkpoints(run_dir)]
+        raise CheckpointError(f"no checkpoint of {run_dir} between iterations {first} and {last or 'the newest'}; "
+                              f"stored: {stored[:3]} .. {stored[-3:]}")
+    total: dict[str, torch.Tensor] = {}
+    names: list[str] = []
+    for path in paths:
+        state = _read(path)
+        key = "model_ema" if weights == "ema" or (weights == "auto" and "model_ema" in state) else "model"
+        if key not in state:
+            raise CheckpointError(f"{path} holds no weight average (model_ema); use weights='live'")
+        if not names:
+            cfg = OmegaConf.create(state["cfg"])
+            names = [n for n, _ in build_actor_critic(typed_group(cfg, "model"), **state["dims"]).modules().named_parameters()]
+        for name in names:
+            value = state[key][name].double()
+            total[name] = total[name] + value if name in total else value.clone()
+    average = dict(state[key])  # the last checkpoint's buffers (normalizer, std ceiling)
+    average.update({name: (total[name] / len(paths)).to(state[key][name].dtype) for name in names})
+    state.update({"model_swa": average, "swa_updates": len(paths),
+                  "swa_from": {"run": str(run_dir), "iterations": [int(CKPT_RE.search(p.name).group(1)) for p in paths],
+                               "weights": "ema" if key == "model_ema" else "live"}})
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for name in ("config.yaml", "metrics.jsonl"):
+        if (run_dir / name).is_file():
+            tmp = out_dir / f".{name}.tmp"
+            tmp.write_bytes((run_dir / name).read_bytes())
+            os.replace(tmp, out_dir / name)
+    return save_checkpoint(out_dir, state, int(state["iteration"]), keep=1)
 
 
 def randomization_preset(name: str, changes: Sequence[str] = ()) -> DictConfig:

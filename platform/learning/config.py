@@ -97,6 +97,7 @@ class TrainerConfig:
     failure_sampling: float = 0.0  # > 0: each clip's sampling weight x (1 + this x its recent early-termination rate) (sampler.FailureWeights)
     failure_sampling_decay: float = 0.9  # the per-iteration moving average of each clip's termination rate: weight on the past
     skill_lead_in_s: float = 0.0  # > 0: the skill clips start after 0 .. this many seconds of stand, as evaluated (sampler.with_lead_in)
+    swa_start: float | None = None  # in [0, 1): from this training progress on, also keep the uniform average of the weights (of model_ema where kept), saved as model_swa; null: none
 
 
 SCHEMAS: dict[str, type] = {
@@ -150,6 +151,9 @@ def _check_values(group: str, typed: Any) -> None:
         raise ConfigError(f"trainer.failure_sampling={typed.failure_sampling} must be >= 0 (0: the fixed skill weights)")
     if group == "trainer" and not typed.skill_lead_in_s >= 0.0:
         raise ConfigError(f"trainer.skill_lead_in_s={typed.skill_lead_in_s} must be >= 0 (0: the skill clips as they are)")
+    if group == "trainer" and typed.swa_start is not None and not 0.0 <= typed.swa_start < 1.0:
+        raise ConfigError(f"trainer.swa_start={typed.swa_start} must be in [0, 1) (the training progress the tail average "
+                          "starts at) or null (no tail average)")
     if group == "trainer" and not 0.0 <= typed.failure_sampling_decay < 1.0:
         raise ConfigError(f"trainer.failure_sampling_decay={typed.failure_sampling_decay} must be in [0, 1)")
     if group == "trainer" and not 0 <= typed.update_nice <= 19:

@@ -66,20 +66,25 @@ def validate_config(cfg: DictConfig) -> dict[str, Any]:
 
 
 class WeightAverage:
-    """An exponential moving average of a module's parameters (torch.optim.swa_utils' EMA update, once per
-    iteration), for a policy that does not swing with the last few updates. Buffers (the observation
+    """A running average of a module's parameters, folded in once per iteration with torch.optim.swa_utils'
+    update functions: exponential (``decay`` in (0, 1): EMA) or uniform over every update so far (``decay``
+    None: SWA's average, the tail average of ``trainer.swa_start``). ``source`` gives the tensors folded in
+    (default: the live parameters; the tail average folds in the EMA's). Buffers (the observation
     normalizer, the std ceiling) are the live module's: :meth:`state_dict` is the module's state dict with
     the averaged parameters in place of the live ones, loadable as is (``load_run(..., weights="ema")``)."""
 
-    def __init__(self, module: torch.nn.Module, decay: float) -> None:
+    def __init__(self, module: torch.nn.Module, decay: float | None,
+                 source: Callable[[], list[torch.Tensor]] | None = None) -> None:
         self.module = module
         self.names = [name for name, _ in module.named_parameters()]
         self.params = [p.detach().clone() for p in module.parameters()]
         self.updates = 0
-        self._avg = torch.optim.swa_utils.get_ema_multi_avg_fn(float(decay))
+        self._source = source or (lambda: [p.detach() for p in self.module.parameters()])
+        swa = torch.optim.swa_utils
+        self._avg = swa.get_swa_multi_avg_fn() if decay is None else swa.get_ema_multi_avg_fn(float(decay))
 
     def update(self) -> None:
-        live = [p.detach() for p in self.module.parameters()]
+        live = self._source()
         if self.updates == 0:  # as AveragedModel: the first update copies
             for average, value in zip(self.params, live):
                 average.copy_(value)
@@ -145,6 +150,9 @@ class Trainer:
         self.generator = torch.Generator().manual_seed(self.seed)
         self.iteration, self.frames, self.wall_s = 0, 0, 0.0
         self.ema = WeightAverage(self.ac.modules(), self.tr.ema_decay) if self.tr.ema_decay > 0 else None
+        # trainer.swa_start: the uniform average of the weights (of the EMA's, where kept) from that progress on
+        source = (lambda: self.ema.params) if self.ema is not None else None
+        self.swa = WeightAverage(self.ac.modules(), None, source) if self.tr.swa_start is not None else None
         self.evaluator = Evaluator(self, self.tr, self.typed["logger"]) if self.tr.eval_every > 0 or self.typed["logger"].video_every > 0 else None
 
     @staticmethod
@@ -160,9 +168,10 @@ class Trainer:
         return {"obs_dim": spec[keys.OBSERVATION].shape[-1], "action_dim": env.action_spec.shape[-1], "privileged_dim": priv}
 
     # --- budget and schedules -------------------------------------------------------------------
-    def progress(self) -> float:
-        """Training progress in [0, 1]: the larger of the frame and the wall-time fractions."""
-        p = self.frames / self.tr.total_frames
+    def progress(self, frames: int | None = None) -> float:
+        """Training progress in [0, 1]: the larger of the frame (``frames``, default the frames counted so far)
+        and the wall-time fractions."""
+        p = (self.frames if frames is None else frames) / self.tr.total_frames
         if self.tr.max_minutes:
             p = max(p, self.wall_s / (60.0 * self.tr.max_minutes))
         return min(p, 1.0)
@@ -188,6 +197,8 @@ class Trainer:
             "rng": ckpt.rng_state(),
             "generator": self.generator.get_state(),
             **({"model_ema": self.ema.state_dict(), "ema_updates": self.ema.updates} if self.ema is not None else {}),
+            **({"model_swa": self.swa.state_dict(), "swa_updates": self.swa.updates}
+               if self.swa is not None and self.swa.updates > 0 else {}),
             **({"failure_sampling": self.failure.state_dict()} if self.failure is not None else {}),
         }
 
@@ -202,6 +213,8 @@ class Trainer:
         self.generator.set_state(state["generator"])
         if self.ema is not None:
             self.ema.load_state_dict(state.get("model_ema"), int(state.get("ema_updates", 0)))
+        if self.swa is not None:  # (a checkpoint from before swa_start holds none: the average starts afresh)
+            self.swa.load_state_dict(state.get("model_swa"), int(state.get("swa_updates", 0)))
         if self.failure is not None and "failure_sampling" in state:  # (a run that had it off starts it afresh)
             self.failure.load_state_dict(state["failure_sampling"])
             self._clip_env.set_clip_weights(self.failure.weights())
@@ -232,8 +245,7 @@ class Trainer:
             torch.set_num_threads(self.collect_threads)
         # after the update: the next rollout and its update share the normalizer (ratio 1 at epoch 0)
         self.ac.update_normalizers(batch.reshape(-1))
-        if self.ema is not None:
-            self.ema.update()
+        self._update_averages(self.frames + batch.numel())
         t2 = time.perf_counter()
         return self._finish_iteration(batch, losses, t2 - t0, t1 - t0, t2 - t1)
 
@@ -257,9 +269,16 @@ class Trainer:
         with the normalizer statistics that batch was collected under; then the weight average."""
         _load_norm_state(self.ac, norm_state)
         losses = self.ppo.update(batch, generator=self.generator, behaviour_done=self.ppo.reevaluates_behaviour)
+        self._update_averages(self.frames)  # (the batch's frames are counted: it was collected an iteration ago)
+        return losses
+
+    def _update_averages(self, frames: int) -> None:
+        """After the PPO update of a batch: the EMA, then the tail average, where the progress that batch
+        brought training to (``frames`` counted with it) has reached trainer.swa_start."""
         if self.ema is not None:
             self.ema.update()
-        return losses
+        if self.swa is not None and self.progress(frames) >= self.tr.swa_start:
+            self.swa.update()
 
     def _sync_behaviour(self) -> None:
         """The behaviour policy takes the trained parameters (its normalizer stays: it is a batch ahead)."""
