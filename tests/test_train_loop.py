@@ -165,6 +165,7 @@ def test_tail_average_is_the_mean_of_the_moving_average_from_swa_start_on(tmp_pa
                     run_dir=tmp_path)
     states = [load_checkpoint(run_dir, str(i))[0] for i in (1, 2, 3, 4)]
     assert "model_swa" not in states[0] and [s["swa_updates"] for s in states[1:]] == [1, 2, 3]
+    assert [m["swa_updates"] for m in read_metrics(run_dir)] == [0, 1, 2, 3]
     names = [n for n, _ in load_run(run_dir, weights="live").ac.modules().named_parameters()]
     swa = states[3]["model_swa"]
     for n in names:

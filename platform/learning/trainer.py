@@ -261,6 +261,8 @@ class Trainer:
         metrics.update(self._batch_metrics(batch))
         metrics.update({f"loss/{k}": v for k, v in (losses or {}).items()})
         metrics.update({"action_std": float(self.ac.std_head.std().detach().mean()), "std_ceiling": float(self.ac.std_head.ceiling)})
+        if self.swa is not None:  # how many updates the tail average holds (0 before trainer.swa_start)
+            metrics["swa_updates"] = self.swa.updates
         return metrics
 
     # --- the overlapped loop (trainer.overlap) ----------------------------------------------------
@@ -343,6 +345,8 @@ class Trainer:
         dt = time.perf_counter() - t
         self.wall_s += dt
         metrics.update({f"loss/{k}": v for k, v in losses.items()})
+        if self.swa is not None:
+            metrics["swa_updates"] = self.swa.updates
         metrics["update_s"] = metrics.get("update_s", 0.0) + dt
         metrics["iteration_s"] = metrics["iteration_s"] + dt
         metrics["frames_per_s"] = batch.numel() / metrics["iteration_s"]
