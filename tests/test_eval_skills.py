@@ -29,6 +29,7 @@ from evals.skills import (
     summarize,
 )
 from platform import keys
+from platform.learning.checkpoint import load_run
 from platform.motion import clip as clip_format
 from platform.motion.clip import Clip
 from platform.motion.state_machine import Reference
@@ -224,15 +225,19 @@ def write_skill_library(root: Path) -> Path:
     return root
 
 
+def cfg_overrides() -> list[str]:
+    """A tiny run: 3 iterations of 2 envs x 8 steps, a checkpoint after each."""
+    return ["env.num_envs=2", "env.threads=1", "trainer.total_frames=48", "trainer.rollout_steps=8",
+            "trainer.checkpoint_every=1", "trainer.progress_bar=false", "reference.horizon=2", "logger=none"]
+
+
 def test_bench_skills_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from platform.bench.__main__ import main
     from platform.learning.trainer import train
 
     lib = write_skill_library(tmp_path / "library")
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        cfg = compose("config", overrides=["env.num_envs=2", "env.threads=1", "trainer.total_frames=48",
-                                           "trainer.rollout_steps=8", "trainer.checkpoint_every=1",
-                                           "trainer.progress_bar=false", "reference.horizon=2", "logger=none"])
+        cfg = compose("config", overrides=cfg_overrides())
     run = train(cfg, run_dir=tmp_path / "run", clips=list(demo_clips()))
     main(["skills", "--run", str(run), "--trials", "2", "--library", str(lib), "--no-progress"])
     last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -260,6 +265,18 @@ def test_bench_skills_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[s
     with pytest.raises(SystemExit):
         main(["skills", "--run", str(run), "--every", "2", "--which", "1"])
     assert "--every takes a positive number of iterations and no --which" in capsys.readouterr().err
+    # a run with the tail average from a quarter of training on: --select also scores each of those checkpoints'
+    # moving average, and the choice names the weights it was made with
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        avg_cfg = compose("config", overrides=[*cfg_overrides(), "trainer.ema_decay=0.5", "trainer.swa_start=0.25"])
+    averaged = train(avg_cfg, run_dir=tmp_path / "averaged", clips=list(demo_clips()))
+    main(["skills", "--run", str(averaged), "--every", "1", "--select", "--trials", "2", "--library", str(lib), "--no-progress"])
+    saved_curve = json.loads((Path(averaged) / "bench_skills_curve.json").read_text())
+    assert [r["weights"] for r in saved_curve["rows"]] == ["swa", "swa", "swa"]
+    assert [(r["iteration"], r["weights"]) for r in saved_curve["alternatives"]] == [(1, "ema"), (2, "ema"), (3, "ema")]
+    choice = json.loads((Path(averaged) / "best_checkpoint.json").read_text())
+    assert choice["candidates"] == 4 and choice["weights"] in ("swa", "ema")  # iterations 2 and 3 (the second half), twice
+    assert load_run(averaged, "best").weights == choice["weights"]
     # one skill on a changed preset: its own file, the change recorded
     main(["skills", "--run", str(run), "--trials", "2", "--library", str(lib), "--no-progress", "--skills", "jump",
           "--randomization-set", "friction=[0.4,0.5]", "--randomization-set", "push.enabled=false"])

@@ -220,6 +220,14 @@ def test_select_best_takes_the_second_half_and_the_lowest_skill(tmp_path: Path) 
     rows = [row(1, 1.0, 1.0), row(2, 0.9, 0.5), row(3, 0.8, 0.9), row(4, 1.0, 0.8), row(5, 0.5, 1.0)]
     best = select_best(rows)  # iteration 1 is best but in the first half; 3 and 4 tie at 0.8: the later
     assert (best["iteration"], best["candidates"], best["kick_success"]) == (4, 3, 50)
+    # the tail average's rows with each checkpoint's moving average beside them: the better of the pairs wins,
+    # a tie at the same checkpoint goes to the row (the tail average)
+    swa = [{**r, "weights": "swa"} for r in rows]
+    ema = [{**row(3, 0.95, 0.9), "weights": "ema"}, {**row(4, 1.0, 0.8), "weights": "ema"}]
+    best = select_best(swa, ema)
+    assert (best["iteration"], best["weights"], best["candidates"]) == (3, "ema", 5)
+    best = select_best(swa, ema[1:])
+    assert (best["iteration"], best["weights"]) == (4, "swa")
     run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
     with pytest.raises(CheckpointError, match="best_checkpoint.json"):
         load_run(run_dir, "best")

@@ -15,7 +15,8 @@ auto) picks the checkpoint's tail average of the weights where it holds one (tra
 its moving average where the run kept one (trainer.ema_decay > 0), else its live weights.
 
 ``--every N --select`` also picks a checkpoint by validation: among those of the second half of
-training, the highest lowest skill success rate (ties to the later), written to
+training, the highest lowest skill success rate (ties to the later); where a checkpoint holds the tail
+average (trainer.swa_start), both it and the checkpoint's moving average are candidates. Written to
 RUN_DIR/best_checkpoint.json; ``--which best`` (and ``load_run(run, "best")``) then loads it. Select
 on one seed and report on others (``--seed``), so that the figures are not those the choice saw.
 
@@ -253,11 +254,13 @@ def plot_curve(rows: list[dict[str, Any]], required_rate: float, path: Path) -> 
     return save_figure(fig, path)
 
 
-def select_best(rows: list[dict[str, Any]]) -> dict[str, Any]:
+def select_best(rows: list[dict[str, Any]], alternatives: Sequence[dict[str, Any]] = ()) -> dict[str, Any]:
     """The validation rule of ``--select``: among the rows (one per checkpoint) of the second half of training
-    (frames >= half the last row's), the one whose lowest skill success rate is highest; ties go to the later."""
+    (frames >= half the last row's) and the ``alternatives`` there (the same checkpoints under other weights:
+    their moving average where the rows scored the tail average), the one whose lowest skill success rate is
+    highest; ties go to the later checkpoint, then to the row's weights over an alternative's."""
     skills = sorted(k[: -len("_success_rate")] for k in rows[0] if k.endswith("_success_rate"))
-    eligible = [r for r in rows if r["frames"] >= rows[-1]["frames"] / 2]
+    eligible = [r for r in [*rows, *alternatives] if r["frames"] >= rows[-1]["frames"] / 2]
     best = max(eligible, key=lambda r: (min(r[f"{s}_success_rate"] for s in skills), r["iteration"]))
     return {"iteration": best["iteration"], "frames": best["frames"], "weights": best.get("weights", "live"),
             "rule": "second half of training, highest lowest skill success rate, ties to the later",
@@ -292,17 +295,24 @@ def main(argv: Sequence[str]) -> dict[str, Any]:
         iterations = [int(CKPT_RE.search(p.name).group(1)) for p in list_checkpoints(run_dir)]
         if not iterations:
             raise FileNotFoundError(f"--run {run_dir}: no checkpoints under {run_dir / 'checkpoints'}")
-        rows, lib = [], None
+        rows, alternatives, lib = [], [], None
+        as_ema = argparse.Namespace(**{**vars(args), "weights": "ema"})
         for i in curve_iterations(iterations, args.every):
             row, lib = score_checkpoint(args, cfg, criteria, str(i), lib)
             rows.append(row)
+            if args.select and args.weights == "auto" and row["weights"] == "swa":
+                # a tail average lags a skill learned late in it: its moving average is a candidate too
+                alternative, lib = score_checkpoint(as_ema, cfg, criteria, str(i), lib)
+                alternatives.append(alternative)
         stem = f"bench_skills_curve{output_suffix(args)}"
-        _write_json(run_dir / f"{stem}.json", {"rows": rows, "seconds": round(time.perf_counter() - start, 1)})
+        _write_json(run_dir / f"{stem}.json", {"rows": rows, "alternatives": alternatives,
+                                               "seconds": round(time.perf_counter() - start, 1)})
         plot_curve(rows, criteria.required_rate, run_dir / f"{stem}.png")
         if args.select:
-            best = select_best(rows)
+            best = select_best(rows, alternatives)
             _write_json(run_dir / "best_checkpoint.json", best)
-            print(f"selected: iteration {best['iteration']} ({best['frames']} frames), written to {run_dir / 'best_checkpoint.json'}")
+            print(f"selected: iteration {best['iteration']} ({best['frames']} frames, {best['weights']} weights), "
+                  f"written to {run_dir / 'best_checkpoint.json'}")
         result = rows[-1]
         print(json.dumps({"checkpoints": len(rows), **{k: [r[k] for r in rows] for k in rows[0]
                                                         if k == "iteration" or k.endswith("_success")}}))
