@@ -187,12 +187,13 @@ def average_checkpoints(run_dir: Path, first: int, out_dir: Path, last: int | No
         raise ValueError(f"weights={weights!r}: average 'auto', 'ema' or 'live' weights")
     if out_dir.resolve() == run_dir.resolve() or list_checkpoints(out_dir):
         raise CheckpointError(f"--out {out_dir} holds checkpoints (or is the run itself): give a new folder")
-    paths = [p for p in list_checkpoints(run_dir)
-             if int(CKPT_RE.search(p.name).group(1)) >= first and (last is None or int(CKPT_RE.search(p.name).group(1)) <= last)]
+    stored = {int(CKPT_RE.search(p.name).group(1)): p for p in list_checkpoints(run_dir)}
+    iterations = [i for i in stored if i >= first and (last is None or i <= last)]
+    paths = [stored[i] for i in iterations]
     if not paths:
-        stored = [int(CKPT_RE.search(p.name).group(1)) for p in list_checkpoints(run_dir)]
+        its = list(stored)
         raise CheckpointError(f"no checkpoint of {run_dir} between iterations {first} and {last or 'the newest'}; "
-                              f"stored: {stored[:3]} .. {stored[-3:]}")
+                              f"stored: {its[:3]} .. {its[-3:]}")
     total: dict[str, torch.Tensor] = {}
     names: list[str] = []
     for path in paths:
@@ -209,7 +210,7 @@ def average_checkpoints(run_dir: Path, first: int, out_dir: Path, last: int | No
     average = dict(state[key])  # the last checkpoint's buffers (normalizer, std ceiling)
     average.update({name: (total[name] / len(paths)).to(state[key][name].dtype) for name in names})
     state.update({"model_swa": average, "swa_updates": len(paths),
-                  "swa_from": {"run": str(run_dir), "iterations": [int(CKPT_RE.search(p.name).group(1)) for p in paths],
+                  "swa_from": {"run": str(run_dir), "iterations": iterations,
                                "weights": "ema" if key == "model_ema" else "live"}})
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("config.yaml", "metrics.jsonl"):
