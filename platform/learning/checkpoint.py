@@ -198,7 +198,8 @@ def average_checkpoints(run_dir: Path, first: int, out_dir: Path, last: int | No
     names: list[str] = []
     for path in paths:
         state = _read(path)
-        key = "model_ema" if weights == "ema" or (weights == "auto" and "model_ema" in state) else "model"
+        kind = "ema" if weights == "ema" or (weights == "auto" and "model_ema" in state) else "live"
+        key = _WEIGHT_KEYS[kind]
         if key not in state:
             raise CheckpointError(f"{path} holds no weight average (model_ema); use weights='live'")
         if not names:
@@ -211,7 +212,7 @@ def average_checkpoints(run_dir: Path, first: int, out_dir: Path, last: int | No
     average.update({name: (total[name] / len(paths)).to(state[key][name].dtype) for name in names})
     state.update({"model_swa": average, "swa_updates": len(paths),
                   "swa_from": {"run": str(run_dir), "iterations": iterations,
-                               "weights": "ema" if key == "model_ema" else "live"}})
+                               "weights": kind}})
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("config.yaml", "metrics.jsonl"):
         if (run_dir / name).is_file():
