@@ -239,6 +239,8 @@ def test_bench_env_prints_the_figures_as_its_last_line(capsys: pytest.CaptureFix
     assert result["obs_dim"] == 638 and result["num_envs"] == 4 and result["threads"] == 1
     assert result["env_steps_per_s"] > 0 and result["raw_steps_per_s"] > 0
     assert result["ratio"] == pytest.approx(result["env_steps_per_s"] / result["raw_steps_per_s"], rel=1e-3)
+    # no overlap of the env's work beats its CPU spread over every core: the measured ratio is below that bound
+    assert 0 < result["ratio"] <= result["packing_bound_ratio"] * 1.05
     # the env's own work (main thread, outside the physics call) is part of its CPU per step
     assert 0 < result["env_main_thread_ms_outside_physics"] < result["env_cpu_ms_per_step"]
     # outside MuJoCo's C call alone it also counts BatchedPhysics.step's own Python

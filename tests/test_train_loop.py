@@ -197,6 +197,36 @@ def test_tail_average_is_the_mean_of_the_moving_average_from_swa_start_on(tmp_pa
         evaluate_main(["average", str(run_dir), "--from", "7", "--out", str(tmp_path / "none")])
 
 
+def test_the_periodic_evaluation_runs_the_weights_a_checkpoint_would_load(tmp_path: Path) -> None:
+    from platform.learning.trainer import Trainer
+
+    evaluated = ["trainer.eval_every=1", "trainer.eval_envs=2", "trainer.eval_steps=10"]
+    cfg = _cfg(["+exp=locomotion", "logger=none", "trainer.total_frames=128", "trainer.keep_checkpoints=10",
+                "trainer.ema_decay=0.5", "trainer.swa_start=0.5", *evaluated])
+    trainer = Trainer(cfg, tmp_path / "auto")
+    trainer.run()
+    metrics = read_metrics(tmp_path / "auto")
+    # iteration 1: no tail average yet, so the moving average (what load_run(..., "1") loads); then the tail average
+    assert [m["eval/weights"] for m in metrics] == ["ema", "swa", "swa", "swa"]
+    assert [load_run(tmp_path / "auto", str(i)).weights for i in (1, 2, 3, 4)] == ["ema", "swa", "swa", "swa"]
+    assert all(m["eval/joint_rmse_rad"] == m["eval/joint_rmse_rad"] for m in metrics)
+    actor = trainer.evaluator.actor()
+    params = dict(actor.named_parameters())
+    swa = dict(zip(trainer.swa.names, trainer.swa.params))
+    shared = [n for n in params if f"actor.{n}" in swa]
+    assert shared and all(torch.equal(params[n], swa[f"actor.{n}"]) for n in shared)
+    assert any(not torch.equal(params[n], dict(trainer.ac.actor.named_parameters())[n]) for n in shared)
+    for (n, b), (_, live) in zip(actor.named_buffers(), trainer.ac.actor.named_buffers()):  # the live normalizer
+        assert torch.equal(b, live), n
+    live_run = _cfg(["+exp=locomotion", "logger=none", "trainer.ema_decay=0.5", "trainer.eval_weights=live", *evaluated])
+    train(live_run, run_dir=tmp_path / "live")
+    assert [m["eval/weights"] for m in read_metrics(tmp_path / "live")] == ["live", "live"]
+    for bad, key in (("trainer.eval_weights=ema", "ema_decay"), ("trainer.eval_weights=swa", "swa_start"),
+                     ("trainer.eval_weights=best", "trainer.eval_weights")):
+        with pytest.raises(Exception, match=key):
+            train(_cfg(["+exp=locomotion", "logger=none", bad]), run_dir=tmp_path / "bad")
+
+
 def test_a_run_without_the_average_refuses_weights_ema(tmp_path: Path) -> None:
     run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
     assert load_run(run_dir).weights == "live"

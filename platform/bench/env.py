@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Callable
@@ -285,20 +286,26 @@ class PhysicsClock:
         physics.step = clocked
 
 
-def cpu_figures(totals: dict[str, list], threads: int) -> dict[str, float]:
-    """CPU ms per policy step of each side, and the ratio they predict on an idle machine.
+def cpu_figures(totals: dict[str, list], threads: int, cpus: int) -> dict[str, float]:
+    """CPU ms per policy step of each side, the ratio they predict on an idle machine, and the most any
+    overlap of the env's work could reach.
 
     On a shared machine wall time depends on the neighbours' load; CPU time much less. If the
     env's CPU beyond raw stepping is single-threaded Python (it is: the task and TorchRL), an idle
     T-core machine would give ratio = (raw_cpu / T) / (raw_cpu / T + (env_cpu - raw_cpu)).
+    ``packing_bound_ratio``: a step takes at least its CPU time spread over every one of the ``cpus``
+    cores, so no scheme that overlaps the env's work with the physics, without doing less of it, can beat
+    raw wall time per step / (env_cpu / cpus).
     """
     env_cpu = 1e3 * totals["env"][2] / totals["env"][0]
     raw_cpu = 1e3 * totals["raw"][2] / totals["raw"][0]
+    raw_wall = 1e3 * totals["raw"][1] / totals["raw"][0]
     physics = raw_cpu / threads
     return {
         "env_cpu_ms_per_step": round(env_cpu, 3),
         "raw_cpu_ms_per_step": round(raw_cpu, 3),
         "idle_ratio_estimate": round(physics / (physics + max(env_cpu - raw_cpu, 0.0)), 4),
+        "packing_bound_ratio": round(raw_wall * cpus / env_cpu, 4),
     }
 
 
@@ -341,7 +348,7 @@ def run(args: argparse.Namespace) -> dict:
         "seconds": args.seconds,
         "rounds": args.rounds,
         "resets_per_s": round(env.resets / totals["env"][1], 1),
-        **cpu_figures(totals, args.threads),
+        **cpu_figures(totals, args.threads, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1),
         # the env's own work per policy step: main-thread CPU outside BatchedPhysics.step
         "env_main_thread_ms_outside_physics": round(1e3 * (totals["env"][3] - clock.seconds) / totals["env"][0], 3),
         # the same outside MuJoCo's C call: BatchedPhysics.step's own Python (controls, divergence flags) counted

@@ -98,6 +98,7 @@ class TrainerConfig:
     failure_sampling_decay: float = 0.9  # the per-iteration moving average of each clip's termination rate: weight on the past
     skill_lead_in_s: float = 0.0  # > 0: the skill clips start after 0 .. this many seconds of stand, as evaluated (sampler.with_lead_in)
     swa_start: float | None = None  # in [0, 1): from this training progress on, also keep the uniform average of the weights (of model_ema where kept), saved as model_swa; null: none
+    eval_weights: str = "auto"  # the weights the periodic evaluation and videos run: auto (what load_run loads: swa, else ema, else live) | live | ema | swa
 
 
 SCHEMAS: dict[str, type] = {
@@ -117,6 +118,7 @@ _CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
     ("algo", "lr_schedule"): ("adaptive", "linear", "constant"),
     ("algo", "loss_critic_type"): ("l2", "l1", "smooth_l1"),
     ("logger", "backend"): ("wandb", "csv", "none"),
+    ("trainer", "eval_weights"): ("auto", "live", "ema", "swa"),
 }
 
 _POSITIVE: dict[str, tuple[str, ...]] = {
@@ -154,6 +156,10 @@ def _check_values(group: str, typed: Any) -> None:
     if group == "trainer" and typed.swa_start is not None and not 0.0 <= typed.swa_start < 1.0:
         raise ConfigError(f"trainer.swa_start={typed.swa_start} must be in [0, 1) (the training progress the tail average "
                           "starts at) or null (no tail average)")
+    if group == "trainer" and typed.eval_weights == "ema" and typed.ema_decay == 0:
+        raise ConfigError("trainer.eval_weights=ema needs trainer.ema_decay > 0 (no moving average is kept); use auto or live")
+    if group == "trainer" and typed.eval_weights == "swa" and typed.swa_start is None:
+        raise ConfigError("trainer.eval_weights=swa needs trainer.swa_start (no tail average is kept); use auto, live or ema")
     if group == "trainer" and not 0.0 <= typed.failure_sampling_decay < 1.0:
         raise ConfigError(f"trainer.failure_sampling_decay={typed.failure_sampling_decay} must be in [0, 1)")
     if group == "trainer" and not 0 <= typed.update_nice <= 19:

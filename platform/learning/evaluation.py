@@ -5,11 +5,16 @@ steps from reference state initialization, the policy's mean action, measured wi
 evals.rollout.run_tracking + evals.metrics.tracking_metrics (logged as eval/<metric>).
 Every logger.video_every iterations: env 0 of the eval env rendered (MUJOCO_GL=egl) for
 logger.video_steps steps into <run_dir>/videos/iter_<iteration>.mp4, logged to W&B.
+Both run trainer.eval_weights' weights (default auto: the ones a checkpoint written now would
+give ``load_run`` and every bench command: the tail average once it holds an update, else the
+moving average where kept, else the live weights), on a copy of the policy with the live
+normalizer; which ones is logged as eval/weights.
 The eval env has its own seed and the global RNG is forked, so training is not perturbed.
 """
 
 from __future__ import annotations
 
+import copy
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -53,6 +58,30 @@ class Evaluator:
     def __init__(self, trainer: "Trainer", tr: TrainerConfig, lg: LoggerConfig) -> None:
         self.trainer, self.tr, self.lg = trainer, tr, lg
         self.env: EnvBase | None = None
+        self._ac = None  # the copy of the trainer's actor-critic that evaluations load their weights into
+        self.weights = "live"  # what the last evaluation or video ran
+
+    def _weights_now(self) -> str:
+        """trainer.eval_weights resolved: auto (and swa before the tail average holds an update) as load_run
+        resolves auto on a checkpoint written now."""
+        t, choice = self.trainer, self.tr.eval_weights
+        has = {"swa": t.swa is not None and t.swa.updates > 0, "ema": t.ema is not None, "live": True}
+        if choice in ("auto", "swa"):
+            choice = next(w for w in ("swa", "ema", "live") if has[w])
+        return choice
+
+    def actor(self):  # noqa: ANN201 (ProbabilisticTensorDictSequential)
+        """The actor the evaluation runs now, with :meth:`_weights_now`'s weights (sets ``self.weights``)."""
+        t = self.trainer
+        self.weights = self._weights_now()
+        if self.weights == "live":
+            return t.ac.actor
+        if self._ac is None:
+            self._ac = copy.deepcopy(t.ac)
+            self._ac.modules().eval()
+        average = t.swa if self.weights == "swa" else t.ema
+        self._ac.modules().load_state_dict(average.state_dict())  # averaged parameters, the live buffers
+        return self._ac.actor
 
     def _env(self) -> EnvBase:
         if self.env is None:
@@ -68,11 +97,11 @@ class Evaluator:
         from evals.metrics import tracking_metrics
         from evals.rollout import run_tracking
 
-        log = run_tracking(self._env(), self.trainer.ac.actor, self.tr.eval_steps, progress=False)
+        log = run_tracking(self._env(), self.actor(), self.tr.eval_steps, progress=False)
         return {f"eval/{k}": float(v) for k, v in tracking_metrics(log).items()}
 
     def video(self, iteration: int) -> Path:
-        env, actor = self._env(), self.trainer.ac.actor
+        env, actor = self._env(), self.actor()
         frames = []
         with torch.inference_mode(), set_interaction_type(InteractionType.DETERMINISTIC, thread_local=True):
             td = env.reset()
@@ -82,11 +111,15 @@ class Evaluator:
                 frames.append(render_frame(env, self.lg.video_width, self.lg.video_height))
         return write_video(frames, self.trainer.run_dir / "videos" / f"iter_{iteration:06d}.mp4")
 
-    def maybe_run(self, iteration: int, logger: Any) -> dict[str, float]:
-        out: dict[str, float] = {}
+    def maybe_run(self, iteration: int, logger: Any) -> dict[str, float | str]:
+        out: dict[str, float | str] = {}
+        evaluate = self.tr.eval_every > 0 and iteration % self.tr.eval_every == 0
+        video = self.lg.video_every > 0 and iteration % self.lg.video_every == 0
         with torch.random.fork_rng():
-            if self.tr.eval_every > 0 and iteration % self.tr.eval_every == 0:
+            if evaluate:
                 out.update(self.evaluate())
-            if self.lg.video_every > 0 and iteration % self.lg.video_every == 0:
+            if video:
                 logger.log_video(self.video(iteration), iteration)
+        if evaluate or video:
+            out["eval/weights"] = self.weights
         return out
