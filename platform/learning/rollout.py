@@ -4,7 +4,10 @@ A plain loop over ``env.step_and_maybe_reset`` (what TorchRL's Collector (SyncDa
 without its per-batch bookkeeping; `bench train` measures both). Per step: actor and critic in
 sequential mode (``ActorCritic.rollout_step``: the modules' numbers in plain tensor ops; the observation
 normalizer is frozen during a rollout; the trainer folds the whole batch into it after the PPO update,
-so collection and update see the same normalizer), step (+ partial auto-reset). For GAE, V(s_{t+1}) is
+so collection and update see the same normalizer), step (+ partial auto-reset). Each step's tensors are
+kept in per-key lists (the env and the policy write fresh tensors every step) and stacked once into the
+batch: 6 against 16 ms per collection of 24 steps for selecting, cloning and stacking whole TensorDicts
+(tests/test_train_rollout.py: the same batch, key by key). For GAE, V(s_{t+1}) is
 the next recorded value, except for a truncated env, V(final observation), and at the end, V(s_T): the
 inputs of those (the final observations and the critic states they follow) are kept during the loop
 and valued in ONE critic call after it (the parameters and the normalizer do not change in between).
@@ -13,7 +16,7 @@ and valued in ONE critic call after it (the parameters and the normalizer do not
 from __future__ import annotations
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import InteractionType, set_interaction_type
 from torchrl.envs import EnvBase
 
@@ -107,20 +110,18 @@ class Rollout:
         return td[rows] if rows is not None else td
 
     @staticmethod
-    def _next_values(frames: list[TensorDictBase], last_value: torch.Tensor, final_values: list[tuple]) -> None:
-        """Fills ("next", state_value) (B, 1) of every step: V(s_{t+1}) = the value recorded at t + 1
-        (same observation, same critic state, same parameters), except where the episode ended
-        (truncated: V(final observation), computed at that step; terminated: unused, set 0) and at
-        the last step (V(s_T), one critic call per rollout)."""
-        for t, frame in enumerate(frames):
-            value = frames[t + 1].get(keys.STATE_VALUE) if t + 1 < len(frames) else last_value
-            done = frame.get((keys.NEXT, keys.DONE)).reshape(-1, 1)
-            value = torch.where(done, torch.zeros_like(value), value)
-            rows, final = final_values[t]
+    def _next_values(values: torch.Tensor, done: torch.Tensor, last_value: torch.Tensor,
+                     final_values: list[tuple]) -> torch.Tensor:
+        """("next", state_value) (B, T, 1) of the batch's values (B, T, 1) and dones (B, T, 1): V(s_{t+1}) =
+        the value recorded at t + 1 (same observation, same critic state, same parameters), except where the
+        episode ended (truncated: V(final observation), computed at that step; terminated: unused, set 0) and
+        at the last step (V(s_T), one critic call per rollout)."""
+        following = torch.cat([values[:, 1:], last_value.unsqueeze(1)], 1)
+        following = torch.where(done, torch.zeros_like(following), following)
+        for t, (rows, final) in enumerate(final_values):
             if rows is not None:
-                value = value.clone()
-                value[rows] = final
-            frame.set((keys.NEXT, keys.STATE_VALUE), value)
+                following[rows, t] = final
+        return following
 
     @torch.no_grad()
     def collect(self) -> TensorDictBase:
@@ -135,7 +136,9 @@ class Rollout:
     def _collect(self) -> TensorDictBase:
         if self.td is None:
             self.reset()
-        td, frames, finals, inputs = self.td, [], [], []
+        td, finals, inputs = self.td, [], []
+        recorded: list = []  # the leaf keys of _ROOT_KEYS and ("next", _NEXT_KEYS) the env and policy write
+        columns: list[list[torch.Tensor]] = []  # per recorded key, its tensor at every step (fresh each step)
         for _ in range(self.steps):
             self.ac.rollout_step(td)
             step, td = self.env.step_and_maybe_reset(td)
@@ -146,13 +149,29 @@ class Rollout:
                 inputs.append(self._critic_inputs(step, rows))
             finals.append(rows)
             self.stats.add_step(nxt.get(keys.REWARD).reshape(-1), nxt.get(keys.DONE).reshape(-1), _skill_of(step))
-            root = step.select(*_ROOT_KEYS, strict=False)
-            root.set(keys.NEXT, nxt.select(*_NEXT_KEYS, strict=False))
-            frames.append(root.clone())
+            if not recorded:
+                recorded = self._recorded_keys(step)
+                columns = [[] for _ in recorded]
+            for column, key in zip(columns, recorded):
+                column.append(step.get(key))
         inputs.append(self._critic_inputs(step))
         values = self.ac.critic_values(torch.cat(inputs, 0))  # the final observations, then s_T of every env
         last = values[values.shape[0] - td.shape[0]:]
         cuts = iter(torch.split(values[: values.shape[0] - td.shape[0]], [r.numel() for r in finals if r is not None]))
-        self._next_values(frames, last, [(rows, next(cuts) if rows is not None else None) for rows in finals])
+        batch = TensorDict(batch_size=[td.shape[0], self.steps])
+        for column, key in zip(columns, recorded):  # one copy of each key's steps: the (B, T) batch
+            batch.set(key, torch.stack(column, 1))
+        batch.set((keys.NEXT, keys.STATE_VALUE), self._next_values(
+            batch.get(keys.STATE_VALUE), batch.get((keys.NEXT, keys.DONE)), last,
+            [(rows, next(cuts) if rows is not None else None) for rows in finals]))
         self.td = td
-        return torch.stack(frames, dim=1)
+        return batch
+
+    @staticmethod
+    def _recorded_keys(step: TensorDictBase) -> list:
+        """The leaf keys a batch holds: _ROOT_KEYS and ("next", _NEXT_KEYS) where the step has them (nested
+        groups such as the reward terms by their leaves), without ("next", state_value), which the batch
+        computes."""
+        root = step.select(*_ROOT_KEYS, strict=False)
+        root.set(keys.NEXT, step.get(keys.NEXT).select(*_NEXT_KEYS, strict=False).exclude(keys.STATE_VALUE))
+        return list(root.keys(include_nested=True, leaves_only=True))
