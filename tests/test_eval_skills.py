@@ -366,3 +366,30 @@ def test_bench_skills_reads_the_scenario_folder_it_is_given(tmp_path: Path) -> N
     assert longer.num_frames - plain.num_frames == pytest.approx(100, abs=20)  # one second more of stand
     with pytest.raises(ValueError, match="no .*jump.yaml"):
         skill_reference(lib, "jump", SkillCriteria.from_mapping({"scenarios": {"jump": "jump"}}), 0, str(tmp_path))
+
+
+def test_bench_skills_replay_baseline_is_the_reference_under_action_zero(tmp_path: Path) -> None:
+    from platform.bench.skills import main
+    from platform.learning.trainer import train
+
+    lib = write_skill_library(tmp_path / "library")
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=[*cfg_overrides(), "task.action_mode=residual", "task.action_scale=0.5"])
+    run = train(cfg, run_dir=tmp_path / "run", clips=list(demo_clips()))
+    scored = {which: main(["--run", str(run), "--which", which, "--trials", "2", "--library", str(lib),
+                           "--no-progress", "--replay-baseline"]) for which in ("1", "3")}
+    for skill in ("kick", "jump"):
+        for figure in ("success_rate", "fall_rate", "trials"):
+            assert f"replay_{skill}_{figure}" in scored["1"], (skill, figure)
+    # action 0 whatever the checkpoint: the replay's figures are the same at iterations 1 and 3
+    def replayed(result: dict) -> dict:  # NaN (no fall: no fall time) as None, so that equal figures compare equal
+        return {k: None if isinstance(v, float) and v != v else v for k, v in result.items() if k.startswith("replay_")}
+
+    replay = replayed(scored["1"])
+    assert replay == replayed(scored["3"])
+    assert scored["1"]["kick_pitch_deg_median"] != scored["3"]["kick_pitch_deg_median"]  # the policies' differ
+    assert json.loads((Path(run) / "bench_skills_it1.json").read_text())["replay_jump_success"] == replay["replay_jump_success"]
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        absolute = train(compose("config", overrides=cfg_overrides()), run_dir=tmp_path / "absolute", clips=list(demo_clips()))
+    with pytest.raises(SystemExit, match="residual"):
+        main(["--run", str(absolute), "--trials", "2", "--library", str(lib), "--no-progress", "--replay-baseline"])

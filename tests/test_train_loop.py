@@ -227,6 +227,28 @@ def test_the_periodic_evaluation_runs_the_weights_a_checkpoint_would_load(tmp_pa
             train(_cfg(["+exp=locomotion", "logger=none", bad]), run_dir=tmp_path / "bad")
 
 
+def test_skill_trials_during_training_are_what_bench_skills_scores(tmp_path: Path) -> None:
+    from platform.bench.skills import main as bench_skills
+    from platform.learning.evaluation import EVAL_SEED_OFFSET
+
+    run_dir = train(_cfg(["+exp=multi_skill", "logger=none", "trainer.max_minutes=null", "trainer.skills_every=2",
+                          "trainer.skills_trials=3"]), run_dir=tmp_path)
+    metrics = read_metrics(run_dir)
+    assert "skills/kick_success_rate" not in metrics[0]  # iteration 1: not due
+    logged = metrics[-1]
+    assert logged["eval/weights"] == load_run(run_dir).weights == "swa"  # multi_skill's tail average, from progress 0.5
+    # the same trials, scored the way the bench scores the checkpoint written at that iteration
+    scored = bench_skills(["--run", str(run_dir), "--trials", "3", "--seed", str(EVAL_SEED_OFFSET), "--no-progress"])
+    for skill in ("kick", "jump"):
+        assert logged[f"skills/{skill}_trials"] == 3
+        for figure in ("success_rate", "fall_rate"):
+            assert logged[f"skills/{skill}_{figure}"] == scored[f"{skill}_{figure}"], (skill, figure)
+    assert logged["skills/kick_pitch_deg_median"] == pytest.approx(scored["kick_pitch_deg_median"])
+    assert logged["skills/jump_forward_m_median"] == pytest.approx(scored["jump_forward_m_median"])
+    with pytest.raises(Exception, match="trainer.skills_every"):
+        train(_cfg(["+exp=multi_skill", "logger=none", "trainer.skills_every=-1"]), run_dir=tmp_path / "bad")
+
+
 def test_a_run_without_the_average_refuses_weights_ema(tmp_path: Path) -> None:
     run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
     assert load_run(run_dir).weights == "live"

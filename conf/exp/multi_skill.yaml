@@ -13,4 +13,5 @@ trainer:
   total_frames: 100000000
   max_minutes: 120
   ema_decay: 0.99  # the policy's weights averaged per iteration; the checkpoints' model_ema (runs E, F: README)
+  skills_every: 500  # kick and jump trials from stand every 500 iterations (about 5 minutes; 5-10 s each), as bench skills runs them: skills/kick_success_rate, skills/jump_forward_m_median, ... on the dashboard
   swa_start: 0.5  # the second half's uniform average of model_ema, which evaluation loads: run P's last checkpoint kicked 54/100 and jumped 34/100, the average of its second half 93 and 100; run Q with it: kick 95, jump 100 (platform/learning/README.md "Tail average", run Q)

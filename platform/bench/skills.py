@@ -10,7 +10,8 @@ temp file + rename) and RUN_DIR/bench_skills.png (each skill's measured quantiti
 median and 10-90 % band of the trials, the reference, the threshold); the last line printed is
 the same JSON object. ``--which N`` (an earlier checkpoint) writes RUN_DIR/bench_skills_it<N>.json
 and .png instead, so the last checkpoint's figures are never overwritten; a seed other than 0 and
-``--weights live|ema|swa`` add ``_seed<S>`` and ``_<weights>`` to the names. ``--weights`` (default
+``--weights live|ema|swa`` add ``_seed<S>`` and ``_<weights>`` to the names. ``--replay-baseline`` adds the
+same trials with action 0 as ``replay_<figure>`` (residual action mode: the reference replayed through the PD loop). ``--weights`` (default
 auto) picks the checkpoint's tail average of the weights where it holds one (trainer.swa_start), else
 its moving average where the run kept one (trainer.ema_decay > 0), else its live weights.
 
@@ -75,6 +76,9 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--randomization-set", action="append", default=[], metavar="KEY=VALUE",
                    help="change one entry of the preset (repeatable), e.g. friction=[0.4,0.5] or push.enabled=false: "
                         "which randomization a skill is sensitive to")
+    p.add_argument("--replay-baseline", action="store_true",
+                   help="also the same trials with action 0 (residual mode: the reference replayed through the PD loop), "
+                        "as replay_<figure>: what the policy adds to the reference")
     p.add_argument("--library", type=Path, default=None, help="motion library folder (default: the run's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. skills.kick_pitch_deg=30")
@@ -126,6 +130,19 @@ def run_skill(run: Any, skill: str, reference: Any, criteria: SkillCriteria, *, 
 
     log = track_reference(run, reference, num_envs=trials, seed=seed, randomization=randomization, progress=progress)
     return skill_trials(skill, log, reference, criteria), log
+
+
+def replay_run(run: Any) -> Any:
+    """``run`` with action 0 as its actor: in residual action mode, the reference replayed through the PD loop
+    (the replay baseline of ``bench learn --replay-baseline``)."""
+    import dataclasses
+
+    from platform.bench.learn import _zero_action
+
+    if run.loaded.cfg.task.action_mode != "residual":
+        raise SystemExit(f"bench skills: --replay-baseline needs task.action_mode=residual (run {run.path}: "
+                         f"{run.loaded.cfg.task.action_mode})")
+    return dataclasses.replace(run, loaded=dataclasses.replace(run.loaded, actor=_zero_action))
 
 
 def skill_curves(skill: str, series: Series, reference: Any) -> dict[str, np.ndarray]:
@@ -223,6 +240,12 @@ def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria
         summary = summarize(trials, criteria)
         print(f"[iteration {run.loaded.iteration}] " + _line(summary, skill), flush=True)
         result.update(summary)
+        if getattr(args, "replay_baseline", False):
+            replay, _ = run_skill(replay_run(run), skill, reference, criteria, trials=args.trials, seed=args.seed,
+                                  randomization=randomization, progress=not args.no_progress)
+            replayed = summarize(replay, criteria)
+            print("[replay, action 0] " + _line(replayed, skill), flush=True)
+            result.update({f"replay_{k}": v for k, v in replayed.items() if "_ref_" not in k})
     if plot is not None:
         plot_skills(logs, criteria, plot)
     return result, lib

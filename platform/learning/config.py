@@ -98,6 +98,8 @@ class TrainerConfig:
     failure_sampling_decay: float = 0.9  # the per-iteration moving average of each clip's termination rate: weight on the past
     skill_lead_in_s: float = 0.0  # > 0: the skill clips start after 0 .. this many seconds of stand, as evaluated (sampler.with_lead_in)
     swa_start: float | None = None  # in [0, 1): from this training progress on, also keep the uniform average of the weights (of model_ema where kept), saved as model_swa; null: none
+    skills_every: int = 0  # iterations between skill trials (bench skills' protocol: kick and jump from stand), logged as skills/...; 0: never
+    skills_trials: int = 32  # trials per skill at each skills_every
     eval_weights: str = "auto"  # the weights the periodic evaluation and videos run: auto (what load_run loads: swa, else ema, else live) | live | ema | swa
 
 
@@ -124,7 +126,7 @@ _CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
 _POSITIVE: dict[str, tuple[str, ...]] = {
     "model": ("hidden_size", "num_layers", "std_init", "std_final"),
     "algo": ("epochs", "minibatches", "lr", "desired_kl", "max_grad_norm"),
-    "trainer": ("total_frames", "rollout_steps", "checkpoint_every", "keep_checkpoints", "eval_envs", "eval_steps"),
+    "trainer": ("total_frames", "rollout_steps", "checkpoint_every", "keep_checkpoints", "eval_envs", "eval_steps", "skills_trials"),
 }
 
 
@@ -156,6 +158,8 @@ def _check_values(group: str, typed: Any) -> None:
     if group == "trainer" and typed.swa_start is not None and not 0.0 <= typed.swa_start < 1.0:
         raise ConfigError(f"trainer.swa_start={typed.swa_start} must be in [0, 1) (the training progress the tail average "
                           "starts at) or null (no tail average)")
+    if group == "trainer" and not typed.skills_every >= 0:
+        raise ConfigError(f"trainer.skills_every={typed.skills_every} must be >= 0 (0: no skill trials during training)")
     if group == "trainer" and typed.eval_weights == "ema" and typed.ema_decay == 0:
         raise ConfigError("trainer.eval_weights=ema needs trainer.ema_decay > 0 (no moving average is kept); use auto or live")
     if group == "trainer" and typed.eval_weights == "swa" and typed.swa_start is None:

@@ -5,7 +5,11 @@ steps from reference state initialization, the policy's mean action, measured wi
 evals.rollout.run_tracking + evals.metrics.tracking_metrics (logged as eval/<metric>).
 Every logger.video_every iterations: env 0 of the eval env rendered (MUJOCO_GL=egl) for
 logger.video_steps steps into <run_dir>/videos/iter_<iteration>.mp4, logged to W&B.
-Both run trainer.eval_weights' weights (default auto: the ones a checkpoint written now would
+Every trainer.skills_every iterations: trainer.skills_trials trials of each skill the run trains (kick,
+jump) from stand, as ``python -m platform.bench skills --trials N --seed S`` runs them (S = the run's
+seed + EVAL_SEED_OFFSET, randomization ``paper``, the thresholds of conf/evaluate.yaml ``skills``), logged as
+skills/<skill>_<figure> (success_rate, fall_rate, the measures' medians and 10th percentiles).
+All three run trainer.eval_weights' weights (default auto: the ones a checkpoint written now would
 give ``load_run`` and every bench command: the tail average once it holds an update, else the
 moving average where kept, else the live weights), on a copy of the policy with the live
 normalizer; which ones is logged as eval/weights.
@@ -15,6 +19,7 @@ The eval env has its own seed and the global RNG is forked, so training is not p
 from __future__ import annotations
 
 import copy
+import logging
 import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -30,6 +35,8 @@ if TYPE_CHECKING:
     from platform.learning.trainer import Trainer
 
 EVAL_SEED_OFFSET = 7_777_777
+CONF = Path(__file__).resolve().parents[2] / "conf"
+log = logging.getLogger(__name__)
 
 
 def render_frame(env: EnvBase, width: int, height: int) -> np.ndarray:
@@ -59,6 +66,7 @@ class Evaluator:
         self.trainer, self.tr, self.lg = trainer, tr, lg
         self.env: EnvBase | None = None
         self._ac = None  # the copy of the trainer's actor-critic that evaluations load their weights into
+        self._skills: tuple[Any, dict[str, Any]] | None = None  # trainer.skills_every: criteria and references
         self.weights = "live"  # what the last evaluation or video ran
 
     def _weights_now(self) -> str:
@@ -93,6 +101,51 @@ class Evaluator:
             policy_transforms(self.env, t.ac)
         return self.env
 
+    def _skill_references(self) -> tuple[Any, dict[str, Any]]:
+        """(criteria, {skill: scenario reference}) of the skills the run trains whose clip its library has."""
+        if self._skills is None:
+            from omegaconf import OmegaConf
+
+            from evals.skills import SKILLS, SkillCriteria
+            from platform.bench.skills import skill_reference
+            from platform.motion import library
+
+            conf = OmegaConf.load(CONF / "evaluate.yaml")
+            criteria = SkillCriteria.from_mapping(conf.get("skills"))
+            t = self.trainer
+            motion = t.cfg.get("motion") or {}
+            lib = None if motion.get("demo", False) else library.load_library(library.run_library(motion, progress=False))
+            weights = dict((t.cfg.get("trainer") or {}).get("skill_weights") or {})
+            trained = [s for s in SKILLS if not weights or float(weights.get(s, 0.0)) > 0.0]
+            missing = [s for s in trained if lib is None or s not in lib.clips]
+            if missing:
+                log.warning("trainer.skills_every: the motion library has no %s clip: no skill trials for it", missing)
+            refs = {s: skill_reference(lib, s, criteria, int(conf.get("scenario_seed", 0)), conf.get("scenario_dir"))
+                    for s in trained if s not in missing}
+            self._skills = (criteria, refs)
+        return self._skills
+
+    def skills(self) -> dict[str, float]:
+        """trainer.skills_trials trials of each trained skill (module docstring): skills/<skill>_<figure>."""
+        from evals.closed_loop import PolicyRun, track_reference
+        from evals.skills import skill_trials, summarize
+        from platform.learning.checkpoint import LoadedRun, randomization_preset
+
+        t = self.trainer
+        criteria, refs = self._skill_references()
+        actor = self.actor()
+        loaded = LoadedRun(cfg=t.cfg, actor=actor, ac=t.ac if self.weights == "live" else self._ac, frames=t.frames,
+                           iteration=t.iteration, path=t.run_dir, weights=self.weights)
+        run = PolicyRun(name=t.run_dir.name, path=t.run_dir, horizon=int(t.cfg.reference.horizon), seed=t.seed, loaded=loaded)
+        out: dict[str, float] = {}
+        for skill, reference in refs.items():
+            log_ = track_reference(run, reference, num_envs=self.tr.skills_trials, seed=t.seed + EVAL_SEED_OFFSET,
+                                   randomization=randomization_preset("paper"), progress=False)
+            summary = summarize(skill_trials(skill, log_, reference, criteria), criteria)
+            out.update({f"skills/{k}": float(v) for k, v in summary.items()
+                        if isinstance(v, (int, float)) and not isinstance(v, bool) and "_ref_" not in k})
+        return out
+
     def evaluate(self) -> dict[str, float]:
         from evals.metrics import tracking_metrics
         from evals.rollout import run_tracking
@@ -115,11 +168,14 @@ class Evaluator:
         out: dict[str, float | str] = {}
         evaluate = self.tr.eval_every > 0 and iteration % self.tr.eval_every == 0
         video = self.lg.video_every > 0 and iteration % self.lg.video_every == 0
+        skills = self.tr.skills_every > 0 and iteration % self.tr.skills_every == 0
         with torch.random.fork_rng():
             if evaluate:
                 out.update(self.evaluate())
+            if skills:
+                out.update(self.skills())
             if video:
                 logger.log_video(self.video(iteration), iteration)
-        if evaluate or video:
+        if evaluate or video or skills:
             out["eval/weights"] = self.weights
         return out

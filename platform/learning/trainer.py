@@ -153,7 +153,7 @@ class Trainer:
         # trainer.swa_start: the uniform average of the weights (of the EMA's, where kept) from that progress on
         source = (lambda: self.ema.params) if self.ema is not None else None
         self.swa = WeightAverage(self.ac.modules(), None, source) if self.tr.swa_start is not None else None
-        self.evaluator = Evaluator(self, self.tr, self.typed["logger"]) if self.tr.eval_every > 0 or self.typed["logger"].video_every > 0 else None
+        self.evaluator = Evaluator(self, self.tr, self.typed["logger"]) if self.tr.eval_every > 0 or self.tr.skills_every > 0 or self.typed["logger"].video_every > 0 else None
 
     @staticmethod
     def _seed_all(seed: int) -> None:
