@@ -389,6 +389,13 @@ def test_bench_skills_replay_baseline_is_the_reference_under_action_zero(tmp_pat
     assert replay == replayed(scored["3"])
     assert scored["1"]["kick_pitch_deg_median"] != scored["3"]["kick_pitch_deg_median"]  # the policies' differ
     assert json.loads((Path(run) / "bench_skills_it1.json").read_text())["replay_jump_success"] == replay["replay_jump_success"]
+    # a curve scores the replay once, with its first checkpoint
+    main(["--run", str(run), "--every", "1", "--select", "--trials", "2", "--library", str(lib), "--no-progress",
+          "--replay-baseline"])
+    assert json.loads((Path(run) / "best_checkpoint.json").read_text())["iteration"] in (2, 3)  # the replay is no candidate
+    rows = json.loads((Path(run) / "bench_skills_curve.json").read_text())["rows"]
+    assert [r["iteration"] for r in rows] == [1, 2, 3]
+    assert replayed(rows[0]) == replay and not any(k.startswith("replay_") for r in rows[1:] for k in r)
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         absolute = train(compose("config", overrides=cfg_overrides()), run_dir=tmp_path / "absolute", clips=list(demo_clips()))
     with pytest.raises(SystemExit, match="residual"):

@@ -267,7 +267,10 @@ def plot_curve(rows: list[dict[str, Any]], required_rate: float, path: Path) -> 
     frames = np.array([r["frames"] for r in rows], dtype=float) / 1e6
     for skill in SKILLS:
         if f"{skill}_success_rate" in rows[0]:
-            ax.plot(frames, [r[f"{skill}_success_rate"] for r in rows], "o-", label=skill)
+            line, = ax.plot(frames, [r[f"{skill}_success_rate"] for r in rows], "o-", label=skill)
+            if f"replay_{skill}_success_rate" in rows[0]:  # --replay-baseline: action 0, the same at every checkpoint
+                ax.axhline(rows[0][f"replay_{skill}_success_rate"], color=line.get_color(), ls=":", lw=1.5,
+                           label=f"{skill}, replay (action 0)")
     ax.axhline(required_rate, color="k", ls="--", lw=1, label=f"required {required_rate:.2f}")
     ax.set(xlabel="training frames (M)", ylabel="success rate", ylim=(-0.03, 1.03),
            title=f"{Path(rows[0]['run']).name}: {rows[0]['trials']} trials per checkpoint, seed {rows[0]['seed']}")
@@ -282,7 +285,7 @@ def select_best(rows: list[dict[str, Any]], alternatives: Sequence[dict[str, Any
     (frames >= half the last row's) and the ``alternatives`` there (the same checkpoints under other weights:
     their moving average where the rows scored the tail average), the one whose lowest skill success rate is
     highest; ties go to the later checkpoint, then to the row's weights over an alternative's."""
-    skills = sorted(k[: -len("_success_rate")] for k in rows[0] if k.endswith("_success_rate"))
+    skills = sorted(k[: -len("_success_rate")] for k in rows[0] if k.endswith("_success_rate") and not k.startswith("replay_"))
     eligible = [r for r in [*rows, *alternatives] if r["frames"] >= rows[-1]["frames"] / 2]
     best = max(eligible, key=lambda r: (min(r[f"{s}_success_rate"] for s in skills), r["iteration"]))
     return {"iteration": best["iteration"], "frames": best["frames"], "weights": best.get("weights", "live"),
@@ -319,9 +322,10 @@ def main(argv: Sequence[str]) -> dict[str, Any]:
         if not iterations:
             raise FileNotFoundError(f"--run {run_dir}: no checkpoints under {run_dir / 'checkpoints'}")
         rows, alternatives, lib = [], [], None
-        as_ema = argparse.Namespace(**{**vars(args), "weights": "ema"})
+        as_ema = argparse.Namespace(**{**vars(args), "weights": "ema", "replay_baseline": False})
+        once = argparse.Namespace(**{**vars(args), "replay_baseline": False})  # the replay does not change: scored once
         for i in curve_iterations(iterations, args.every):
-            row, lib = score_checkpoint(args, cfg, criteria, str(i), lib)
+            row, lib = score_checkpoint(args if not rows else once, cfg, criteria, str(i), lib)
             rows.append(row)
             if args.select and args.weights == "auto" and row["weights"] == "swa":
                 # a tail average lags a skill learned late in it: its moving average is a candidate too
@@ -338,7 +342,7 @@ def main(argv: Sequence[str]) -> dict[str, Any]:
                   f"written to {run_dir / 'best_checkpoint.json'}")
         result = rows[-1]
         print(json.dumps({"checkpoints": len(rows), **{k: [r[k] for r in rows] for k in rows[0]
-                                                        if k == "iteration" or k.endswith("_success")}}))
+                                                        if k == "iteration" or (k.endswith("_success") and not k.startswith("replay_"))}}))
         return result
     stem = {"last": "bench_skills", "best": "bench_skills_best"}.get(args.which, f"bench_skills_it{args.which}")
     stem += output_suffix(args)
