@@ -101,7 +101,7 @@ class Evaluator:
             policy_transforms(self.env, t.ac)
         return self.env
 
-    def _skill_references(self) -> tuple[Any, dict[str, Any]]:
+    def _skill_references(self, run: Any) -> tuple[Any, dict[str, Any]]:
         """(criteria, {skill: scenario reference}) of the skills the run trains whose clip its library has."""
         if self._skills is None:
             from omegaconf import OmegaConf
@@ -115,8 +115,7 @@ class Evaluator:
             t = self.trainer
             motion = t.cfg.get("motion") or {}
             lib = None if motion.get("demo", False) else library.load_library(library.run_library(motion, progress=False))
-            weights = dict((t.cfg.get("trainer") or {}).get("skill_weights") or {})
-            trained = [s for s in SKILLS if not weights or float(weights.get(s, 0.0)) > 0.0]
+            trained = [s for s in SKILLS if run.trained_on(s)]  # bench skills' rule (evals.closed_loop.PolicyRun)
             missing = [s for s in trained if lib is None or s not in lib.clips]
             if missing:
                 log.warning("trainer.skills_every: the motion library has no %s clip: no skill trials for it", missing)
@@ -132,11 +131,11 @@ class Evaluator:
         from platform.learning.checkpoint import LoadedRun, randomization_preset
 
         t = self.trainer
-        criteria, refs = self._skill_references()
         actor = self.actor()
         loaded = LoadedRun(cfg=t.cfg, actor=actor, ac=t.ac if self.weights == "live" else self._ac, frames=t.frames,
                            iteration=t.iteration, path=t.run_dir, weights=self.weights)
         run = PolicyRun(name=t.run_dir.name, path=t.run_dir, horizon=int(t.cfg.reference.horizon), seed=t.seed, loaded=loaded)
+        criteria, refs = self._skill_references(run)
         out: dict[str, float] = {}
         for skill, reference in refs.items():
             log_ = track_reference(run, reference, num_envs=self.tr.skills_trials, seed=t.seed + EVAL_SEED_OFFSET,
