@@ -22,6 +22,7 @@ import os
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 from hydra import compose, initialize_config_dir
 
@@ -33,6 +34,7 @@ from platform.learning.trainer import read_metrics, train
 
 REPO = Path(__file__).resolve().parents[2]
 PROTOCOLS = ("continue", "clip-end")
+SMOOTHING = 50  # iterations in the trailing mean drawn over each per-iteration curve
 CURVE_KEYS = ("reward", "reward/r_j", "reward/r_v", "episode_length", "eval/fall_rate", "eval/joint_rmse_rad")
 
 
@@ -127,30 +129,72 @@ def _skills_in(rows: list[dict]) -> list[str]:
     return sorted({k.split("/")[0] for m in rows for k in m if k.endswith("/reward/r_j") and k.count("/") == 2})
 
 
+def trailing_mean(values: np.ndarray, window: int) -> np.ndarray:
+    """Mean of each value and the up to ``window - 1`` before it: (N,) -> (N,)."""
+    sums = np.cumsum(np.concatenate([[0.0], values]))
+    counts = np.minimum(np.arange(1, len(values) + 1), window)
+    return (sums[1:] - sums[np.arange(len(values)) + 1 - counts]) / counts
+
+
+def _trial_skills_in(rows: list[dict]) -> list[str]:
+    """Skills with in-training trials from stand in the metrics (skills/<skill>_success_rate)."""
+    suffix = "_success_rate"
+    return sorted({k[len("skills/"):-len(suffix)] for m in rows for k in m if k.startswith("skills/") and k.endswith(suffix)})
+
+
+def _required_rate() -> float:
+    """The success rate a skill must reach (conf/evaluate.yaml skills.required_rate, as bench skills reads it)."""
+    from omegaconf import OmegaConf
+
+    from evals.skills import SkillCriteria
+
+    return SkillCriteria.from_mapping(OmegaConf.load(REPO / "conf" / "evaluate.yaml").get("skills")).required_rate
+
+
+def curve_panels(rows: list[dict]) -> list[tuple[str, list[tuple[str, str | None]]]]:
+    """The learning curve's panels, (title, [(metrics key, label)]): CURVE_KEYS; for a multi-skill run each
+    skill's episode return, r_j and episode length; where the run logged them (trainer.skills_every), the
+    success and fall rates of the trials from stand."""
+    panels = [(key, [(key, None)]) for key in CURVE_KEYS]
+    skills = _skills_in(rows)
+    if len(skills) > 1:
+        panels += [(f"{name} per skill", [(f"{s}/{key}", s) for s in skills])
+                   for key, name in (("episode_return", "episode return"), ("reward/r_j", "r_j"),
+                                     ("episode_length", "episode length"))]
+    trials = _trial_skills_in(rows)
+    if trials:
+        panels += [(f"from stand: {name} (skills_every)", [(f"skills/{s}_{key}", s) for s in trials])
+                   for key, name in (("success_rate", "success rate"), ("fall_rate", "fall rate"))]
+    return panels
+
+
 def plot_curve(run_dir: Path) -> Path:
     """<run_dir>/learning_curve.png: training reward, tracking terms and eval figures vs frames,
-    plus, for a multi-skill run, each skill's episode return and joint-tracking term r_j."""
+    plus, for a multi-skill run, each skill's episode return and joint-tracking term r_j, and where the run
+    logged them (trainer.skills_every), the success and fall rates of the trials from stand."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     rows = read_metrics(run_dir)
-    skills = _skills_in(rows)
-    nrows = 3 if len(skills) > 1 else 2
-    fig, axes = plt.subplots(nrows, 3, figsize=(13, 3.25 * nrows))
-    panels = [[(key, key)] for key in CURVE_KEYS]
-    if nrows == 3:
-        panels += [[(f"{s}/episode_return", s) for s in skills], [(f"{s}/reward/r_j", s) for s in skills],
-                   [(f"{s}/episode_length", s) for s in skills]]
-    titles = list(CURVE_KEYS) + ["episode return per skill", "r_j per skill", "episode length per skill"]
+    titles, panels = zip(*curve_panels(rows))
+    required = _required_rate() if any(t.startswith("from stand") for t in titles) else None
+    nrows = -(-len(panels) // 3)
+    fig, axes = plt.subplots(nrows, 3, figsize=(13, 3.25 * nrows), squeeze=False)
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
     for ax, series, title in zip(axes.flat, panels, titles):
-        for key, label in series:
-            pts = [(m["frames"], m[key]) for m in rows if key in m]
-            if pts:
-                ax.plot([p[0] for p in pts], [p[1] for p in pts], marker="." if key.startswith("eval/") else None,
-                        label=label if len(series) > 1 else None)
-        if len(series) > 1:
+        if title.startswith("from stand: success"):
+            ax.axhline(required, color="k", ls="--", lw=1, label=f"required {required:.2f}")
+        for i, (key, label) in enumerate(series):
+            pts = np.array([(m["frames"], m[key]) for m in rows if key in m], dtype=float).reshape(-1, 2)
+            if key.startswith(("eval/", "skills/")):  # periodic figures: every point
+                ax.plot(pts[:, 0], pts[:, 1], marker=".", label=label)
+            elif len(pts):  # per-iteration figures: faint, under their trailing mean
+                ax.plot(pts[:, 0], pts[:, 1], color=f"C{i}", alpha=0.2, lw=0.6)
+                ax.plot(pts[:, 0], trailing_mean(pts[:, 1], SMOOTHING), color=f"C{i}", label=label)
+        if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
         ax.set_title(title)
         ax.set_xlabel("frames")

@@ -1,0 +1,55 @@
+"""bench learn's learning curve: its panels, the trailing mean over per-iteration figures, the picture."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from platform.bench.learn import CURVE_KEYS, SMOOTHING, curve_panels, plot_curve, trailing_mean
+
+
+def test_trailing_mean_is_the_mean_of_each_value_and_the_ones_before_it() -> None:
+    # window 2: 1, (1+2)/2, (2+3)/2, ...; window 3 at the start averages what there is: 1, 1.5, 2, 3, 4
+    np.testing.assert_allclose(trailing_mean(np.array([1.0, 2, 3, 4, 5]), 2), [1.0, 1.5, 2.5, 3.5, 4.5])
+    np.testing.assert_allclose(trailing_mean(np.array([1.0, 2, 3, 4, 5]), 3), [1.0, 1.5, 2.0, 3.0, 4.0])
+    np.testing.assert_allclose(trailing_mean(np.array([4.0]), SMOOTHING), [4.0])
+
+
+def _rows(skill_trials: bool) -> list[dict]:
+    rows = []
+    for it in range(120):
+        row = {"iteration": it, "frames": 6144 * (it + 1), "reward": 0.3 + 0.001 * it, "reward/r_j": 0.2,
+               "reward/r_v": 0.4, "episode_length": 100.0}
+        for skill in ("locomotion", "kick", "jump"):
+            row.update({f"{skill}/episode_return": 50.0, f"{skill}/reward/r_j": 0.2, f"{skill}/episode_length": 90.0})
+        if it % 40 == 0:
+            row.update({"eval/fall_rate": 0.0, "eval/joint_rmse_rad": 0.1})
+            if skill_trials:
+                row.update({"skills/kick_success_rate": it / 120, "skills/kick_fall_rate": 0.1,
+                            "skills/jump_success_rate": 1.0, "skills/jump_fall_rate": 0.0})
+        rows.append(row)
+    return rows
+
+
+def test_a_run_with_skill_trials_gets_their_success_and_fall_rate_panels(tmp_path: Path) -> None:
+    without = curve_panels(_rows(skill_trials=False))
+    assert [title for title, _ in without[: len(CURVE_KEYS)]] == list(CURVE_KEYS)
+    assert len(without) == len(CURVE_KEYS) + 3  # multi-skill: return, r_j and length per skill
+    with_trials = dict(curve_panels(_rows(skill_trials=True)))
+    assert with_trials["from stand: success rate (skills_every)"] == [
+        ("skills/jump_success_rate", "jump"), ("skills/kick_success_rate", "kick")]
+    assert with_trials["from stand: fall rate (skills_every)"] == [
+        ("skills/jump_fall_rate", "jump"), ("skills/kick_fall_rate", "kick")]
+
+    heights = {}
+    for trials in (False, True):
+        run = tmp_path / f"run_{trials}"
+        run.mkdir()
+        (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in _rows(trials)))
+        with Image.open(plot_curve(run)) as image:
+            heights[trials] = image.size[1]
+        assert not list(run.glob("*.tmp.png"))  # written whole, then renamed
+    assert heights[True] > 1.25 * heights[False]  # a fourth row of panels
