@@ -28,6 +28,7 @@ FR_NAMES = ("FR abduction", "FR hip (thigh)", "FR knee (calf)")
 LEG_NAMES = ("FR", "FL", "HR", "HL")
 METRIC_LABELS = {"velocity": "velocity RMSE (m/s)", "joint": "joint RMSE (rad)", "posture": "posture RMSE (rad)"}
 BIN_COLORS = ("tab:green", "tab:orange", "tab:red", "tab:gray")
+CURVE_SMOOTHING = 50  # iterations in the trailing mean drawn over a per-iteration training curve
 
 
 def save_figure(fig: plt.Figure, path: Path) -> Path:
@@ -177,7 +178,8 @@ def fig5_gait(ev: ScenarioEval, path: Path) -> Path:
 
 
 def fig6_learning(curves: dict[str, list[dict[str, float]]], skills: Sequence[str], path: Path) -> Path:
-    """Fig. 6: learning curves (per-skill episode return, or mean reward) against frames, per run."""
+    """Fig. 6: learning curves (per-skill episode return, or mean reward) against frames, per run, each under
+    its CURVE_SMOOTHING-iteration trailing mean."""
     fig, axes = plt.subplots(1, len(skills), figsize=(4.5 * len(skills), 3.5), squeeze=False, layout="constrained")
     for ax, skill in zip(axes[0], skills):
         for i, (run, rows) in enumerate(curves.items()):  # one colour per run in every panel
@@ -186,7 +188,7 @@ def fig6_learning(curves: dict[str, list[dict[str, float]]], skills: Sequence[st
             if not pts:
                 continue
             x, y = np.array(pts).T
-            ax.plot(x, _smooth(y), label=run, color=f"C{i % 10}")
+            ax.plot(x, trailing_mean(y), label=run, color=f"C{i % 10}")
         ax.set(xlabel="frames", ylabel="episode return", title=skill)
         ax.grid(alpha=0.3)
         if ax.lines:
@@ -194,9 +196,9 @@ def fig6_learning(curves: dict[str, list[dict[str, float]]], skills: Sequence[st
     return save_figure(fig, path)
 
 
-def _smooth(y: np.ndarray, width: int = 5) -> np.ndarray:
-    if y.size < width:
-        return y
-    kernel = np.ones(width) / width
-    padded = np.concatenate([np.full(width - 1, y[0]), y])
-    return np.convolve(padded, kernel, mode="valid")
+def trailing_mean(values: np.ndarray, window: int = CURVE_SMOOTHING) -> np.ndarray:
+    """Mean of each value and the up to ``window - 1`` before it (fewer at the start): (N,) -> (N,)."""
+    values = np.asarray(values, dtype=float)
+    sums = np.cumsum(np.concatenate([[0.0], values]))
+    counts = np.minimum(np.arange(1, len(values) + 1), window)
+    return (sums[1:] - sums[np.arange(len(values)) + 1 - counts]) / counts

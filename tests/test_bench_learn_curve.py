@@ -1,4 +1,4 @@
-"""bench learn's learning curve: its panels, the trailing mean over per-iteration figures, the picture."""
+"""bench learn's learning curve: its panels, the trailing mean over per-iteration figures (evals.figures), the picture."""
 
 from __future__ import annotations
 
@@ -8,14 +8,15 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from platform.bench.learn import CURVE_KEYS, SMOOTHING, curve_panels, plot_curve, trailing_mean
+from evals.figures import CURVE_SMOOTHING, trailing_mean
+from platform.bench.learn import CURVE_KEYS, curve_panels, plot_curve
 
 
 def test_trailing_mean_is_the_mean_of_each_value_and_the_ones_before_it() -> None:
     # window 2: 1, (1+2)/2, (2+3)/2, ...; window 3 at the start averages what there is: 1, 1.5, 2, 3, 4
     np.testing.assert_allclose(trailing_mean(np.array([1.0, 2, 3, 4, 5]), 2), [1.0, 1.5, 2.5, 3.5, 4.5])
     np.testing.assert_allclose(trailing_mean(np.array([1.0, 2, 3, 4, 5]), 3), [1.0, 1.5, 2.0, 3.0, 4.0])
-    np.testing.assert_allclose(trailing_mean(np.array([4.0]), SMOOTHING), [4.0])
+    np.testing.assert_allclose(trailing_mean(np.array([4.0]), CURVE_SMOOTHING), [4.0])
 
 
 def _rows(skill_trials: bool) -> list[dict]:
@@ -51,5 +52,5 @@ def test_a_run_with_skill_trials_gets_their_success_and_fall_rate_panels(tmp_pat
         (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in _rows(trials)))
         with Image.open(plot_curve(run)) as image:
             heights[trials] = image.size[1]
-        assert not list(run.glob("*.tmp.png"))  # written whole, then renamed
+        assert not list(run.glob("*.tmp"))  # written whole, then renamed
     assert heights[True] > 1.25 * heights[False]  # a fourth row of panels

@@ -34,7 +34,6 @@ from platform.learning.trainer import read_metrics, train
 
 REPO = Path(__file__).resolve().parents[2]
 PROTOCOLS = ("continue", "clip-end")
-SMOOTHING = 50  # iterations in the trailing mean drawn over each per-iteration curve
 CURVE_KEYS = ("reward", "reward/r_j", "reward/r_v", "episode_length", "eval/fall_rate", "eval/joint_rmse_rad")
 
 
@@ -129,13 +128,6 @@ def _skills_in(rows: list[dict]) -> list[str]:
     return sorted({k.split("/")[0] for m in rows for k in m if k.endswith("/reward/r_j") and k.count("/") == 2})
 
 
-def trailing_mean(values: np.ndarray, window: int) -> np.ndarray:
-    """Mean of each value and the up to ``window - 1`` before it: (N,) -> (N,)."""
-    sums = np.cumsum(np.concatenate([[0.0], values]))
-    counts = np.minimum(np.arange(1, len(values) + 1), window)
-    return (sums[1:] - sums[np.arange(len(values)) + 1 - counts]) / counts
-
-
 def _trial_skills_in(rows: list[dict]) -> list[str]:
     """Skills with in-training trials from stand in the metrics (skills/<skill>_success_rate)."""
     suffix = "_success_rate"
@@ -172,10 +164,9 @@ def plot_curve(run_dir: Path) -> Path:
     """<run_dir>/learning_curve.png: training reward, tracking terms and eval figures vs frames,
     plus, for a multi-skill run, each skill's episode return and joint-tracking term r_j, and where the run
     logged them (trainer.skills_every), the success and fall rates of the trials from stand."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
+    from evals.figures import save_figure, trailing_mean
 
     rows = read_metrics(run_dir)
     titles, panels = zip(*curve_panels(rows))
@@ -193,19 +184,14 @@ def plot_curve(run_dir: Path) -> Path:
                 ax.plot(pts[:, 0], pts[:, 1], marker=".", label=label)
             elif len(pts):  # per-iteration figures: faint, under their trailing mean
                 ax.plot(pts[:, 0], pts[:, 1], color=f"C{i}", alpha=0.2, lw=0.6)
-                ax.plot(pts[:, 0], trailing_mean(pts[:, 1], SMOOTHING), color=f"C{i}", label=label)
+                ax.plot(pts[:, 0], trailing_mean(pts[:, 1]), color=f"C{i}", label=label)
         if ax.get_legend_handles_labels()[0]:
             ax.legend(fontsize=8)
         ax.set_title(title)
         ax.set_xlabel("frames")
         ax.grid(alpha=0.3)
     fig.tight_layout()
-    path = run_dir / "learning_curve.png"
-    tmp = run_dir / "learning_curve.tmp.png"
-    fig.savefig(tmp, dpi=90)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    return save_figure(fig, run_dir / "learning_curve.png")
 
 
 def main(argv: list[str]) -> None:
