@@ -400,3 +400,34 @@ def test_bench_skills_replay_baseline_is_the_reference_under_action_zero(tmp_pat
         absolute = train(compose("config", overrides=cfg_overrides()), run_dir=tmp_path / "absolute", clips=list(demo_clips()))
     with pytest.raises(SystemExit, match="residual"):
         main(["--run", str(absolute), "--trials", "2", "--library", str(lib), "--no-progress", "--replay-baseline"])
+
+
+def test_bench_skills_videos_show_a_successful_and_a_failed_trial(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import imageio.v2 as imageio
+
+    from platform.bench.skills import main
+    from platform.learning.trainer import train
+    from platform.motion.render import render_poses
+
+    lib = write_skill_library(tmp_path / "library")
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        cfg = compose("config", overrides=cfg_overrides())
+    run = Path(train(cfg, run_dir=tmp_path / "run", clips=list(demo_clips())))
+    result = main(["--run", str(run), "--trials", "3", "--library", str(lib), "--no-progress", "--videos"])
+    printed = [line.split("video: ", 1)[1] for line in capsys.readouterr().out.splitlines() if line.startswith("video: ")]
+    for skill in ("kick", "jump"):
+        videos = sorted(run.glob(f"bench_skills_{skill}_trial*.mp4"))
+        outcomes = sorted(p.stem.rsplit("_", 1)[1] for p in videos)
+        successes = result[f"{skill}_success"]
+        assert outcomes == sorted((["success"] if successes else []) + (["fail"] if successes < 3 else [])), (skill, outcomes)
+        for path in videos:
+            assert str(path) in printed
+            with imageio.get_reader(path) as reader:
+                frames = [frame for frame in reader]
+            assert frames and frames[0].shape == (480, 640, 3)
+            assert frames[0].std() > 5  # a rendered scene, not a blank image
+    assert not list(run.glob("*.mp4.tmp")) and not list(run.glob("tmp*.mp4"))
+    with pytest.raises(SystemExit):
+        main(["--run", str(run), "--every", "1", "--videos", "--library", str(lib)])
+    with pytest.raises(ValueError, match=r"\(T, 3\), \(T, 4\), \(T, 12\)"):
+        render_poses(np.zeros((5, 3)), np.zeros((4, 4)), np.zeros((5, 12)), 100.0, tmp_path / "bad.mp4")

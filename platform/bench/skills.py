@@ -15,6 +15,9 @@ same trials with action 0 as ``replay_<figure>`` (residual action mode: the refe
 auto) picks the checkpoint's tail average of the weights where it holds one (trainer.swa_start), else
 its moving average where the run kept one (trainer.ema_decay > 0), else its live weights.
 
+``--videos`` also writes, per skill, an MP4 of its first successful and of its first failed trial (the
+recorded states replayed on the nominal model), named after the JSON: RUN_DIR/bench_skills_kick_trial3_fail.mp4.
+
 ``--every N --select`` also picks a checkpoint by validation: among those of the second half of
 training, the highest lowest skill success rate (ties to the later); where a checkpoint holds the tail
 average (trainer.swa_start), both it and the checkpoint's moving average are candidates. Written to
@@ -79,6 +82,9 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--replay-baseline", action="store_true",
                    help="also the same trials with action 0 (residual mode: the reference replayed through the PD loop), "
                         "as replay_<figure>: what the policy adds to the reference")
+    p.add_argument("--videos", action="store_true",
+                   help="also an MP4 per skill of its first successful and its first failed trial (their recorded states "
+                        "replayed on the nominal model): RUN/<name>_<skill>_trial<k>_<success|fail>.mp4")
     p.add_argument("--library", type=Path, default=None, help="motion library folder (default: the run's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. skills.kick_pitch_deg=30")
@@ -89,6 +95,8 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
         p.error(f"--every takes a positive number of iterations and no --which, got --every {args.every} --which {args.which}")
     if args.select and not args.every:
         p.error("--select picks among the checkpoints --every scores: give --every N")
+    if args.videos and args.every:
+        p.error("--videos renders one checkpoint's trials: give --which, not --every")
     return args
 
 
@@ -130,6 +138,24 @@ def run_skill(run: Any, skill: str, reference: Any, criteria: SkillCriteria, *, 
 
     log = track_reference(run, reference, num_envs=trials, seed=seed, randomization=randomization, progress=progress)
     return skill_trials(skill, log, reference, criteria), log
+
+
+def render_trials(log: TrackingLog, trials: SkillTrials, stem: Path, progress: bool = True) -> list[Path]:
+    """MP4s of the first successful and the first failed trial (where there is one) of a skill's trials, each
+    episode's recorded trunk pose and joint positions replayed on the nominal model (the trial's randomized
+    masses and sizes are not drawn): ``<stem>_trial<k>_<success|fail>.mp4``."""
+    from platform.motion.render import render_poses
+
+    paths = []
+    for outcome, picked in (("success", trials.success), ("fail", ~trials.success)):
+        chosen = np.flatnonzero(picked)
+        if chosen.size:
+            k = int(chosen[0])
+            alive = log.alive[k]
+            paths.append(render_poses(log.trunk_pos[k, alive], log.trunk_quat[k, alive], log.joint_pos[k, alive],
+                                      1.0 / log.dt, stem.with_name(f"{stem.name}_trial{k}_{outcome}.mp4"),
+                                      label=f"{stem.name} trial {k} ({outcome})", progress=progress))
+    return paths
 
 
 def replay_run(run: Any) -> Any:
@@ -240,6 +266,9 @@ def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria
         summary = summarize(trials, criteria)
         print(f"[iteration {run.loaded.iteration}] " + _line(summary, skill), flush=True)
         result.update(summary)
+        if plot is not None and getattr(args, "videos", False):
+            for path in render_trials(log, trials, plot.with_name(f"{plot.stem}_{skill}"), progress=not args.no_progress):
+                print(f"video: {path}", flush=True)
         if getattr(args, "replay_baseline", False):
             replay, _ = run_skill(replay_run(run), skill, reference, criteria, trials=args.trials, seed=args.seed,
                                   randomization=randomization, progress=not args.no_progress)

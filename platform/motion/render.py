@@ -1,4 +1,4 @@
-"""Kinematic replay of a clip with MuJoCo's offscreen renderer, written as an MP4.
+"""Kinematic replay of a clip (or of a recorded episode's states) with MuJoCo's offscreen renderer, as an MP4.
 
 The pose of every frame (base position, base quaternion, joint positions) is written into the
 project's MJCF (envs/go1/go1.xml) and the model's forward pass places the bodies: no
@@ -52,33 +52,59 @@ def render_clip(
     ``camera`` names a model camera (the MJCF's trackcom ``track``); if the model has none of that
     name, a free camera follows the trunk.
     """
+    return render_poses(clip.base_pos, clip.base_quat, clip.joint_pos, clip.fps, out, mjcf=mjcf, fps=fps,
+                        width=width, height=height, camera=camera, label=clip.name, progress=progress)
+
+
+def render_poses(
+    base_pos: np.ndarray,
+    base_quat: np.ndarray,
+    joint_pos: np.ndarray,
+    rate_hz: float,
+    out: str | os.PathLike,
+    mjcf: str | os.PathLike = MJCF,
+    fps: float = 50.0,
+    width: int = 640,
+    height: int = 480,
+    camera: str = "track",
+    label: str = "poses",
+    progress: bool = True,
+) -> Path:
+    """Write an MP4 (whole: temp file, then rename) of T poses sampled at ``rate_hz``: trunk position (T, 3)
+    in m, world frame, trunk quaternion (T, 4) w x y z, joint positions (T, 12) in DESIGN.md order, rad;
+    the frames subsampled to about ``fps``. A clip's frames, or a recorded episode's states."""
     import imageio.v2 as imageio
     import mujoco
 
+    base_pos, base_quat, joint_pos = (np.asarray(a, dtype=float) for a in (base_pos, base_quat, joint_pos))
+    n = len(base_pos)
+    if n == 0 or base_quat.shape != (n, 4) or base_pos.shape != (n, 3) or joint_pos.shape != (n, len(go1.JOINT_NAMES)):
+        raise ValueError(f"render {label}: poses need (T, 3), (T, 4), (T, {len(go1.JOINT_NAMES)}) with T >= 1, got "
+                         f"{base_pos.shape}, {base_quat.shape}, {joint_pos.shape}")
     model = mujoco.MjModel.from_xml_path(str(mjcf))
     data = mujoco.MjData(model)
     free_adr, joint_adr = _qpos_indices(model)
     cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
     free_cam = mujoco.MjvCamera()
     free_cam.distance, free_cam.elevation, free_cam.azimuth = 1.6, -20.0, 120.0
-    step = max(1, int(round(clip.fps / fps)))
+    step = max(1, int(round(rate_hz / fps)))
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=".mp4")
     os.close(fd)
     try:
         with mujoco.Renderer(model, height=height, width=width) as renderer, imageio.get_writer(
-            tmp, fps=clip.fps / step, codec="libx264", macro_block_size=8, format="FFMPEG"
+            tmp, fps=rate_hz / step, codec="libx264", macro_block_size=8, format="FFMPEG"
         ) as writer:
-            for t in tqdm(range(0, clip.num_frames, step), desc=f"render {clip.name}", disable=not progress):
-                data.qpos[free_adr : free_adr + 3] = clip.base_pos[t]
-                data.qpos[free_adr + 3 : free_adr + 7] = clip.base_quat[t]
-                data.qpos[joint_adr] = clip.joint_pos[t]
+            for t in tqdm(range(0, n, step), desc=f"render {label}", disable=not progress):
+                data.qpos[free_adr : free_adr + 3] = base_pos[t]
+                data.qpos[free_adr + 3 : free_adr + 7] = base_quat[t]
+                data.qpos[joint_adr] = joint_pos[t]
                 mujoco.mj_forward(model, data)  # positions, and the subtree CoM the track camera follows
                 if cam_id >= 0:
                     renderer.update_scene(data, camera=cam_id)
                 else:
-                    free_cam.lookat[:] = clip.base_pos[t]
+                    free_cam.lookat[:] = base_pos[t]
                     renderer.update_scene(data, camera=free_cam)
                 writer.append_data(renderer.render())
         os.replace(tmp, out)
