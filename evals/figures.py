@@ -6,8 +6,6 @@ and returns its path.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -21,6 +19,7 @@ from envs.go1 import constants as go1  # noqa: E402
 from evals.closed_loop import ScenarioEval  # noqa: E402
 from evals.metrics import METRICS  # noqa: E402
 from evals.rollout import pitch_up_rad  # noqa: E402
+from platform.files import written_whole  # noqa: E402
 from platform.motion.clip import QJ_HAT, derive  # noqa: E402
 
 FR_JOINTS = (0, 1, 2)  # FR hip abduction, thigh, calf (joint order FR FL RR RL)
@@ -34,15 +33,11 @@ CURVE_SMOOTHING = 50  # iterations in the trailing mean drawn over a per-iterati
 def save_figure(fig: plt.Figure, path: Path) -> Path:
     """Write ``fig`` to ``path`` whole and close it."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".png.tmp")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
-        os.replace(tmp, path)
+        with written_whole(path, ".png.tmp") as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
     finally:
         plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
     return path
 
 

@@ -23,8 +23,6 @@ import copy
 import dataclasses
 import hashlib
 import json
-import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -35,6 +33,7 @@ from torch import nn
 from tqdm import tqdm
 
 from platform.motion.clip import X_REF_DIM, Clip, derive
+from platform.files import written_whole
 
 MODEL_VERSION = "predictability-mlp-1"
 
@@ -349,14 +348,8 @@ def save_model(result: FitResult, path: Path) -> Path:
         "state_dict": result.model.state_dict(),
         "fit": result.summary(),
     }
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".pt.tmp")
-    os.close(fd)
-    try:
+    with written_whole(path, ".pt.tmp") as tmp:
         torch.save(payload, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 

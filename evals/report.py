@@ -14,7 +14,6 @@ import html
 import json
 import logging
 import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -31,6 +30,7 @@ from evals.rollout import concat_logs
 from evals.scenarios import SCENARIO_DIR, Scenario, load_scenarios, synthesize_reference
 from evals.skills import SKILLS, SkillCriteria, skill_trials, summarize, thresholds
 from platform.motion.clip import Clip, derive
+from platform.files import written_whole
 
 log = logging.getLogger(__name__)
 REPO = Path(__file__).resolve().parents[1]
@@ -327,14 +327,8 @@ def _skills(curves: dict[str, list[dict[str, float]]]) -> list[str]:
 
 def _write_text(path: Path, text: str) -> None:
     """Write a text file whole (temp file in the same folder, then rename)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with written_whole(path) as tmp:
+        tmp.write_text(text)
 
 
 def _fmt(v: Any, digits: int = 3) -> str:

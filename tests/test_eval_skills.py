@@ -424,9 +424,9 @@ def test_bench_skills_videos_show_a_successful_and_a_failed_trial(tmp_path: Path
             assert str(path) in printed
             with imageio.get_reader(path) as reader:
                 frames = [frame for frame in reader]
-            assert frames and frames[0].shape == (480, 640, 3)
+            assert frames and frames[0].shape == (480, 1280, 3)  # the trial, and the reference beside it
             assert frames[0].std() > 5  # a rendered scene, not a blank image
-    assert not list(run.glob("*.mp4.tmp")) and not list(run.glob("tmp*.mp4"))
+    assert not list(run.glob(".*.mp4"))  # no temp file left (platform.files.written_whole)
     with pytest.raises(SystemExit):
         main(["--run", str(run), "--every", "1", "--videos", "--library", str(lib)])
     with pytest.raises(ValueError, match=r"\(T, 3\), \(T, 4\), \(T, 12\)"):

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import importlib
+import os
 import sys
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering (videos) unless the user chose a backend; before mujoco loads
 
 SUITES = {
     "env": "platform.bench.env",  # batched env vs raw mujoco.rollout stepping

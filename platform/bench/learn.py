@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import time
 from pathlib import Path
 
@@ -31,6 +30,7 @@ from platform import keys
 from platform.learning.checkpoint import WEIGHTS, load_run, make_policy_env
 from platform.learning.sampler import load_training_clips, skill_weighted_clips
 from platform.learning.trainer import read_metrics, train
+from platform.files import written_whole
 
 REPO = Path(__file__).resolve().parents[2]
 PROTOCOLS = ("continue", "clip-end")
@@ -206,8 +206,7 @@ def main(argv: list[str]) -> None:
     name += {"last": "", "best": "_best"}.get(args.which, f"_it{args.which}") + (f"_{args.weights}" if args.weights != "auto" else "")
     name += "_clip-end" if args.protocol == "clip-end" else ""
     name += ".json"
-    tmp = Path(run_dir) / (name + ".tmp")
-    tmp.write_text(json.dumps(result, indent=1))
-    os.replace(tmp, Path(run_dir) / name)
+    with written_whole(Path(run_dir) / name) as tmp:
+        tmp.write_text(json.dumps(result, indent=1))
     print(f"run: {run_dir}", flush=True)
     print(json.dumps({k: round(v, 4) if isinstance(v, float) else v for k, v in result.items()}))

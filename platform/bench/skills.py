@@ -16,7 +16,8 @@ auto) picks the checkpoint's tail average of the weights where it holds one (tra
 its moving average where the run kept one (trainer.ema_decay > 0), else its live weights.
 
 ``--videos`` also writes, per skill, an MP4 of its first successful and of its first failed trial (the
-recorded states replayed on the nominal model), named after the JSON: RUN_DIR/bench_skills_kick_trial3_fail.mp4.
+recorded states replayed on the nominal model, the reference beside them), named after the JSON:
+RUN_DIR/bench_skills_kick_trial3_fail.mp4.
 
 ``--every N --select`` also picks a checkpoint by validation: among those of the second half of
 training, the highest lowest skill success rate (ties to the later); where a checkpoint holds the tail
@@ -35,8 +36,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -58,6 +57,7 @@ from evals.skills import (
     summarize,
     thresholds,
 )
+from platform.files import written_whole
 
 
 def _parse(argv: Sequence[str]) -> argparse.Namespace:
@@ -84,7 +84,7 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
                         "as replay_<figure>: what the policy adds to the reference")
     p.add_argument("--videos", action="store_true",
                    help="also an MP4 per skill of its first successful and its first failed trial (their recorded states "
-                        "replayed on the nominal model): RUN/<name>_<skill>_trial<k>_<success|fail>.mp4")
+                        "replayed on the nominal model, left; the reference, right): RUN/<name>_<skill>_trial<k>_<success|fail>.mp4")
     p.add_argument("--library", type=Path, default=None, help="motion library folder (default: the run's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. skills.kick_pitch_deg=30")
@@ -140,10 +140,11 @@ def run_skill(run: Any, skill: str, reference: Any, criteria: SkillCriteria, *, 
     return skill_trials(skill, log, reference, criteria), log
 
 
-def render_trials(log: TrackingLog, trials: SkillTrials, stem: Path, progress: bool = True) -> list[Path]:
-    """MP4s of the first successful and the first failed trial (where there is one) of a skill's trials, each
-    episode's recorded trunk pose and joint positions replayed on the nominal model (the trial's randomized
-    masses and sizes are not drawn): ``<stem>_trial<k>_<success|fail>.mp4``."""
+def render_trials(log: TrackingLog, trials: SkillTrials, reference: Any, stem: Path, progress: bool = True) -> list[Path]:
+    """MP4s of the first successful and the first failed trial (where there is one) of a skill's trials: on the
+    left the episode's recorded trunk pose and joint positions, on the right the reference frame it tracked at
+    each step (``log.clip_time``), both on the nominal model (the trial's randomized masses and sizes are not
+    drawn): ``<stem>_trial<k>_<success|fail>.mp4``."""
     from platform.motion.render import render_poses
 
     paths = []
@@ -152,9 +153,12 @@ def render_trials(log: TrackingLog, trials: SkillTrials, stem: Path, progress: b
         if chosen.size:
             k = int(chosen[0])
             alive = log.alive[k]
+            frame = np.clip(log.clip_time[k, alive], 0, reference.num_frames - 1)
             paths.append(render_poses(log.trunk_pos[k, alive], log.trunk_quat[k, alive], log.joint_pos[k, alive],
                                       1.0 / log.dt, stem.with_name(f"{stem.name}_trial{k}_{outcome}.mp4"),
-                                      label=f"{stem.name} trial {k} ({outcome})", progress=progress))
+                                      label=f"{stem.name} trial {k} ({outcome})", progress=progress,
+                                      beside=(reference.base_pos[frame], reference.base_quat[frame],
+                                              reference.joint_pos[frame])))
     return paths
 
 
@@ -216,17 +220,8 @@ def plot_skills(logs: dict[str, tuple[TrackingLog, Any]], criteria: SkillCriteri
 
 def _write_json(path: Path, payload: dict[str, Any]) -> None:
     """Write ``path`` whole (temp file in the same folder, then rename), with the umask's permissions."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(payload, f, indent=1)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with written_whole(path) as tmp:
+        tmp.write_text(json.dumps(payload, indent=1))
 
 
 def _line(summary: dict[str, Any], skill: str) -> str:
@@ -267,7 +262,7 @@ def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria
         print(f"[iteration {run.loaded.iteration}] " + _line(summary, skill), flush=True)
         result.update(summary)
         if plot is not None and getattr(args, "videos", False):
-            for path in render_trials(log, trials, plot.with_name(f"{plot.stem}_{skill}"), progress=not args.no_progress):
+            for path in render_trials(log, trials, reference, plot.with_name(f"{plot.stem}_{skill}"), progress=not args.no_progress):
                 print(f"video: {path}", flush=True)
         if getattr(args, "replay_baseline", False):
             replay, _ = run_skill(replay_run(run), skill, reference, criteria, trials=args.trials, seed=args.seed,

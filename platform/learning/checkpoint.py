@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 import random
 import re
 from dataclasses import dataclass
@@ -28,6 +27,7 @@ from torchrl.envs import InitTracker, TransformedEnv
 from platform.learning.config import typed_group
 from platform.learning.policy import ActorCritic, build_actor_critic
 from platform.motion.clip import Clip
+from platform.files import written_whole
 
 log = logging.getLogger(__name__)
 
@@ -50,13 +50,12 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
 
 
 def save_checkpoint(run_dir: Path, state: dict[str, Any], iteration: int, keep: int) -> Path:
-    """Writes state whole (temp + os.replace), then prunes to the newest ``keep`` files."""
+    """Writes state whole (platform.files.written_whole), then prunes to the newest ``keep`` files."""
     d = checkpoint_dir(run_dir)
     d.mkdir(parents=True, exist_ok=True)
     path = d / f"ckpt_{iteration:06d}.pt"
-    tmp = path.with_suffix(".pt.tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
+    with written_whole(path, ".pt.tmp") as tmp:
+        torch.save(state, tmp)
     for old in list_checkpoints(run_dir)[:-keep]:
         old.unlink(missing_ok=True)
     return path
@@ -216,9 +215,8 @@ def average_checkpoints(run_dir: Path, first: int, out_dir: Path, last: int | No
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in ("config.yaml", "metrics.jsonl"):
         if (run_dir / name).is_file():
-            tmp = out_dir / f".{name}.tmp"
-            tmp.write_bytes((run_dir / name).read_bytes())
-            os.replace(tmp, out_dir / name)
+            with written_whole(out_dir / name) as tmp:
+                tmp.write_bytes((run_dir / name).read_bytes())
     return save_checkpoint(out_dir, state, int(state["iteration"]), keep=1)
 
 

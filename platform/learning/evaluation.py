@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import copy
 import logging
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -30,6 +29,7 @@ from torchrl.envs import EnvBase
 from tensordict.nn import InteractionType, set_interaction_type
 
 from platform.learning.config import LoggerConfig, TrainerConfig
+from platform.files import written_whole
 
 if TYPE_CHECKING:
     from platform.learning.trainer import Trainer
@@ -49,13 +49,11 @@ def render_frame(env: EnvBase, width: int, height: int) -> np.ndarray:
 
 
 def write_video(frames: list[np.ndarray], path: Path, fps: int = 50) -> Path:
-    """Writes frames whole to path (temp file + os.replace)."""
+    """Writes frames whole to path (platform.files.written_whole)."""
     import imageio.v2 as imageio
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.stem + ".tmp.mp4")
-    imageio.mimwrite(tmp, frames, fps=fps, macro_block_size=1)
-    os.replace(tmp, path)
+    with written_whole(path, ".mp4") as tmp:
+        imageio.mimwrite(tmp, frames, fps=fps, macro_block_size=1)
     return path
 
 

@@ -18,6 +18,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 
 from platform.learning.config import LoggerConfig
+from platform.files import written_whole
 
 
 def wandb_mode(cfg: LoggerConfig) -> str:
@@ -98,12 +99,10 @@ class MetricsLogger:
         if missing and header:
             with path.open(newline="") as f:
                 rows = list(csv.DictReader(f))
-            tmp = path.with_suffix(".csv.tmp")
-            with tmp.open("w", newline="") as f:
+            with written_whole(path) as tmp, tmp.open("w", newline="") as f:
                 writer = csv.DictWriter(f, fieldnames=header + missing)
                 writer.writeheader()
                 writer.writerows(rows)
-            os.replace(tmp, path)
         fields = header + missing
         with path.open("a", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=fields, extrasaction="ignore")

@@ -33,6 +33,7 @@ from platform.learning.ppo import PPO
 from platform.learning.rollout import EpisodeStats, Rollout
 from platform.learning.sampler import FailureWeights, load_training_clips, skill_weighted_clips
 from platform.motion.clip import Clip
+from platform.files import written_whole
 
 EnvFactory = Callable[..., EnvBase]  # (cfg, clips, clip_weights, *, num_envs, seed) -> env
 SEED_STRIDE = 1_000_003  # env seed after checkpoint k: seed + SEED_STRIDE * k
@@ -538,9 +539,8 @@ def truncate_metrics(run_dir: Path, iteration: int) -> None:
     if not path.is_file():
         return
     kept = [line for line, m in _parsed_lines(path) if m["iteration"] <= iteration]
-    tmp = path.with_suffix(".jsonl.tmp")
-    tmp.write_text("".join(line + "\n" for line in kept))
-    os.replace(tmp, path)
+    with written_whole(path) as tmp:
+        tmp.write_text("".join(line + "\n" for line in kept))
 
 
 def read_metrics(run_dir: Path) -> list[dict[str, float]]:

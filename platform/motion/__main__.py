@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import importlib
+import os
 import sys
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering (videos) unless the user chose a backend; before mujoco loads
 
 COMMANDS = {
     "retarget": "platform.motion.cli_inspect",  # mocap keypoints -> clip

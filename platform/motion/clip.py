@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +25,7 @@ from platform.motion.rotations import (
     quat_to_matrix,
     yaw_of,
 )
+from platform.files import written_whole
 
 SOURCES = ("mocap", "sketch", "trajopt", "synthetic")
 X_REF_DIM = 19
@@ -164,26 +164,19 @@ def save(clip: Clip, path: str | os.PathLike, extra: dict[str, np.ndarray] | Non
     """
     clip.validate(str(path))
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(
-                f,
-                name=np.array(clip.name),
-                source=np.array(clip.source),
-                skill=np.array(clip.skill),
-                fps=np.array(float(clip.fps)),
-                loop=np.array(bool(clip.loop)),
-                base_pos=clip.base_pos.astype(np.float64),
-                base_quat=clip.base_quat.astype(np.float64),
-                joint_pos=clip.joint_pos.astype(np.float64),
-                **(extra or {}),
-            )
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with written_whole(path, ".npz.tmp") as tmp, open(tmp, "wb") as f:
+        np.savez(
+            f,
+            name=np.array(clip.name),
+            source=np.array(clip.source),
+            skill=np.array(clip.skill),
+            fps=np.array(float(clip.fps)),
+            loop=np.array(bool(clip.loop)),
+            base_pos=clip.base_pos.astype(np.float64),
+            base_quat=clip.base_quat.astype(np.float64),
+            joint_pos=clip.joint_pos.astype(np.float64),
+            **(extra or {}),
+        )
     return path
 
 

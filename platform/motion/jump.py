@@ -29,8 +29,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
-import tempfile
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -45,6 +43,7 @@ from platform.motion.kick import plain_mapping
 from platform.motion.kinematics import feet_world_to_trunk
 from platform.motion.retarget import config_from_mapping
 from platform.motion.rotations import quat_from_euler
+from platform.files import written_whole
 
 GRAVITY = 9.81
 
@@ -315,15 +314,8 @@ def cache_key(jc: JumpConfig, stand_feet_xy: np.ndarray, trunk_height_m: float, 
 
 
 def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with written_whole(path, ".npz.tmp") as tmp, open(tmp, "wb") as f:
+        np.savez(f, **arrays)
 
 
 def _load_cached(path: Path) -> dict[str, Any] | None:

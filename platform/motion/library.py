@@ -35,6 +35,7 @@ from omegaconf import DictConfig, OmegaConf
 from platform.motion import clip as clip_format
 from platform.motion import gaits
 from platform.motion.clip import Clip
+from platform.files import umask
 
 log = logging.getLogger(__name__)
 
@@ -246,6 +247,7 @@ def _write_folder(out: Path, clips: dict[str, Clip], graph: dict[str, Any], repl
         for name, clip in clips.items():
             clip_format.save(clip, tmp / graph["clips"][name]["file"])
         (tmp / GRAPH_FILE).write_text(json.dumps(graph, indent=1) + "\n")
+        os.chmod(tmp, 0o777 & ~umask())  # a plain folder's permissions, not mkdtemp's 0o700
         if out.exists() and replace:
             shutil.rmtree(out)
         try:

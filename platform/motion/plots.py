@@ -7,8 +7,6 @@ PNG whole (temp file + rename); :func:`write_all` writes them all into a folder.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -20,21 +18,18 @@ import numpy as np  # noqa: E402
 
 from envs.go1 import constants as go1  # noqa: E402
 from platform.motion.clip import Clip, ClipFeatures, derive  # noqa: E402
+from platform.files import written_whole
 
 FOOT_COLORS = ("tab:red", "tab:blue", "tab:orange", "tab:green")
 
 
 def _save(fig: plt.Figure, path: Path) -> Path:
     """Write a figure whole: render into a temp file in the same folder, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".png.tmp")
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, path)
+        with written_whole(path, ".png.tmp") as tmp:
+            fig.savefig(tmp, format="png", dpi=110)
     finally:
         plt.close(fig)
-        Path(tmp).unlink(missing_ok=True)
     return path
 
 
