@@ -284,8 +284,10 @@ def test_bench_skills_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[s
     assert len(changed) == 1 and json.loads(changed[0].read_text())["randomization_set"] == ["friction=[0.4,0.5]", "push.enabled=false"]
     assert "kick_trials" not in json.loads(changed[0].read_text())
     assert json.loads((Path(run) / "bench_skills.json").read_text()) == saved
-    with pytest.raises(ValueError, match="no key 'frction'"):
+    with pytest.raises(SystemExit, match="python -m platform.bench skills: error: .*no key 'frction'"):  # one line, no traceback
         main(["skills", "--run", str(run), "--library", str(lib), "--randomization-set", "frction=[0.4,0.5]"])
+    with pytest.raises(SystemExit, match=r"error: .*ckpt_000099.pt does not exist; available: \['ckpt_000001.pt'"):
+        main(["skills", "--run", str(run), "--library", str(lib), "--which", "99"])
 
 
 def test_randomization_preset_applies_changes() -> None:

@@ -8,6 +8,9 @@ import sys
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering (videos) unless the user chose a backend; before mujoco loads
 
+from platform.cli import bad_input_as_one_line  # noqa: E402
+from platform.learning.checkpoint import CheckpointError  # noqa: E402
+
 SUITES = {
     "env": "platform.bench.env",  # batched env vs raw mujoco.rollout stepping
     "train": "platform.bench.train",  # training frames/s vs env-only frames/s
@@ -21,7 +24,8 @@ def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] not in SUITES:
         sys.exit(f"usage: python -m platform.bench {{{','.join(SUITES)}}} [options]  (got {argv[:1] or 'nothing'})")
-    importlib.import_module(SUITES[argv[0]]).main(argv[1:])
+    with bad_input_as_one_line(f"python -m platform.bench {argv[0]}", (ValueError, FileNotFoundError, CheckpointError)):
+        importlib.import_module(SUITES[argv[0]]).main(argv[1:])
 
 
 if __name__ == "__main__":

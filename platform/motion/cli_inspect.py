@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from envs.go1 import constants as go1
+from platform.cli import bad_input_as_one_line
 from platform.motion.clip import Clip, ClipError, derive, load, save
 from platform.motion.mocap import MocapError
 from platform.motion.plots import contact_runs, write_all
@@ -152,10 +153,8 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     """Entry of the retarget/stats/show/render subcommands; argv starts with the subcommand."""
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
-    try:
+    with bad_input_as_one_line(f"python -m platform.motion {args.command}", (ClipError, MocapError, ValueError, FileNotFoundError)):
         result = args.run(args)
-    except (ClipError, MocapError, ValueError, FileNotFoundError) as exc:
-        sys.exit(f"error: {exc}")
     print(json.dumps(result))
 
 

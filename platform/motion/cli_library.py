@@ -17,6 +17,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
+from platform.cli import bad_input_as_one_line
 from platform.motion import library
 
 
@@ -60,7 +61,5 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     """argv starts with the subcommand name (build or synth)."""
     args = _parser().parse_args(sys.argv[1:] if argv is None else argv)
-    try:
+    with bad_input_as_one_line(f"python -m platform.motion {args.command}", (library.LibraryError, ValueError, OSError)):
         args.run(args)
-    except (library.LibraryError, ValueError, OSError) as exc:
-        sys.exit(f"error: {exc}")
