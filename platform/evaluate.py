@@ -9,6 +9,9 @@
     python -m platform.evaluate average RUN_DIR --from ITER [--to ITER] --out DIR
         a run folder whose checkpoint is the uniform average of RUN_DIR's checkpoints ITER..ITER (their
         moving averages): trainer.swa_start's tail average, after the fact; last line JSON
+    python -m platform.evaluate curve RUN_DIR
+        RUN_DIR/learning_curve.png from its metrics.jsonl (a run still training too): training and evaluation
+        figures, per-skill curves, the trials from stand (platform/learning/curves.py)
 """
 
 from __future__ import annotations
@@ -105,6 +108,20 @@ def average(argv: Sequence[str]) -> dict[str, Any]:
     return result
 
 
+def curve(argv: Sequence[str]) -> Path:
+    """Draw a run's learning curve; prints its path."""
+    parser = argparse.ArgumentParser(prog="python -m platform.evaluate curve")
+    parser.add_argument("run", type=Path, help="a training run folder (holds metrics.jsonl)")
+    args = parser.parse_args(list(argv))
+    if not (args.run / "metrics.jsonl").is_file():
+        sys.exit(f"python -m platform.evaluate curve: {args.run} has no metrics.jsonl (not a training run folder, or no iteration yet)")
+    from platform.learning.curves import plot_curve
+
+    path = plot_curve(args.run)
+    print(path)
+    return path
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in ("-h", "--help"):
@@ -116,6 +133,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         predictability_search(argv[1:])
     elif argv and argv[0] == "average":
         average(argv[1:])
+    elif argv and argv[0] == "curve":
+        curve(argv[1:])
     else:
         report(argv)
     return 0

@@ -6,10 +6,11 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from evals.figures import CURVE_SMOOTHING, trailing_mean
-from platform.bench.learn import CURVE_KEYS, curve_panels, plot_curve
+from platform.learning.curves import CURVE_KEYS, curve_panels, plot_curve
 
 
 def test_trailing_mean_is_the_mean_of_each_value_and_the_ones_before_it() -> None:
@@ -54,3 +55,14 @@ def test_a_run_with_skill_trials_gets_their_success_and_fall_rate_panels(tmp_pat
             heights[trials] = image.size[1]
         assert not list(run.glob("*.tmp"))  # written whole, then renamed
     assert heights[True] > 1.25 * heights[False]  # a fourth row of panels
+
+
+def test_evaluate_curve_draws_a_runs_curve_at_any_time(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    from platform.evaluate import main
+
+    (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in _rows(True)[:50]))
+    main(["curve", str(tmp_path)])
+    assert capsys.readouterr().out.strip() == str(tmp_path / "learning_curve.png")
+    assert (tmp_path / "learning_curve.png").stat().st_size > 0
+    with pytest.raises(SystemExit, match="no metrics.jsonl"):
+        main(["curve", str(tmp_path / "nothing")])

@@ -40,6 +40,7 @@ def test_every_exp_trains_two_iterations(exp: str, tmp_path: Path) -> None:
     assert 0.0 <= last["reward"] <= 1.0  # eq. (1): weights sum to 1, every term in [0, 1]
     assert last["action_std"] == pytest.approx(last["std_ceiling"], rel=1e-5) or last["action_std"] < last["std_ceiling"]
     assert [p.name for p in list_checkpoints(run_dir)] == ["ckpt_000001.pt", "ckpt_000002.pt"]
+    assert (run_dir / "learning_curve.png").stat().st_size > 0  # drawn when the run ends (trainer.learning_curve)
 
 
 def test_the_run_reloads_as_a_deterministic_policy(tmp_path: Path) -> None:

@@ -21,4 +21,5 @@ skill_lead_in_s: 0.0  # > 0 (e.g. 2): each skill clip (kick, jump) played by the
 swa_start: null  # in [0, 1) (e.g. 0.5): from this training progress on, also the uniform average of the weights (of model_ema where kept), in every checkpoint (model_swa), which evaluation then loads; null: none (README "Tail average")
 skills_every: 0  # > 0: every this many iterations, trainer.skills_trials kick and jump trials from stand, as python -m platform.bench skills runs them (randomization paper, the skills the run trains), logged as skills/<skill>_success_rate, _fall_rate and the measures' medians (skills/jump_forward_m_median, ...); 0: never
 skills_trials: 32
+learning_curve: true  # when the run ends, <run_dir>/learning_curve.png (platform/learning/curves.py; python -m platform.evaluate curve RUN draws it any time)
 eval_weights: auto  # the weights eval_every's episodes and the videos run: auto (what load_run and the bench commands load: the tail average once it holds an update, else model_ema where kept, else the live weights) | live | ema | swa (before the tail average starts: as auto); logged per evaluation as eval/weights

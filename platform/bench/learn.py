@@ -21,7 +21,6 @@ import json
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 from hydra import compose, initialize_config_dir
 
@@ -29,12 +28,12 @@ from envs.go1 import constants as go1
 from platform import keys
 from platform.learning.checkpoint import WEIGHTS, load_run, make_policy_env
 from platform.learning.sampler import load_training_clips, skill_weighted_clips
-from platform.learning.trainer import read_metrics, train
+from platform.learning.curves import plot_curve
+from platform.learning.trainer import train
 from platform.files import written_whole
 
 REPO = Path(__file__).resolve().parents[2]
 PROTOCOLS = ("continue", "clip-end")
-CURVE_KEYS = ("reward", "reward/r_j", "reward/r_v", "episode_length", "eval/fall_rate", "eval/joint_rmse_rad")
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
@@ -121,77 +120,6 @@ def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str
     return {"frames": run.frames, **{k: metrics[k] for k in METRICS},
             **{k: metrics[k] for k in DIAGNOSTICS}, "mean_episode_s": metrics["mean_episode_s"],
             "episodes": metrics["episodes"], "iteration": run.iteration, "weights": run.weights, "eval_skill": skill or "training clips", "protocol": protocol, **extra}
-
-
-def _skills_in(rows: list[dict]) -> list[str]:
-    """Skill names with per-skill reward terms in the metrics (e.g. locomotion, kick, jump)."""
-    return sorted({k.split("/")[0] for m in rows for k in m if k.endswith("/reward/r_j") and k.count("/") == 2})
-
-
-def _trial_skills_in(rows: list[dict]) -> list[str]:
-    """Skills with in-training trials from stand in the metrics (skills/<skill>_success_rate)."""
-    suffix = "_success_rate"
-    return sorted({k[len("skills/"):-len(suffix)] for m in rows for k in m if k.startswith("skills/") and k.endswith(suffix)})
-
-
-def _required_rate() -> float:
-    """The success rate a skill must reach (conf/evaluate.yaml skills.required_rate, as bench skills reads it)."""
-    from omegaconf import OmegaConf
-
-    from evals.skills import SkillCriteria
-
-    return SkillCriteria.from_mapping(OmegaConf.load(REPO / "conf" / "evaluate.yaml").get("skills")).required_rate
-
-
-def curve_panels(rows: list[dict]) -> list[tuple[str, list[tuple[str, str | None]]]]:
-    """The learning curve's panels, (title, [(metrics key, label)]): CURVE_KEYS; for a multi-skill run each
-    skill's episode return, r_j and episode length; where the run logged them (trainer.skills_every), the
-    success and fall rates of the trials from stand."""
-    panels = [(key, [(key, None)]) for key in CURVE_KEYS]
-    skills = _skills_in(rows)
-    if len(skills) > 1:
-        panels += [(f"{name} per skill", [(f"{s}/{key}", s) for s in skills])
-                   for key, name in (("episode_return", "episode return"), ("reward/r_j", "r_j"),
-                                     ("episode_length", "episode length"))]
-    trials = _trial_skills_in(rows)
-    if trials:
-        panels += [(f"from stand: {name} (skills_every)", [(f"skills/{s}_{key}", s) for s in trials])
-                   for key, name in (("success_rate", "success rate"), ("fall_rate", "fall rate"))]
-    return panels
-
-
-def plot_curve(run_dir: Path) -> Path:
-    """<run_dir>/learning_curve.png: training reward, tracking terms and eval figures vs frames,
-    plus, for a multi-skill run, each skill's episode return and joint-tracking term r_j, and where the run
-    logged them (trainer.skills_every), the success and fall rates of the trials from stand."""
-    import matplotlib.pyplot as plt
-
-    from evals.figures import save_figure, trailing_mean
-
-    rows = read_metrics(run_dir)
-    titles, panels = zip(*curve_panels(rows))
-    required = _required_rate() if any(t.startswith("from stand") for t in titles) else None
-    nrows = -(-len(panels) // 3)
-    fig, axes = plt.subplots(nrows, 3, figsize=(13, 3.25 * nrows), squeeze=False)
-    for ax in axes.flat[len(panels):]:
-        ax.set_visible(False)
-    for ax, series, title in zip(axes.flat, panels, titles):
-        if title.startswith("from stand: success"):
-            ax.axhline(required, color="k", ls="--", lw=1, label=f"required {required:.2f}")
-        for i, (key, label) in enumerate(series):
-            pts = np.array([(m["frames"], m[key]) for m in rows if key in m], dtype=float).reshape(-1, 2)
-            if key.startswith(("eval/", "skills/")):  # periodic figures: every point
-                ax.plot(pts[:, 0], pts[:, 1], marker=".", label=label)
-            elif len(pts):  # per-iteration figures: faint, under their trailing mean
-                ax.plot(pts[:, 0], pts[:, 1], color=f"C{i}", alpha=0.2, lw=0.6)
-                ax.plot(pts[:, 0], trailing_mean(pts[:, 1]), color=f"C{i}", label=label)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8)
-        ax.set_title(title)
-        ax.set_xlabel("frames")
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    return save_figure(fig, run_dir / "learning_curve.png")
 
 
 def main(argv: list[str]) -> None:

@@ -100,6 +100,7 @@ class TrainerConfig:
     swa_start: float | None = None  # in [0, 1): from this training progress on, also keep the uniform average of the weights (of model_ema where kept), saved as model_swa; null: none
     skills_every: int = 0  # iterations between skill trials (bench skills' protocol: kick and jump from stand), logged as skills/...; 0: never
     skills_trials: int = 32  # trials per skill at each skills_every
+    learning_curve: bool = True  # draw <run_dir>/learning_curve.png when the run ends (platform/learning/curves.py)
     eval_weights: str = "auto"  # the weights the periodic evaluation and videos run: auto (what load_run loads: swa, else ema, else live) | live | ema | swa
 
 

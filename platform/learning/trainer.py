@@ -446,6 +446,10 @@ class Trainer:
             bar.close()
             logger.close()
             self.ppo.close()
+        if self.tr.learning_curve:
+            from platform.learning.curves import plot_curve
+
+            plot_curve(self.run_dir)
         return self.run_dir
 
 

@@ -1,0 +1,90 @@
+"""A run's learning curve, <run_dir>/learning_curve.png, drawn from its metrics.jsonl.
+
+Panels: the training reward, r_j, r_v and episode length (each iteration faint, under its trailing mean,
+evals.figures.trailing_mean), the periodic evaluation's fall rate and joint RMSE; for a multi-skill run each
+skill's episode return, r_j and episode length; where the run logged them (trainer.skills_every), the success
+and fall rates of the trials from stand, against the required rate of conf/evaluate.yaml. The trainer draws it
+when a run ends; ``python -m platform.evaluate curve RUN`` (a run still training, too) and ``bench learn`` redraw it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+CONF = Path(__file__).resolve().parents[2] / "conf"
+CURVE_KEYS = ("reward", "reward/r_j", "reward/r_v", "episode_length", "eval/fall_rate", "eval/joint_rmse_rad")
+
+
+def _skills_in(rows: list[dict]) -> list[str]:
+    """Skill names with per-skill reward terms in the metrics (e.g. locomotion, kick, jump)."""
+    return sorted({k.split("/")[0] for m in rows for k in m if k.endswith("/reward/r_j") and k.count("/") == 2})
+
+
+def _trial_skills_in(rows: list[dict]) -> list[str]:
+    """Skills with in-training trials from stand in the metrics (skills/<skill>_success_rate)."""
+    suffix = "_success_rate"
+    return sorted({k[len("skills/"):-len(suffix)] for m in rows for k in m if k.startswith("skills/") and k.endswith(suffix)})
+
+
+def _required_rate() -> float:
+    """The success rate a skill must reach (conf/evaluate.yaml skills.required_rate, as bench skills reads it)."""
+    from omegaconf import OmegaConf
+
+    from evals.skills import SkillCriteria
+
+    return SkillCriteria.from_mapping(OmegaConf.load(CONF / "evaluate.yaml").get("skills")).required_rate
+
+
+def curve_panels(rows: list[dict]) -> list[tuple[str, list[tuple[str, str | None]]]]:
+    """The learning curve's panels, (title, [(metrics key, label)]): CURVE_KEYS; for a multi-skill run each
+    skill's episode return, r_j and episode length; where the run logged them (trainer.skills_every), the
+    success and fall rates of the trials from stand."""
+    panels = [(key, [(key, None)]) for key in CURVE_KEYS]
+    skills = _skills_in(rows)
+    if len(skills) > 1:
+        panels += [(f"{name} per skill", [(f"{s}/{key}", s) for s in skills])
+                   for key, name in (("episode_return", "episode return"), ("reward/r_j", "r_j"),
+                                     ("episode_length", "episode length"))]
+    trials = _trial_skills_in(rows)
+    if trials:
+        panels += [(f"from stand: {name} (skills_every)", [(f"skills/{s}_{key}", s) for s in trials])
+                   for key, name in (("success_rate", "success rate"), ("fall_rate", "fall rate"))]
+    return panels
+
+
+def plot_curve(run_dir: Path) -> Path:
+    """<run_dir>/learning_curve.png: training reward, tracking terms and eval figures vs frames,
+    plus, for a multi-skill run, each skill's episode return and joint-tracking term r_j, and where the run
+    logged them (trainer.skills_every), the success and fall rates of the trials from stand."""
+    import matplotlib.pyplot as plt
+
+    from evals.figures import save_figure, trailing_mean
+
+    from platform.learning.trainer import read_metrics
+
+    rows = read_metrics(run_dir)
+    titles, panels = zip(*curve_panels(rows))
+    required = _required_rate() if any(t.startswith("from stand") for t in titles) else None
+    nrows = -(-len(panels) // 3)
+    fig, axes = plt.subplots(nrows, 3, figsize=(13, 3.25 * nrows), squeeze=False)
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    for ax, series, title in zip(axes.flat, panels, titles):
+        if title.startswith("from stand: success"):
+            ax.axhline(required, color="k", ls="--", lw=1, label=f"required {required:.2f}")
+        for i, (key, label) in enumerate(series):
+            pts = np.array([(m["frames"], m[key]) for m in rows if key in m], dtype=float).reshape(-1, 2)
+            if key.startswith(("eval/", "skills/")):  # periodic figures: every point
+                ax.plot(pts[:, 0], pts[:, 1], marker=".", label=label)
+            elif len(pts):  # per-iteration figures: faint, under their trailing mean
+                ax.plot(pts[:, 0], pts[:, 1], color=f"C{i}", alpha=0.2, lw=0.6)
+                ax.plot(pts[:, 0], trailing_mean(pts[:, 1]), color=f"C{i}", label=label)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+        ax.set_title(title)
+        ax.set_xlabel("frames")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    return save_figure(fig, run_dir / "learning_curve.png")
