@@ -22,8 +22,7 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-import numpy as np
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
