@@ -80,6 +80,24 @@ def test_wandb_offline_run_with_an_evaluation_video(tmp_path: Path) -> None:
     assert logged, "the video is logged to the W&B run"
 
 
+
+def test_a_video_that_cannot_be_rendered_costs_the_videos_not_the_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                                      caplog: pytest.LogCaptureFixture) -> None:
+    import platform.learning.evaluation as evaluation
+
+    def no_opengl(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise RuntimeError("an OpenGL platform library has not been loaded into this process")
+
+    monkeypatch.setattr(evaluation, "render_frame", no_opengl)
+    with caplog.at_level("WARNING", logger=evaluation.__name__):
+        run_dir = train(_cfg(["+exp=locomotion", "logger=wandb", "logger.mode=offline", "logger.video_every=1",
+                              "logger.video_steps=2", "trainer.eval_envs=2"]), run_dir=tmp_path)
+    assert [m["iteration"] for m in read_metrics(run_dir)] == [1, 2]  # trained to its end
+    assert [r.message for r in caplog.records if "videos:" in r.message] == [
+        "videos: RuntimeError: an OpenGL platform library has not been loaded into this process; the run goes on "
+        "without videos (check MUJOCO_GL=egl and ffmpeg)"]  # said once, not at every video_every
+    assert not list(run_dir.glob("videos/*.mp4"))
+
 def test_a_corrupt_checkpoint_falls_back_loudly(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
     newest = list_checkpoints(run_dir)[-1]
@@ -232,8 +250,8 @@ def test_skill_trials_during_training_are_what_bench_skills_scores(tmp_path: Pat
     from platform.bench.skills import main as bench_skills
     from platform.learning.evaluation import EVAL_SEED_OFFSET
 
-    run_dir = train(_cfg(["+exp=multi_skill", "logger=none", "trainer.max_minutes=null", "trainer.skills_every=2",
-                          "trainer.skills_trials=3"]), run_dir=tmp_path)
+    run_dir = train(_cfg(["+exp=multi_skill", "logger=wandb", "logger.mode=offline", "logger.skill_videos=true",
+                          "trainer.max_minutes=null", "trainer.skills_every=2", "trainer.skills_trials=3"]), run_dir=tmp_path)
     metrics = read_metrics(run_dir)
     assert "skills/kick_success_rate" not in metrics[0]  # iteration 1: not due
     logged = metrics[-1]
@@ -246,6 +264,16 @@ def test_skill_trials_during_training_are_what_bench_skills_scores(tmp_path: Pat
             assert logged[f"skills/{skill}_{figure}"] == scored[f"{skill}_{figure}"], (skill, figure)
     assert logged["skills/kick_pitch_deg_median"] == pytest.approx(scored["kick_pitch_deg_median"])
     assert logged["skills/jump_forward_m_median"] == pytest.approx(scored["jump_forward_m_median"])
+    # logger.skill_videos: one MP4 per skill of that round's trials (a failed one where there is one), on W&B too
+    import imageio.v2 as imageio
+
+    for skill in ("kick", "jump"):
+        (video,) = (run_dir / "videos").glob(f"skills_000002_{skill}_trial*.mp4")
+        outcome = video.stem.rsplit("_", 1)[1]
+        assert outcome == ("fail" if logged[f"skills/{skill}_success_rate"] < 1 else "success"), video.name
+        assert imageio.mimread(video)[0].shape == (240, 640, 3)  # the trial and its reference, 320 x 240 each
+    logged_videos = list((run_dir / "wandb").glob("offline-run-*/files/media/videos/video/*.mp4"))
+    assert len(logged_videos) == 2, logged_videos
     with pytest.raises(Exception, match="trainer.skills_every"):
         train(_cfg(["+exp=multi_skill", "logger=none", "trainer.skills_every=-1"]), run_dir=tmp_path / "bad")
 

@@ -140,25 +140,28 @@ def run_skill(run: Any, skill: str, reference: Any, criteria: SkillCriteria, *, 
     return skill_trials(skill, log, reference, criteria), log
 
 
-def render_trials(log: TrackingLog, trials: SkillTrials, reference: Any, stem: Path, progress: bool = True) -> list[Path]:
-    """MP4s of the first successful and the first failed trial (where there is one) of a skill's trials: on the
-    left the episode's recorded trunk pose and joint positions, on the right the reference frame it tracked at
-    each step (``log.clip_time``), both on the nominal model (the trial's randomized masses and sizes are not
-    drawn): ``<stem>_trial<k>_<success|fail>.mp4``."""
+def render_trials(log: TrackingLog, trials: SkillTrials, reference: Any, stem: Path, progress: bool = True,
+                  fail_first: bool = False, width: int = 640, height: int = 480) -> list[Path]:
+    """MP4s of a skill's trials: on the left the episode's recorded trunk pose and joint positions, on the right
+    the reference frame it tracked at each step (``log.clip_time``), both on the nominal model (the trial's
+    randomized masses and sizes are not drawn), ``width`` x ``height`` each: ``<stem>_trial<k>_<success|fail>.mp4``.
+    The first successful and the first failed trial, where there is one; ``fail_first``: one video only, of the
+    first failed trial, else of trial 0."""
     from platform.motion.render import render_poses
 
+    firsts = {outcome: np.flatnonzero(picked)[:1] for outcome, picked in (("success", trials.success), ("fail", ~trials.success))}
+    chosen = [(o, int(k[0])) for o, k in firsts.items() if k.size]
+    if fail_first:
+        chosen = [("fail", int(firsts["fail"][0]))] if firsts["fail"].size else [("success", 0)]
     paths = []
-    for outcome, picked in (("success", trials.success), ("fail", ~trials.success)):
-        chosen = np.flatnonzero(picked)
-        if chosen.size:
-            k = int(chosen[0])
-            alive = log.alive[k]
-            frame = np.clip(log.clip_time[k, alive], 0, reference.num_frames - 1)
-            paths.append(render_poses(log.trunk_pos[k, alive], log.trunk_quat[k, alive], log.joint_pos[k, alive],
-                                      1.0 / log.dt, stem.with_name(f"{stem.name}_trial{k}_{outcome}.mp4"),
-                                      label=f"{stem.name} trial {k} ({outcome})", progress=progress,
-                                      beside=(reference.base_pos[frame], reference.base_quat[frame],
-                                              reference.joint_pos[frame])))
+    for outcome, k in chosen:
+        alive = log.alive[k]
+        frame = np.clip(log.clip_time[k, alive], 0, reference.num_frames - 1)
+        paths.append(render_poses(log.trunk_pos[k, alive], log.trunk_quat[k, alive], log.joint_pos[k, alive],
+                                  1.0 / log.dt, stem.with_name(f"{stem.name}_trial{k}_{outcome}.mp4"),
+                                  width=width, height=height, label=f"{stem.name} trial {k} ({outcome})",
+                                  progress=progress, beside=(reference.base_pos[frame], reference.base_quat[frame],
+                                                             reference.joint_pos[frame])))
     return paths
 
 

@@ -72,6 +72,7 @@ class LoggerConfig:
     video_steps: int = 300  # policy steps per video (100 Hz)
     video_width: int = 320
     video_height: int = 240
+    skill_videos: bool = False  # with trainer.skills_every: at each round of trials, an MP4 per skill (videos/, W&B video/<skill>)
 
 
 @dataclass

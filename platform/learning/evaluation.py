@@ -8,7 +8,9 @@ logger.video_steps steps into <run_dir>/videos/iter_<iteration>.mp4, logged to W
 Every trainer.skills_every iterations: trainer.skills_trials trials of each skill the run trains (kick,
 jump) from stand, as ``python -m platform.bench skills --trials N --seed S`` runs them (S = the run's
 seed + EVAL_SEED_OFFSET, randomization ``paper``, the thresholds of conf/evaluate.yaml ``skills``), logged as
-skills/<skill>_<figure> (success_rate, fall_rate, the measures' medians and 10th percentiles).
+skills/<skill>_<figure> (success_rate, fall_rate, the measures' medians and 10th percentiles); with
+logger.skill_videos, one MP4 per skill of those trials (the first failed one, else trial 0, the reference
+beside it) in <run_dir>/videos/ and on W&B as video/<skill>.
 All three run trainer.eval_weights' weights (default auto: the ones a checkpoint written now would
 give ``load_run`` and every bench command: the tail average once it holds an update, else the
 moving average where kept, else the live weights), on a copy of the policy with the live
@@ -66,6 +68,7 @@ class Evaluator:
         self._ac = None  # the copy of the trainer's actor-critic that evaluations load their weights into
         self._skills: tuple[Any, dict[str, Any]] | None = None  # trainer.skills_every: criteria and references
         self.weights = "live"  # what the last evaluation or video ran
+        self.videos_ok = True  # False after a video failed to render: no more videos this run
 
     def _weights_now(self) -> str:
         """trainer.eval_weights resolved: auto (and swa before the tail average holds an update) as load_run
@@ -122,8 +125,10 @@ class Evaluator:
             self._skills = (criteria, refs)
         return self._skills
 
-    def skills(self) -> dict[str, float]:
-        """trainer.skills_trials trials of each trained skill (module docstring): skills/<skill>_<figure>."""
+    def skills(self, videos: bool = False) -> tuple[dict[str, float], dict[str, Path]]:
+        """trainer.skills_trials trials of each trained skill (module docstring): skills/<skill>_<figure>; with
+        ``videos``, also an MP4 per skill of its first failed trial, else its trial 0, the reference beside it
+        (bench skills' render_trials): <run_dir>/videos/skills_<iteration>_<skill>_trial<k>_<outcome>.mp4."""
         from evals.closed_loop import PolicyRun, track_reference
         from evals.skills import skill_trials, summarize
         from platform.learning.checkpoint import LoadedRun, randomization_preset
@@ -135,13 +140,35 @@ class Evaluator:
         run = PolicyRun(name=t.run_dir.name, path=t.run_dir, horizon=int(t.cfg.reference.horizon), seed=t.seed, loaded=loaded)
         criteria, refs = self._skill_references(run)
         out: dict[str, float] = {}
+        paths: dict[str, Path] = {}
         for skill, reference in refs.items():
             log_ = track_reference(run, reference, num_envs=self.tr.skills_trials, seed=t.seed + EVAL_SEED_OFFSET,
                                    randomization=randomization_preset("paper"), progress=False)
-            summary = summarize(skill_trials(skill, log_, reference, criteria), criteria)
+            trials = skill_trials(skill, log_, reference, criteria)
+            summary = summarize(trials, criteria)
             out.update({f"skills/{k}": float(v) for k, v in summary.items()
                         if isinstance(v, (int, float)) and not isinstance(v, bool) and "_ref_" not in k})
-        return out
+            if videos:
+                from platform.bench.skills import render_trials
+
+                stem = t.run_dir / "videos" / f"skills_{t.iteration:06d}_{skill}"
+                rendered = self._rendered(lambda: render_trials(log_, trials, reference, stem, progress=False, fail_first=True,
+                                                                width=self.lg.video_width, height=self.lg.video_height)[0])
+                if rendered is not None:
+                    paths[skill] = rendered
+        return out, paths
+
+    def _rendered(self, render: Any) -> Path | None:
+        """``render()``'s video, or None: a video that cannot be made (no OpenGL, no ffmpeg) costs the run its
+        videos, not the run; the first failure is logged and the run goes on without videos."""
+        if not self.videos_ok:
+            return None
+        try:
+            return render()
+        except Exception as exc:  # noqa: BLE001 (the renderer's errors are many: mujoco.FatalError, OSError, RuntimeError)
+            log.warning("videos: %s: %s; the run goes on without videos (check MUJOCO_GL=egl and ffmpeg)", type(exc).__name__, exc)
+            self.videos_ok = False
+            return None
 
     def evaluate(self) -> dict[str, float]:
         from evals.metrics import tracking_metrics
@@ -170,9 +197,13 @@ class Evaluator:
             if evaluate:
                 out.update(self.evaluate())
             if skills:
-                out.update(self.skills())
-            if video:
-                logger.log_video(self.video(iteration), iteration)
+                metrics, videos = self.skills(videos=self.lg.skill_videos)
+                out.update(metrics)
+                for skill, path in videos.items():
+                    logger.log_video(path, iteration, key=f"video/{skill}")
+            path = self._rendered(lambda: self.video(iteration)) if video else None
+            if path is not None:
+                logger.log_video(path, iteration)
         if evaluate or video or skills:
             out["eval/weights"] = self.weights
         return out

@@ -110,11 +110,11 @@ class MetricsLogger:
                 writer.writeheader()
             writer.writerow(metrics)
 
-    def log_video(self, path: Path, iteration: int) -> None:
+    def log_video(self, path: Path, iteration: int, key: str = "eval/video") -> None:
         if self._wandb is not None:
             import wandb
 
-            self._wandb.log({"eval/video": wandb.Video(str(path), format="mp4")}, step=iteration)
+            self._wandb.log({key: wandb.Video(str(path), format="mp4", caption=path.stem)}, step=iteration)
 
     def close(self) -> None:
         self._file.close()
