@@ -415,7 +415,7 @@ def test_bench_skills_videos_show_a_successful_and_a_failed_trial(tmp_path: Path
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         cfg = compose("config", overrides=cfg_overrides())
     run = Path(train(cfg, run_dir=tmp_path / "run", clips=list(demo_clips())))
-    result = main(["--run", str(run), "--trials", "3", "--library", str(lib), "--no-progress", "--videos"])
+    result = main(["--run", str(run), "--trials", "3", "--library", str(lib), "--no-progress", "--videos", "--video-size", "96x72"])
     printed = [line.split("video: ", 1)[1] for line in capsys.readouterr().out.splitlines() if line.startswith("video: ")]
     for skill in ("kick", "jump"):
         videos = sorted(run.glob(f"bench_skills_{skill}_trial*.mp4"))
@@ -426,10 +426,12 @@ def test_bench_skills_videos_show_a_successful_and_a_failed_trial(tmp_path: Path
             assert str(path) in printed
             with imageio.get_reader(path) as reader:
                 frames = [frame for frame in reader]
-            assert frames and frames[0].shape == (480, 1280, 3)  # the trial, and the reference beside it
+            assert frames and frames[0].shape == (72, 192, 3)  # the trial, and the reference beside it
             assert frames[0].std() > 5  # a rendered scene, not a blank image
     assert not list(run.glob(".*.mp4"))  # no temp file left (platform.files.written_whole)
     with pytest.raises(SystemExit):
         main(["--run", str(run), "--every", "1", "--videos", "--library", str(lib)])
+    with pytest.raises(SystemExit):
+        main(["--run", str(run), "--videos", "--video-size", "big", "--library", str(lib)])
     with pytest.raises(ValueError, match=r"\(T, 3\), \(T, 4\), \(T, 12\)"):
         render_poses(np.zeros((5, 3)), np.zeros((4, 4)), np.zeros((5, 12)), 100.0, tmp_path / "bad.mp4")

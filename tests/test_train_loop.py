@@ -251,6 +251,7 @@ def test_skill_trials_during_training_are_what_bench_skills_scores(tmp_path: Pat
     from platform.learning.evaluation import EVAL_SEED_OFFSET
 
     run_dir = train(_cfg(["+exp=multi_skill", "logger=wandb", "logger.mode=offline", "logger.skill_videos=true",
+                          "logger.video_width=96", "logger.video_height=72",
                           "trainer.max_minutes=null", "trainer.skills_every=2", "trainer.skills_trials=3"]), run_dir=tmp_path)
     metrics = read_metrics(run_dir)
     assert "skills/kick_success_rate" not in metrics[0]  # iteration 1: not due
@@ -271,7 +272,7 @@ def test_skill_trials_during_training_are_what_bench_skills_scores(tmp_path: Pat
         (video,) = (run_dir / "videos").glob(f"skills_000002_{skill}_trial*.mp4")
         outcome = video.stem.rsplit("_", 1)[1]
         assert outcome == ("fail" if logged[f"skills/{skill}_success_rate"] < 1 else "success"), video.name
-        assert imageio.mimread(video)[0].shape == (240, 640, 3)  # the trial and its reference, 320 x 240 each
+        assert imageio.mimread(video)[0].shape == (72, 192, 3)  # the trial and its reference, 96 x 72 each
     logged_videos = list((run_dir / "wandb").glob("offline-run-*/files/media/videos/video/*.mp4"))
     assert len(logged_videos) == 2, logged_videos
     with pytest.raises(Exception, match="trainer.skills_every"):

@@ -85,6 +85,8 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--videos", action="store_true",
                    help="also an MP4 per skill of its first successful and its first failed trial (their recorded states "
                         "replayed on the nominal model, left; the reference, right): RUN/<name>_<skill>_trial<k>_<success|fail>.mp4")
+    p.add_argument("--video-size", default="640x480", metavar="WxH",
+                   help="pixels of each half of a --videos frame (default 640x480; software rendering: smaller is faster)")
     p.add_argument("--library", type=Path, default=None, help="motion library folder (default: the run's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. skills.kick_pitch_deg=30")
@@ -97,6 +99,12 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
         p.error("--select picks among the checkpoints --every scores: give --every N")
     if args.videos and args.every:
         p.error("--videos renders one checkpoint's trials: give --which, not --every")
+    try:
+        args.video_size = tuple(int(v) for v in args.video_size.lower().split("x"))
+        if len(args.video_size) != 2 or min(args.video_size) < 16:
+            raise ValueError
+    except ValueError:
+        p.error(f"--video-size takes WIDTHxHEIGHT of at least 16x16 pixels, e.g. 640x480, got {args.video_size!r}")
     return args
 
 
@@ -265,7 +273,9 @@ def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria
         print(f"[iteration {run.loaded.iteration}] " + _line(summary, skill), flush=True)
         result.update(summary)
         if plot is not None and getattr(args, "videos", False):
-            for path in render_trials(log, trials, reference, plot.with_name(f"{plot.stem}_{skill}"), progress=not args.no_progress):
+            width, height = args.video_size
+            for path in render_trials(log, trials, reference, plot.with_name(f"{plot.stem}_{skill}"), progress=not args.no_progress,
+                                      width=width, height=height):
                 print(f"video: {path}", flush=True)
         if getattr(args, "replay_baseline", False):
             replay, _ = run_skill(replay_run(run), skill, reference, criteria, trials=args.trials, seed=args.seed,
