@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, Optional, TypeVar
 
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
@@ -67,6 +67,15 @@ class TerminationConfig:
     max_height_error: float = 0.15  # m, |h - h_hat|
     max_posture_error: float = 0.8  # ||r_g - rg_hat|| (0.8 = about 47 degrees)
     max_joint_error: float = 1.0  # rad, RMS over the 12 joints of q_j - qj_hat
+    #: per skill (m): the trunk's horizontal distance from where the reference has it, both measured from the
+    #: episode's start (or its last divergence reset), beyond which the episode ends as drift; for non-looping
+    #: clips only; null (the default) or {}: off. A short jump landing is not a fall; this makes it end the episode.
+    max_base_drift: Optional[dict[str, float]] = None  # noqa: UP045 (OmegaConf reads Optional, not X | None)
+
+    def check(self) -> None:
+        for skill, limit in (self.max_base_drift or {}).items():
+            if not limit > 0:
+                raise ConfigError(f"task.termination.max_base_drift.{skill} must be > 0 (m), got {limit}")
 
 
 @dataclasses.dataclass
@@ -87,6 +96,7 @@ class TaskConfig:
             raise ConfigError(f"task.init_start_prob must be in [0, 1], got {self.init_start_prob}")
         _positive("task.action_scale", self.action_scale)
         _positive("task.episode_seconds", self.episode_seconds)
+        self.termination.check()
         if not 0.0 <= self.reward.torque_mix <= 1.0:
             raise ConfigError(f"task.reward.torque_mix must be in [0, 1], got {self.reward.torque_mix}")
         for f in dataclasses.fields(RewardWeights):

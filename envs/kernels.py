@@ -10,8 +10,9 @@ the same float64 formulas term by term (equal to ~1e-15), exactly equal flags an
 draws stay outside (numpy's Generator and torch's), passed in, so seeding and determinism are as before.
 
 Layouts (the task's; see envs/tasks/compiled.py):
-- ``cols`` (int64, 52): base_z (1), quat (4), q_j (12), lin_vel (3), omega (3), dq_j (12), tau (12), touch (5:
-  four feet, then the trunk) as column indices into qpos, qpos, qpos, qvel, qvel, qvel, sensordata, sensordata.
+- ``cols`` (int64, 54): base_z (1), quat (4), q_j (12), lin_vel (3), omega (3), dq_j (12), tau (12), touch (5:
+  four feet, then the trunk), base x, y (2) as column indices into qpos, qpos, qpos, qvel, qvel, qvel, sensordata,
+  sensordata, qpos.
 - ``params`` (float64, 22): the reward's 10 constants and 5 weights, then the termination thresholds
   (min_height, cos(max_tilt), trunk_contact 0/1, max_height_error, max_posture_error^2, 12 max_joint_error^2)
   and the episode length in steps (see :func:`pack_params`).
@@ -63,8 +64,8 @@ def use_threads(threads: int) -> None:
 
 
 # column layout of ``cols``
-_Z, _QUAT, _QJ, _LV, _OM, _DQ, _TAU, _TOUCH = 0, 1, 5, 17, 20, 23, 35, 47
-NUM_COLS = 52
+_Z, _QUAT, _QJ, _LV, _OM, _DQ, _TAU, _TOUCH, _XY = 0, 1, 5, 17, 20, 23, 35, 47, 52
+NUM_COLS = 54
 
 
 def pack_params(task: TaskConfig, episode_steps: int) -> np.ndarray:
@@ -149,7 +150,7 @@ def _observe_row(
     clip_index: np.ndarray, clip_time: np.ndarray, step_count: np.ndarray, friction: np.ndarray, mass_scale: np.ndarray,
     offsets: np.ndarray, lengths: np.ndarray, loop: np.ndarray, skill_of_clip: np.ndarray,
     x_ref: np.ndarray, joint_vel: np.ndarray, ext: np.ndarray, starts: np.ndarray, horizon: int,
-    params: np.ndarray, with_reward: bool,
+    params: np.ndarray, drift_limit: np.ndarray, base_pos: np.ndarray, origin_xy: np.ndarray, with_reward: bool,
     robot_state: np.ndarray, observation: np.ndarray, privileged: np.ndarray, reference: np.ndarray,
     base_velocity: np.ndarray, foot_contact: np.ndarray, out_clip_index: np.ndarray, out_clip_time: np.ndarray,
     out_skill: np.ndarray, out_step_count: np.ndarray, out_diverged: np.ndarray,
@@ -239,6 +240,11 @@ def _observe_row(
     total[i] = 0.0 + params[10] * t0 + params[11] * t1 + params[12] * t2 + params[13] * t3 + params[14] * t4
     fall = (height < params[15]) or (-g2 < params[16]) or (params[17] > 0.0 and trunk_touch)
     drift = (abs(e_h) > params[18]) or (e_b > params[19]) or (e_q > params[20])
+    limit = drift_limit[ci]
+    if limit < np.inf:  # the trunk's horizontal drift from the reference, both from the episode's origin
+        ax = qpos[r, cols[_XY]] - (base_pos[g, 0] - origin_xy[r, 0])
+        ay = qpos[r, cols[_XY + 1]] - (base_pos[g, 1] - origin_xy[r, 1])
+        drift = drift or (ax * ax + ay * ay > limit * limit)
     terminated[i] = fall or drift or diverged[r]
     clip_end = (not loop[ci]) and clip_time[r] >= lengths[ci] - 1
     truncated[i] = step_count[r] >= params[21] or clip_end
@@ -258,7 +264,8 @@ def observe_kernel(rows: np.ndarray, *args) -> None:  # noqa: ANN002 (the argume
       privileged (k, 10) f32; reference (k, 19) = x_ref[g]; base_velocity (k, 3) f32; foot_contact (k, 4);
       clip index / time, skill, step count (k, 1), diverged (k, 1).
     - terms (5, k) float64 eq. (2)-(6) and total (k,) eq. (1), 0 where diverged; terminated (k,) (fall,
-      drift, diverged) and truncated (k,) (time limit, end of a non-looping clip).
+      drift (height, posture, joints; the trunk's horizontal distance from base_pos[g] - origin_xy[r] beyond
+      drift_limit[clip], inf: off), diverged) and truncated (k,) (time limit, end of a non-looping clip).
 
     Arguments after ``rows``: those of :func:`_observe_row` after its scratch arrays, in its order.
     """
@@ -315,7 +322,7 @@ def episode_start_kernel(
     size_normal: np.ndarray, size_std: float, fixed_geoms: np.ndarray, band_low: float, band_high: float,
     friction_draw: np.ndarray, u_clip: np.ndarray, clip_cdf: np.ndarray, u_start: np.ndarray,
     clip_index: np.ndarray, clip_time: np.ndarray, step_count: np.ndarray, fresh: np.ndarray,
-    friction: np.ndarray, trunk_mass_scale: np.ndarray, trunk_body: int,
+    friction: np.ndarray, trunk_mass_scale: np.ndarray, trunk_body: int, origin_xy: np.ndarray,
     offsets: np.ndarray, lengths: np.ndarray, loop: np.ndarray, start_span: np.ndarray, base_pos: np.ndarray, base_quat: np.ndarray,
     joint_pos: np.ndarray, base_lin_vel: np.ndarray, base_ang_vel: np.ndarray, joint_vel: np.ndarray,
     root_qpos: np.ndarray, joint_qpos: np.ndarray, root_qvel: np.ndarray, joint_qvel: np.ndarray,
@@ -326,7 +333,8 @@ def episode_start_kernel(
     - scales (k, nbody) / (k, ngeom) = clip(1 + std * normal, band), 1 on fixed entries (mass_normal /
       size_normal of 0 rows: scale 1 everywhere); friction[env] = friction_draw (if k draws);
     - clip = searchsorted(clip_cdf, u_clip, side="right"), start frame floor(u_start * span) (span =
-      start_span[clip]: ClipBank.start_span; no u_start: frame 0); clip_index, clip_time, step_count = 0, fresh, trunk mass scale;
+      start_span[clip]: ClipBank.start_span; no u_start: frame 0); clip_index, clip_time, step_count = 0, fresh, trunk mass scale,
+      origin_xy[env] = the start frame's base_pos x, y;
     - qpos (k, nq), qvel (k, nv): the reference state at the start frame (Imitation.reference_state).
     """
     k = env_ids.shape[0]
@@ -354,6 +362,7 @@ def episode_start_kernel(
             t = np.int64(np.floor(u_start[i] * start_span[c]))
         clip_index[e], clip_time[e], step_count[e], fresh[e] = c, t, 0, True
         g = offsets[c] + local_time(c, t, lengths, loop)
+        origin_xy[e, 0], origin_xy[e, 1] = base_pos[g, 0], base_pos[g, 1]
         qpos[i, :] = 0.0
         qvel[i, :] = 0.0
         for j in range(3):

@@ -17,10 +17,13 @@ from platform import keys
 FLOAT_RTOL = 1e-6
 
 
-def _run(kernels: bool, overrides: list[str], actions: torch.Tensor, num_envs: int) -> list:
-    """[reset root, step, reset root, step, ...] TensorDicts of step_and_maybe_reset (partial resets)."""
+def _run(kernels: bool, overrides: list[str], actions: torch.Tensor, num_envs: int, clips: list | None = None,
+         clip_weights: list[float] | None = None) -> list:
+    """[reset root, step, reset root, step, ...] TensorDicts of step_and_maybe_reset (partial resets); default
+    clips: the demo clips."""
     cfg = compose_config(["env.threads=1", *overrides])
-    env = make_env(cfg, demo_clips.demo_clips(), num_envs=num_envs, seed=3, kernels=kernels)
+    clips = demo_clips.demo_clips() if clips is None else clips
+    env = make_env(cfg, clips, clip_weights, num_envs=num_envs, seed=3, kernels=kernels)
     assert isinstance(env.base_env.task, CompiledImitation) is kernels
     td = env.reset()
     out = [td.clone()]

@@ -4,6 +4,8 @@ task:
   action_mode: residual
   action_scale: 0.1  # more authority than locomotion's 0.05 for the dynamic skills (README)
   init_start_prob: 0.2  # a fifth of the episodes from frame 0: the skills from their first frame, as evaluated
+  termination:
+    max_base_drift: {jump: 0.1}  # a jump that lands more than 0.1 m from where its reference lands ends as drift (the bar is 0.40 m of 0.5): runs P, Q and T's jumps dipped by landing 0.38-0.41 m, short but standing, which the reward barely sees (platform/learning/README.md, run U)
 motion:
   jump:
     distance_m: 0.5  # the reference asks 0.05 m more than the paper's 0.45: the policy lands 5-10 % short of its reference (runs K, L: 0.39-0.43 m of 0.45, right at the 0.40 m bar); with 0.5 run N landed 0.44-0.52 m (medians over training; platform/learning/README.md, run N)

@@ -24,3 +24,4 @@ termination:
   max_height_error: 0.15  # m: |h - h_hat| beyond is drift
   max_posture_error: 0.8  # ||r_g - rg_hat|| beyond is drift (about 47 degrees)
   max_joint_error: 1.0  # rad: RMS joint error beyond is drift
+  max_base_drift: null  # m per skill, e.g. {jump: 0.1}: the trunk's horizontal distance from the reference's beyond is drift (non-looping clips; evaluation switches it off)

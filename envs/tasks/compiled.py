@@ -29,7 +29,7 @@ def _columns(index, touch: np.ndarray) -> np.ndarray:  # noqa: ANN001 (RobotInde
     """The kernels' ``cols`` (52,) int64 (layout in envs/kernels.py)."""
     parts = [
         [index.root_qpos[2]], index.root_qpos[3:], index.joint_qpos, index.root_qvel[:3], index.root_qvel[3:],
-        index.joint_qvel, index.torque, touch,
+        index.joint_qvel, index.torque, touch, index.root_qpos[:2],
     ]  # fmt: skip
     cols = np.concatenate([np.asarray(p, dtype=np.int64).reshape(-1) for p in parts])
     assert cols.shape == (kernels.NUM_COLS,), cols.shape
@@ -107,7 +107,7 @@ class CompiledImitation(Imitation):
             np.asarray(env_ids, dtype=np.int64), mass_normal, float(cfg.mass_std), self._fixed_bodies,
             size_normal, float(cfg.size_std), self._fixed_geoms, SCALE_BAND[0], SCALE_BAND[1],
             friction, u_clip, self._clip_cdf, u_start,
-            s.clip_index, s.clip_time, s.step_count, s.fresh, s.friction, s.trunk_mass_scale, int(index.trunk_body),
+            s.clip_index, s.clip_time, s.step_count, s.fresh, s.friction, s.trunk_mass_scale, int(index.trunk_body), s.origin_xy,
             bank.offsets, bank.lengths, bank.loop, bank.start_span, bank.base_pos, bank.base_quat, bank.joint_pos,
             bank.base_lin_vel, bank.base_ang_vel, bank.joint_vel, *self._reference_columns,
             mass_scale, size_scale, qpos, qvel,
@@ -154,7 +154,7 @@ class CompiledImitation(Imitation):
             s.clip_index, s.clip_time, s.step_count, s.friction, s.trunk_mass_scale,
             bank.offsets, bank.lengths, bank.loop, bank.skill_index,
             bank.x_ref, bank.joint_vel, self._ext, self._starts, self.horizon,
-            self._params, with_reward,
+            self._params, self.drift_limit, bank.base_pos, s.origin_xy, with_reward,
             obs["robot_state"], buffer, obs["privileged"], obs["reference"], obs["base_velocity"], obs["foot_contact"],
             obs["clip_index"], obs["clip_time"], obs["skill_index"], obs["step_count"], obs["diverged"],
             terms, total, terminated, truncated,

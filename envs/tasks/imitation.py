@@ -26,7 +26,7 @@ import dataclasses
 
 import numpy as np
 
-from envs.config import RandomizationConfig, ReferenceConfig, TaskConfig
+from envs.config import ConfigError, RandomizationConfig, ReferenceConfig, TaskConfig
 from envs.go1 import constants as go1
 from envs.reference import POLICY_FPS, ClipBank, normalize_weights
 from envs.tasks import register
@@ -161,6 +161,7 @@ class EpisodeState:
     fresh: np.ndarray  # (B,) bool: reset since the last step (dtau = 0 on the episode's first step)
     friction: np.ndarray  # (B,) floor friction of the episode
     trunk_mass_scale: np.ndarray  # (B,)
+    origin_xy: np.ndarray  # (B, 2) m: the reference's trunk x, y where the robot was put at (0, 0) (RSI, divergence reset)
 
     def select(self, rows: np.ndarray) -> EpisodeState:
         """The state of envs ``rows`` (k,) (copies)."""
@@ -169,7 +170,8 @@ class EpisodeState:
     @classmethod
     def zeros(cls, num_envs: int, friction: float) -> EpisodeState:
         z = np.zeros(num_envs, dtype=np.int64)
-        return cls(z.copy(), z.copy(), z.copy(), np.ones(num_envs, dtype=bool), np.full(num_envs, friction), np.ones(num_envs))
+        return cls(z.copy(), z.copy(), z.copy(), np.ones(num_envs, dtype=bool), np.full(num_envs, friction), np.ones(num_envs),
+                   np.zeros((num_envs, 2)))
 
 
 class Imitation:
@@ -192,6 +194,7 @@ class Imitation:
         self.clip_probs = normalize_weights(clip_weights, bank.num_clips)
         self.episode_steps = int(round(task.episode_seconds * POLICY_FPS))
         self.diverged_count = 0
+        self.drift_limit = base_drift_limits(task.termination.max_base_drift, bank)  # (C,) m, inf: off
         self._state: EpisodeState | None = None
         self._m: RobotMeasurement | None = None
         self._stale = False  # a partial reset happened since the last full measurement
@@ -297,6 +300,7 @@ class Imitation:
     def _set_reference_state(self, physics, env_ids: np.ndarray) -> None:  # noqa: ANN001
         s, index = self._state, physics.index
         qpos, qvel = self.reference_state(s.clip_index[env_ids], s.clip_time[env_ids], index.nq, index.nv, index)
+        s.origin_xy[env_ids] = self.bank.base_pos[self.bank.frame_index(s.clip_index[env_ids], s.clip_time[env_ids]), :2]
         physics.set_state(env_ids, qpos, qvel)
 
     # --- stepping -----------------------------------------------------------------------------------
@@ -450,10 +454,33 @@ class Imitation:
             | (np.einsum("bi,bi->b", posture_err, posture_err) > c.max_posture_error**2)  # |error| > max
             | (np.einsum("bi,bi->b", joint_err, joint_err) > joint_err.shape[1] * c.max_joint_error**2)  # rms > max
         )
+        limited = np.isfinite(self.drift_limit[s.clip_index])
+        if limited.any():  # the trunk's horizontal drift from the reference, both from the episode's origin
+            _, g = self._frames()
+            away = physics.qpos[:, physics.index.root_qpos[:2]] - (self.bank.base_pos[g, :2] - s.origin_xy)
+            drift |= limited & (np.einsum("bi,bi->b", away, away) > self.drift_limit[s.clip_index] ** 2)
         terminated = fall | drift | self._diverged
         clip_end = ~self.bank.loop[s.clip_index] & (s.clip_time >= self.bank.last_frame(s.clip_index))
         truncated = (s.step_count >= self.episode_steps) | clip_end
         return terminated, truncated
+
+
+def base_drift_limits(max_base_drift: dict[str, float] | None, bank: ClipBank) -> np.ndarray:
+    """(C,) float64: each clip's task.termination.max_base_drift (m) by its skill, inf where off.
+
+    Raises ConfigError for a skill the bank does not know, or for a skill with a looping clip (its reference
+    trunk position jumps back at each wrap, so the drift from it is not defined).
+    """
+    limits = np.full(bank.num_clips, np.inf)
+    for skill, limit in (max_base_drift or {}).items():
+        if skill not in bank.skills:
+            raise ConfigError(f"task.termination.max_base_drift.{skill}: unknown skill; skills: {', '.join(bank.skills)}")
+        clips = bank.skill_index == bank.skills.index(skill)
+        if (clips & bank.loop).any():
+            raise ConfigError(f"task.termination.max_base_drift.{skill}: skill {skill!r} has looping clips; the drift "
+                              "limit is for non-looping clips (kick, jump) only")
+        limits[clips] = float(limit)
+    return limits
 
 
 @register("imitation")

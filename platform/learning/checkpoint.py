@@ -247,6 +247,9 @@ def _with_overrides(cfg: DictConfig, init: str, randomization: str | DictConfig 
         raise ValueError(f"init={init!r}: use 'start' (frame 0 of each clip) or 'random' (reference state initialization)")
     if "task" in cfg and cfg.task is not None:
         cfg.task.init = init
+        if cfg.task.get("termination") is not None and "max_base_drift" in cfg.task.termination:
+            # a training signal, not an outcome: an evaluation lets a short landing land and measures it
+            cfg.task.termination.max_base_drift = {}
     if isinstance(randomization, DictConfig):
         cfg.randomization = OmegaConf.create(OmegaConf.to_container(randomization))
     elif randomization is not None:
