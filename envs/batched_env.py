@@ -109,6 +109,10 @@ class ImitationEnv(EnvBase):
         """How many env-steps diverged (and were put back on their reference) since construction."""
         return self.task.diverged_count
 
+    def set_base_drift(self, enabled: bool) -> None:
+        """Switch task.termination.max_base_drift on (its configured limits) or off, for the steps that follow."""
+        self.task.set_base_drift(enabled)
+
     def set_clip_weights(self, clip_weights) -> None:  # noqa: ANN001 (sequence of C floats or None)
         """Per-clip sampling weights (C,) for later resets (e.g. per-skill weights spread over clips)."""
         self.task.set_clip_weights(None if clip_weights is None else np.asarray(clip_weights, dtype=np.float64))

@@ -441,3 +441,25 @@ def test_failure_sampling_moves_the_clip_weights_to_the_clips_that_fall(tmp_path
     state, _ = load_checkpoint(run_dir)
     assert len(state["failure_sampling"]["rate"]) == len(trainer.clips)
     assert all("kick/sample_share" in m for m in read_metrics(run_dir))
+
+
+def test_the_jump_drift_limit_applies_from_trainer_base_drift_from(tmp_path: Path) -> None:
+    import numpy as np
+
+    from platform.learning.trainer import Trainer
+
+    cfg = _cfg(["+exp=multi_skill", "logger=none", "trainer.max_minutes=null"])
+    assert cfg.trainer.base_drift_from == 0.5 and dict(cfg.task.termination.max_base_drift) == {"jump": 0.1}
+    trainer = Trainer(cfg, tmp_path / "direct")
+    task = trainer._clip_env.task
+    jump = np.array([c.skill == "jump" for c in trainer.clips])
+    trainer._apply_schedules()
+    assert np.isinf(task.drift_limit).all()  # progress 0 < 0.5: off
+    trainer.frames = cfg.trainer.total_frames // 2
+    trainer._apply_schedules()
+    assert jump.any() and (task.drift_limit[jump] == 0.1).all() and np.isinf(task.drift_limit[~jump]).all()
+    # a whole run: off on the first iteration (progress 0), on from the second (progress 0.5)
+    run_dir = train(cfg, run_dir=tmp_path / "run")
+    assert [m["base_drift_on"] for m in read_metrics(run_dir)] == [0.0, 1.0]
+    with pytest.raises(ValueError, match=r"trainer.base_drift_from=1.5 must be in \[0, 1\]"):
+        Trainer(_cfg(["+exp=multi_skill", "logger=none", "trainer.base_drift_from=1.5"]), tmp_path / "bad")

@@ -194,7 +194,8 @@ class Imitation:
         self.clip_probs = normalize_weights(clip_weights, bank.num_clips)
         self.episode_steps = int(round(task.episode_seconds * POLICY_FPS))
         self.diverged_count = 0
-        self.drift_limit = base_drift_limits(task.termination.max_base_drift, bank)  # (C,) m, inf: off
+        self._drift_limits = base_drift_limits(task.termination.max_base_drift, bank)  # (C,) m, inf: off
+        self.drift_limit = self._drift_limits  # what applies now (set_base_drift)
         self._state: EpisodeState | None = None
         self._m: RobotMeasurement | None = None
         self._stale = False  # a partial reset happened since the last full measurement
@@ -230,6 +231,15 @@ class Imitation:
         self._clip_probs = probs
         self._clip_cdf = probs.cumsum()
         self._clip_cdf /= self._clip_cdf[-1]
+
+    def set_base_drift(self, enabled: bool) -> None:
+        """Apply task.termination.max_base_drift (its limits per clip) from the next step on, or not (inf)."""
+        self.drift_limit = self._drift_limits if enabled else np.full_like(self._drift_limits, np.inf)
+
+    @property
+    def has_base_drift(self) -> bool:
+        """Whether task.termination.max_base_drift limits any clip of the bank."""
+        return bool(np.isfinite(self._drift_limits).any())
 
     def set_clip_weights(self, clip_weights: np.ndarray | None) -> None:
         """Change the per-clip sampling weights (C,) used by later resets."""

@@ -98,6 +98,7 @@ class TrainerConfig:
     failure_sampling: float = 0.0  # > 0: each clip's sampling weight x (1 + this x its recent early-termination rate) (sampler.FailureWeights)
     failure_sampling_decay: float = 0.9  # the per-iteration moving average of each clip's termination rate: weight on the past
     skill_lead_in_s: float = 0.0  # > 0: the skill clips start after 0 .. this many seconds of stand, as evaluated (sampler.with_lead_in)
+    base_drift_from: float = 0.0  # in [0, 1]: task.termination.max_base_drift applies from this training progress on (0: throughout)
     swa_start: float | None = None  # in [0, 1): from this training progress on, also keep the uniform average of the weights (of model_ema where kept), saved as model_swa; null: none
     skills_every: int = 0  # iterations between skill trials (bench skills' protocol: kick and jump from stand), logged as skills/...; 0: never
     skills_trials: int = 32  # trials per skill at each skills_every
@@ -160,6 +161,9 @@ def _check_values(group: str, typed: Any) -> None:
     if group == "trainer" and typed.swa_start is not None and not 0.0 <= typed.swa_start < 1.0:
         raise ConfigError(f"trainer.swa_start={typed.swa_start} must be in [0, 1) (the training progress the tail average "
                           "starts at) or null (no tail average)")
+    if group == "trainer" and not 0.0 <= typed.base_drift_from <= 1.0:
+        raise ConfigError(f"trainer.base_drift_from={typed.base_drift_from} must be in [0, 1] (the training progress from "
+                          "which task.termination.max_base_drift applies)")
     if group == "trainer" and not typed.skills_every >= 0:
         raise ConfigError(f"trainer.skills_every={typed.skills_every} must be >= 0 (0: no skill trials during training)")
     if group == "trainer" and typed.eval_weights == "ema" and typed.ema_decay == 0:

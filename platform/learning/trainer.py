@@ -138,6 +138,11 @@ class Trainer:
         self.skills, self.clip_skill = skill_vocabulary(self.clips)
         self.stats = EpisodeStats(self.num_envs, len(self.skills))
         self._clip_env = getattr(self.env, "base_env", self.env)
+        # trainer.base_drift_from: task.termination.max_base_drift switched on at that progress (None: not configured)
+        task = getattr(self._clip_env, "task", None)
+        self._base_drift_on: bool | None = False if getattr(task, "has_base_drift", False) else None
+        if self._base_drift_on is not None:
+            self._clip_env.set_base_drift(False)
         self.failure = None  # trainer.failure_sampling: the clip weights follow each clip's falls
         if self.tr.failure_sampling > 0:
             if not hasattr(self._clip_env, "set_clip_weights"):
@@ -182,6 +187,9 @@ class Trainer:
         ceiling = std_ceiling(p, self.mcfg.std_init, self.mcfg.std_final, self.mcfg.std_schedule)
         self.ac.std_head.set_ceiling(ceiling)
         self.behaviour.std_head.set_ceiling(ceiling)
+        if self._base_drift_on is not None and self._base_drift_on != (p >= self.tr.base_drift_from):
+            self._base_drift_on = not self._base_drift_on
+            self._clip_env.set_base_drift(self._base_drift_on)
         if self.acfg.lr_schedule == "linear":
             self.ppo.set_lr(max(self.acfg.lr_min, self.acfg.lr * (1.0 - p)))
 
@@ -264,6 +272,8 @@ class Trainer:
         metrics.update({"action_std": float(self.ac.std_head.std().detach().mean()), "std_ceiling": float(self.ac.std_head.ceiling)})
         if self.swa is not None:  # how many updates the tail average holds (0 before trainer.swa_start)
             metrics["swa_updates"] = self.swa.updates
+        if self._base_drift_on is not None:
+            metrics["base_drift_on"] = float(self._base_drift_on)
         return metrics
 
     # --- the overlapped loop (trainer.overlap) ----------------------------------------------------
