@@ -26,7 +26,7 @@ from platform.motion.clip import X_REF_DIM
 
 
 def _columns(index, touch: np.ndarray) -> np.ndarray:  # noqa: ANN001 (RobotIndex)
-    """The kernels' ``cols`` (52,) int64 (layout in envs/kernels.py)."""
+    """The kernels' ``cols`` (kernels.NUM_COLS,) int64 (layout in envs/kernels.py)."""
     parts = [
         [index.root_qpos[2]], index.root_qpos[3:], index.joint_qpos, index.root_qvel[:3], index.root_qvel[3:],
         index.joint_qvel, index.torque, touch, index.root_qpos[:2],
