@@ -3,6 +3,7 @@ run it leaves behind (metrics.jsonl, checkpoints, load_run, make_policy_env) is 
 
 from __future__ import annotations
 
+import copy
 import json
 from pathlib import Path
 
@@ -394,6 +395,9 @@ def test_bench_train_prints_the_figures_as_its_last_line(capsys: pytest.CaptureF
     # (the JSON rounds to 4 decimals: a tiny run's ratio of ~0.05 carries 1e-3 of relative rounding)
     assert result["ratio"] == pytest.approx(result["train_frames_per_s"] / result["env_frames_per_s"], rel=1e-3, abs=1e-4)
     assert result["overlap"] is True and result["parallel_critic"] is True and result["epochs"] == 3
+    # CPU time cannot exceed cores x wall time, so no measured ratio beats the packing bound
+    assert result["train_cpu_s_per_iteration"] > 0 and result["env_cpu_s_per_iteration"] > 0
+    assert 0 < result["ratio"] <= result["packing_bound_ratio"] * 1.05
     assert result["cpu_model"] and isinstance(result["bf16_native"], bool)
 
 
@@ -463,3 +467,37 @@ def test_the_jump_drift_limit_applies_from_trainer_base_drift_from(tmp_path: Pat
     assert [m["base_drift_on"] for m in read_metrics(run_dir)] == [0.0, 1.0]
     with pytest.raises(ValueError, match=r"trainer.base_drift_from=1.5 must be in \[0, 1\]"):
         Trainer(_cfg(["+exp=multi_skill", "logger=none", "trainer.base_drift_from=1.5"]), tmp_path / "bad")
+
+
+def test_the_update_reuses_the_inputs_the_behaviour_copy_normalized(tmp_path: Path) -> None:
+    # the overlapped trainer: the behaviour copy's log-probabilities normalize the batch; the update then keeps
+    # those inputs (behaviour_done) and learns exactly what it learns when it normalizes the batch itself
+    from platform.learning.trainer import Trainer
+
+    cfg = _cfg(["+exp=locomotion", "logger=none", "model.encoder=8", "env.num_envs=8", "algo.epochs=2"])
+    trainer = Trainer(cfg, tmp_path)
+    trainer._restart_env()
+    batch = trainer.rollout.collect()
+    trainer.ppo.compute_advantages(batch)
+    dtype, ac = trainer.ppo.input_dtype, trainer.ac
+    start = copy.deepcopy((ac.modules().state_dict(), trainer.ppo.state_dict()))  # (optimizer and lr)
+    results = []
+    for reuse in (True, False):
+        ac.modules().load_state_dict(start[0])
+        trainer.ppo.load_state_dict(copy.deepcopy(start[1]))
+        b = batch.clone()
+        trainer.ppo.behaviour_log_prob(b)
+        assert b.get(keys.OBSERVATION_NORM).dtype == dtype
+        if not reuse:
+            b.del_(keys.OBSERVATION_NORM)
+        stats = trainer.ppo.update(b, generator=torch.Generator().manual_seed(0), behaviour_done=True)
+        results.append(([p.detach().clone() for p in ac.modules().parameters()], stats))
+    trainer.ppo.close()
+    assert all(torch.equal(x, y) for x, y in zip(results[0][0], results[1][0])) and results[0][1] == results[1][1]
+    # held inputs are kept only with reuse and only in the requested dtype
+    planted = torch.full_like(batch.get(keys.OBSERVATION), 7.0).to(dtype)
+    for reuse, held_dtype, kept in ((True, dtype, True), (False, dtype, False), (True, torch.float16, False)):
+        b = batch.clone()
+        b.set(keys.OBSERVATION_NORM, planted.to(held_dtype))
+        with ac.normalized_once(b, dtype, reuse=reuse):
+            assert bool((b.get(keys.OBSERVATION_NORM) == 7.0).all()) == kept

@@ -5,12 +5,18 @@ of env-only steps with random actions, repeated), so machine noise hits both ali
 line is a JSON object: train_frames_per_s, env_frames_per_s, ratio, and the split of a training
 iteration into collection (policy + env) and update (GAE + PPO epochs), and, for the choice of
 collection loop, TorchRL's SyncDataCollector with the same actor and critic on the same env.
+
+CPU figures (the process's CPU time over all its threads, ``time.process_time``): train_cpu_s and
+env_cpu_s per iteration, and packing_bound_ratio = env-only wall time per iteration x cores / training
+CPU per iteration, the most any scheduling of the same training work on this machine's cores could
+reach (doing less work is the only way past it).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -77,18 +83,23 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
         cfg = compose("config", overrides=overrides)
     host = HostClock()
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(cfg, Path(tmp))
         trainer._restart_env()
         trainer._iteration()  # warm-up
-        train_s = env_s = collect_s = update_s = 0.0
+        train_s = env_s = collect_s = update_s = train_cpu = env_cpu = 0.0
         frames = 0
         for _ in range(args.iterations):
+            cpu = time.process_time()
             m = trainer._iteration()
+            train_cpu += time.process_time() - cpu
             train_s += m["iteration_s"]  # wall time (with trainer.overlap the update runs beside the collection)
             collect_s, update_s = collect_s + m["collect_s"], update_s + m["update_s"]
             frames += trainer.num_envs * trainer.tr.rollout_steps
+            cpu = time.process_time()
             env_s += _env_only(trainer, trainer.tr.rollout_steps)
+            env_cpu += time.process_time() - cpu
         torchrl_fps = _torchrl_collector(trainer, 2)
         trainer.ppo.close()
     return {
@@ -97,6 +108,10 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "ratio": env_s / train_s,
         "collect_frames_per_s": frames / collect_s,
         "update_share": update_s / train_s,  # with trainer.overlap: the update thread's time over the wall time
+        "train_cpu_s_per_iteration": train_cpu / args.iterations,
+        "env_cpu_s_per_iteration": env_cpu / args.iterations,
+        # no scheduling of the same work beats its CPU time spread over every core
+        "packing_bound_ratio": (env_s / args.iterations) * cpus / (train_cpu / args.iterations),
         "overlap": bool(trainer.tr.overlap),
         "torchrl_collector_frames_per_s": torchrl_fps,
         "num_envs": trainer.num_envs,

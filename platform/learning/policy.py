@@ -194,13 +194,21 @@ class ActorCritic:
         return Compose(*primers) if primers else None
 
     @contextlib.contextmanager
-    def normalized_once(self, batch, dtype: torch.dtype = torch.float32):  # noqa: ANN001
+    def normalized_once(self, batch, dtype: torch.dtype = torch.float32, reuse: bool = False):  # noqa: ANN001
         """Within the block, actor and critic read batch's normalized inputs, computed here once
-        (as ``dtype``: bfloat16 halves the gathers of a bf16 update) instead of in every call."""
-        with torch.no_grad():
-            batch.set(keys.OBSERVATION_NORM, self.obs_norm(batch.get(keys.OBSERVATION)).to(dtype))
-            if self.priv_norm is not None:
-                batch.set(keys.PRIVILEGED_NORM, self.priv_norm(batch.get(keys.PRIVILEGED)))
+        (as ``dtype``: bfloat16 halves the gathers of a bf16 update) instead of in every call.
+
+        ``reuse``: keep the normalized inputs the batch already holds (as ``dtype``) from an earlier block
+        under the same normalizer statistics (the overlapped trainer's behaviour copy normalizes the batch
+        for its log-probabilities; the update then loads those statistics): a pass over B x T x obs_dim
+        numbers saved, the same numbers."""
+        held = reuse and _holds(batch, keys.OBSERVATION_NORM, dtype) and (
+            self.priv_norm is None or _holds(batch, keys.PRIVILEGED_NORM, torch.float32))
+        if not held:
+            with torch.no_grad():
+                batch.set(keys.OBSERVATION_NORM, self.obs_norm(batch.get(keys.OBSERVATION)).to(dtype))
+                if self.priv_norm is not None:
+                    batch.set(keys.PRIVILEGED_NORM, self.priv_norm(batch.get(keys.PRIVILEGED)))
         mods = [m for m in self.modules().modules() if isinstance(m, NormModule)]
         for m in mods:
             m.reuse = True
@@ -218,6 +226,11 @@ class ActorCritic:
         self.obs_norm.update(td.get(keys.OBSERVATION))
         if self.priv_norm is not None:
             self.priv_norm.update(td.get(keys.PRIVILEGED))
+
+
+def _holds(batch, key: str, dtype: torch.dtype) -> bool:  # noqa: ANN001
+    value = batch.get(key, None)
+    return value is not None and value.dtype == dtype
 
 
 class _LeanTrunk:

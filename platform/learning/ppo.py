@@ -190,14 +190,16 @@ class PPO:
         mb_envs = max(1, num_envs // self.cfg.minibatches)
         sums: dict[str, torch.Tensor] = {}
         steps = 0
-        with self.ac.normalized_once(batch, self.input_dtype):
+        # behaviour_done: the behaviour copy normalized the batch under the statistics self.ac holds now
+        with self.ac.normalized_once(batch, self.input_dtype, reuse=behaviour_done):
             if self.reevaluates_behaviour and not behaviour_done:
                 self._behaviour_log_prob(batch)
             inputs = batch.select(*LOSS_INPUTS, strict=False)
             for _ in range(self.cfg.epochs):
-                perm = torch.randperm(num_envs, generator=generator)
+                # one gather of the batch in this epoch's env order; its minibatches are then slices (views)
+                shuffled = inputs[torch.randperm(num_envs, generator=generator)]
                 for start in range(0, num_envs - mb_envs + 1, mb_envs):
-                    stats = self._minibatch_step(inputs[perm[start : start + mb_envs]])
+                    stats = self._minibatch_step(shuffled[start : start + mb_envs])
                     if self.cfg.lr_schedule == "adaptive":
                         self._adapt_lr(float(stats["kl_approx"]))
                     for k, v in stats.items():
