@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from collections.abc import Callable
@@ -24,7 +23,7 @@ import numpy as np
 from mujoco import rollout
 from tqdm import tqdm
 
-from platform.bench.host import HostClock
+from platform.bench.host import HostClock, usable_cpus
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 WARMUP_STEPS = 20
@@ -348,7 +347,7 @@ def run(args: argparse.Namespace) -> dict:
         "seconds": args.seconds,
         "rounds": args.rounds,
         "resets_per_s": round(env.resets / totals["env"][1], 1),
-        **cpu_figures(totals, args.threads, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1),
+        **cpu_figures(totals, args.threads, usable_cpus()),
         # the env's own work per policy step: main-thread CPU outside BatchedPhysics.step
         "env_main_thread_ms_outside_physics": round(1e3 * (totals["env"][3] - clock.seconds) / totals["env"][0], 3),
         # the same outside MuJoCo's C call: BatchedPhysics.step's own Python (controls, divergence flags) counted

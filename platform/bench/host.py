@@ -28,6 +28,13 @@ def cpu_model() -> str:
     return stdlib_platform.processor() or "unknown"
 
 
+def usable_cpus() -> int:
+    """The cores this process may run on (its affinity where the OS tells it, else the machine's count)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
 def bf16_native() -> bool:
     """True where oneDNN runs bfloat16 natively (AVX-512-BF16 / AMX): model.precision=bf16 then applies."""
     import torch

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import tempfile
 import time
 from pathlib import Path
@@ -25,7 +24,7 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from platform import keys
-from platform.bench.host import HostClock
+from platform.bench.host import HostClock, usable_cpus
 from platform.learning.trainer import Trainer
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
@@ -83,7 +82,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
     with initialize_config_dir(config_dir=str(CONF), version_base=None):
         cfg = compose("config", overrides=overrides)
     host = HostClock()
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+    cpus = usable_cpus()
     with tempfile.TemporaryDirectory() as tmp:
         trainer = Trainer(cfg, Path(tmp))
         trainer._restart_env()
