@@ -394,7 +394,8 @@ def test_bench_train_prints_the_figures_as_its_last_line(capsys: pytest.CaptureF
     assert result["train_frames_per_s"] > 0 and result["env_frames_per_s"] > 0
     # (the JSON rounds to 4 decimals: a tiny run's ratio of ~0.05 carries 1e-3 of relative rounding)
     assert result["ratio"] == pytest.approx(result["train_frames_per_s"] / result["env_frames_per_s"], rel=1e-3, abs=1e-4)
-    assert result["overlap"] is True and result["parallel_critic"] is True and result["epochs"] == 3
+    assert result["overlap"] is True and result["parallel_critic"] is True
+    assert (result["epochs"], result["minibatches"]) == (2, 2)  # exp/locomotion's update, the preset bench train measures
     # CPU time cannot exceed cores x wall time, so no measured ratio beats the packing bound
     assert result["train_cpu_s_per_iteration"] > 0 and result["env_cpu_s_per_iteration"] > 0
     assert 0 < result["ratio"] <= result["packing_bound_ratio"] * 1.05
