@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -502,3 +503,27 @@ def test_the_update_reuses_the_inputs_the_behaviour_copy_normalized(tmp_path: Pa
         b.set(keys.OBSERVATION_NORM, planted.to(held_dtype))
         with ac.normalized_once(b, dtype, reuse=reuse):
             assert bool((b.get(keys.OBSERVATION_NORM) == 7.0).all()) == kept
+
+
+def test_an_update_whose_gradients_are_not_finite_is_skipped_not_applied(tmp_path: Path) -> None:
+    # a minibatch whose loss overflows (run X: a PPO ratio of ~1e22 at 84 minutes) must not write NaN into the
+    # policy: its step is skipped and counted, and a sound batch still trains
+    from platform.learning.trainer import Trainer
+
+    cfg = _cfg(["+exp=locomotion", "logger=none", "model.encoder=8", "env.num_envs=8", "algo.epochs=1"])
+    trainer = Trainer(cfg, tmp_path)
+    trainer._restart_env()
+    batch = trainer.rollout.collect()
+    trainer.ppo.compute_advantages(batch)
+    params = lambda: [p.detach().clone() for p in trainer.ac.modules().parameters()]  # noqa: E731
+    before = params()
+    poisoned = batch.clone()
+    poisoned.set(keys.ADVANTAGE, torch.full_like(batch.get(keys.ADVANTAGE), float("inf")))
+    stats = trainer.ppo.update(poisoned, generator=torch.Generator().manual_seed(0))
+    assert stats["skipped_share"] == 1.0 and not math.isfinite(stats["grad_norm"])
+    assert all(torch.equal(a, b) for a, b in zip(before, params()))
+    stats = trainer.ppo.update(batch, generator=torch.Generator().manual_seed(0))
+    trainer.ppo.close()
+    assert stats["skipped_share"] == 0.0 and math.isfinite(stats["grad_norm"])
+    after = params()
+    assert all(torch.isfinite(p).all() for p in after) and not all(torch.equal(a, b) for a, b in zip(before, after))

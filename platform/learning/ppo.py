@@ -144,10 +144,19 @@ class PPO:
             self._critic_thread = None
 
     def _finish_step(self, out: TensorDictBase) -> dict[str, torch.Tensor]:
+        """Clip the gradients and step, unless their norm is not finite: then the step is skipped and
+        counted (``skipped_share``). Clipping an inf norm multiplies inf by 0, so stepping would write NaN
+        into every parameter, and the policy, its moving average and every later checkpoint would be lost
+        (run X: one minibatch's PPO ratio overflowed at 84 minutes; platform/learning/README.md)."""
         grad_norm = torch.nn.utils.clip_grad_norm_(self.ac.modules().parameters(), self.cfg.max_grad_norm)
-        self.optimizer.step()
+        finite = bool(torch.isfinite(grad_norm))
+        if finite:
+            self.optimizer.step()
+        else:
+            self.optimizer.zero_grad(set_to_none=True)
         stats = {k: out[k].detach().mean() for k in (*LOSS_KEYS, "kl_approx", "clip_fraction", "explained_variance") if k in out.keys()}
         stats["grad_norm"] = grad_norm.detach()
+        stats["skipped_share"] = torch.tensor(0.0 if finite else 1.0)
         return stats
 
     @torch.no_grad()
