@@ -471,16 +471,21 @@ def test_the_jump_drift_limit_applies_from_trainer_base_drift_from(tmp_path: Pat
         Trainer(_cfg(["+exp=multi_skill", "logger=none", "trainer.base_drift_from=1.5"]), tmp_path / "bad")
 
 
-def test_the_update_reuses_the_inputs_the_behaviour_copy_normalized(tmp_path: Path) -> None:
-    # the overlapped trainer: the behaviour copy's log-probabilities normalize the batch; the update then keeps
-    # those inputs (behaviour_done) and learns exactly what it learns when it normalizes the batch itself
+def _trainer_and_batch(tmp_path: Path, *overrides: str):  # noqa: ANN202
+    """A tiny exp/locomotion Trainer and one collected batch with its advantages."""
     from platform.learning.trainer import Trainer
 
-    cfg = _cfg(["+exp=locomotion", "logger=none", "model.encoder=8", "env.num_envs=8", "algo.epochs=2"])
-    trainer = Trainer(cfg, tmp_path)
+    trainer = Trainer(_cfg(["+exp=locomotion", "logger=none", "model.encoder=8", "env.num_envs=8", *overrides]), tmp_path)
     trainer._restart_env()
     batch = trainer.rollout.collect()
     trainer.ppo.compute_advantages(batch)
+    return trainer, batch
+
+
+def test_the_update_reuses_the_inputs_the_behaviour_copy_normalized(tmp_path: Path) -> None:
+    # the overlapped trainer: the behaviour copy's log-probabilities normalize the batch; the update then keeps
+    # those inputs (behaviour_done) and learns exactly what it learns when it normalizes the batch itself
+    trainer, batch = _trainer_and_batch(tmp_path, "algo.epochs=2")
     dtype, ac = trainer.ppo.input_dtype, trainer.ac
     start = copy.deepcopy((ac.modules().state_dict(), trainer.ppo.state_dict()))  # (optimizer and lr)
     results = []
@@ -508,13 +513,7 @@ def test_the_update_reuses_the_inputs_the_behaviour_copy_normalized(tmp_path: Pa
 def test_an_update_whose_gradients_are_not_finite_is_skipped_not_applied(tmp_path: Path) -> None:
     # a minibatch whose loss overflows (run X: a PPO ratio of ~1e22 at 84 minutes) must not write NaN into the
     # policy: its step is skipped and counted, and a sound batch still trains
-    from platform.learning.trainer import Trainer
-
-    cfg = _cfg(["+exp=locomotion", "logger=none", "model.encoder=8", "env.num_envs=8", "algo.epochs=1"])
-    trainer = Trainer(cfg, tmp_path)
-    trainer._restart_env()
-    batch = trainer.rollout.collect()
-    trainer.ppo.compute_advantages(batch)
+    trainer, batch = _trainer_and_batch(tmp_path, "algo.epochs=1")
     params = lambda: [p.detach().clone() for p in trainer.ac.modules().parameters()]  # noqa: E731
     before = params()
     poisoned = batch.clone()
