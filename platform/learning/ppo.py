@@ -147,7 +147,8 @@ class PPO:
         """Clip the gradients and step, unless their norm is not finite: then the step is skipped and
         counted (``skipped_share``). Clipping an inf norm multiplies inf by 0, so stepping would write NaN
         into every parameter, and the policy, its moving average and every later checkpoint would be lost
-        (run X: one minibatch's PPO ratio overflowed at 84 minutes; platform/learning/README.md)."""
+        (run X: single minibatches' objectives overflowed, and at 84 minutes a NaN gradient ended the run;
+        platform/learning/README.md)."""
         grad_norm = torch.nn.utils.clip_grad_norm_(self.ac.modules().parameters(), self.cfg.max_grad_norm)
         finite = bool(torch.isfinite(grad_norm))
         if finite:
