@@ -84,6 +84,20 @@ def test_running_norm_matches_batch_statistics() -> None:
     assert norm(torch.zeros(1, 3))[0, 2] == 0.0  # a constant (zero-padded) input stays exactly 0
 
 
+def test_running_norm_normalizes_and_clamps_without_touching_its_input() -> None:
+    norm = RunningNorm(3, clip=2.0)
+    norm.update(torch.tensor([[0.0, 1.0, 4.0], [2.0, 3.0, 4.0]]))  # mean (1, 2, 4), var (1, 1, 0)
+    x = torch.tensor([[1.5, 10.0, 4.0], [-9.0, 2.0, 5.0]])
+    kept = x.clone()
+    expected = ((x - norm.mean) / torch.sqrt(norm.var + norm.eps)).clamp(-2.0, 2.0)
+    assert torch.equal(norm(x), expected)  # the in-place passes give the formula's numbers, bit for bit
+    assert torch.equal(x, kept)  # the observation the env wrote is left as it was
+    assert norm(x)[0].tolist() == pytest.approx([0.5, 2.0, 0.0], abs=1e-4)  # 8 sigma clamped to 2
+    x.requires_grad_(True)
+    norm(x).sum().backward()  # an input that needs gradients takes the out-of-place path
+    assert x.grad[0].tolist() == pytest.approx([1.0, 0.0, 100.0], rel=1e-4)  # 1 / sqrt(var + eps); clamped: 0
+
+
 def test_adaptive_lr_follows_the_kl_rule() -> None:
     ac = build_actor_critic(ModelConfig(name="mlp", critic="mlp"), obs_dim=4, action_dim=2)
     ppo = PPO(AlgoConfig(lr=1e-3, desired_kl=0.01), ac)

@@ -121,14 +121,19 @@ def test_a_rerun_in_the_same_dir_resumes_it(tmp_path: Path) -> None:
         train(_cfg(["+exp=locomotion", "logger=none", "trainer.auto_resume=false"]), run_dir=tmp_path)
 
 
-@pytest.mark.parametrize("model", [["model=mlp"], ["model.privileged_critic=true"], ["model.critic=mlp"]])
-def test_model_options_train(model: list[str], tmp_path: Path) -> None:
+@pytest.mark.parametrize(("model", "recurrent", "privileged"), [
+    (["model=mlp", "model.privileged_critic=false"], False, False),
+    (["model.critic=lstm", "model.privileged_critic=true"], True, True),
+    (["model.critic=mlp", "model.privileged_critic=false"], True, False),
+    ([], True, True),  # exp/locomotion's own: LSTM policy, privileged MLP critic
+])
+def test_model_options_train(model: list[str], recurrent: bool, privileged: bool, tmp_path: Path) -> None:
     run_dir = train(_cfg(["+exp=locomotion", "logger=none", *model]), run_dir=tmp_path)
     last = read_metrics(run_dir)[-1]
     assert last["frames"] == 64 and last["loss/loss_critic"] == last["loss/loss_critic"]
     run = load_run(run_dir)
-    assert run.ac.recurrent == (model != ["model=mlp"])
-    assert (run.ac.priv_norm is not None) == (model == ["model.privileged_critic=true"])
+    assert run.ac.recurrent == recurrent
+    assert (run.ac.priv_norm is not None) == privileged
 
 
 def test_bench_learn_eval_only_with_the_replay_baseline(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -396,7 +401,8 @@ def test_bench_train_prints_the_figures_as_its_last_line(capsys: pytest.CaptureF
     # (the JSON rounds to 4 decimals: a tiny run's ratio of ~0.05 carries 1e-3 of relative rounding)
     assert result["ratio"] == pytest.approx(result["train_frames_per_s"] / result["env_frames_per_s"], rel=1e-3, abs=1e-4)
     assert result["overlap"] is True and result["parallel_critic"] is True
-    assert (result["epochs"], result["minibatches"]) == (2, 2)  # exp/locomotion's update, the preset bench train measures
+    # exp/locomotion's update and critic, the preset bench train measures
+    assert (result["epochs"], result["minibatches"], result["critic"]) == (1, 2, "mlp+privileged")
     # CPU time cannot exceed cores x wall time, so no measured ratio beats the packing bound
     assert result["train_cpu_s_per_iteration"] > 0 and result["env_cpu_s_per_iteration"] > 0
     assert 0 < result["ratio"] <= result["packing_bound_ratio"] * 1.05
@@ -506,6 +512,8 @@ def test_the_update_reuses_the_inputs_the_behaviour_copy_normalized(tmp_path: Pa
     for reuse, held_dtype, kept in ((True, dtype, True), (False, dtype, False), (True, torch.float16, False)):
         b = batch.clone()
         b.set(keys.OBSERVATION_NORM, planted.to(held_dtype))
+        if ac.priv_norm is not None:  # exp/locomotion's privileged critic: its normalized input is held as well
+            b.set(keys.PRIVILEGED_NORM, ac.priv_norm(b.get(keys.PRIVILEGED)))
         with ac.normalized_once(b, dtype, reuse=reuse):
             assert bool((b.get(keys.OBSERVATION_NORM) == 7.0).all()) == kept
 

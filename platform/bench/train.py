@@ -117,6 +117,7 @@ def run(args: argparse.Namespace) -> dict[str, float]:
         "rollout_steps": trainer.tr.rollout_steps,
         "epochs": trainer.acfg.epochs,
         "minibatches": trainer.acfg.minibatches,
+        "critic": str(cfg.model.critic) + ("+privileged" if cfg.model.privileged_critic else ""),
         "parallel_critic": trainer.ppo.actor_loss is not None,
         "threads": int(cfg.env.threads),
         "frames": frames,

@@ -80,7 +80,11 @@ class RunningNorm(nn.Module):
         self.count.copy_(total)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return ((x - self.mean) / torch.sqrt(self.var + self.eps)).clamp(-self.clip, self.clip)
+        if x.requires_grad:
+            return ((x - self.mean) / torch.sqrt(self.var + self.eps)).clamp(-self.clip, self.clip)
+        # the same three passes, the last two in place: one fresh (B, T, D) tensor, not three (a first touch
+        # of a fresh 16 MB batch cost about as much as the pass itself, so this halves the normalization)
+        return (x - self.mean).div_(torch.sqrt(self.var + self.eps)).clamp_(-self.clip, self.clip)
 
 
 class NormModule(TensorDictModule):
