@@ -5,14 +5,15 @@ task:
   action_scale: 0.05  # rad per unit: measured best of 0.25 / 0.1 / 0.05 for locomotion (README)
 model:
   # the policy stays the paper's 2 x 64 LSTM; its critic is a memoryless 2 x 64 MLP that also reads the true
-  # trunk velocity and the friction (legged_gym's asymmetric critic): half the per-step critic cost
+  # trunk velocity and the friction (legged_gym's asymmetric critic): the rollout's actor + critic step
+  # 6.4 -> 3.6 ms, the 2 x 2 update 0.45 -> 0.33 CPU s, on a host without AVX-512
   critic: mlp
   privileged_critic: true
 algo:
-  # one pass over the batch in 2 minibatches of 128 envs (a quarter of multi_skill's 3 x 4 update). With the
+  # one pass over the batch in 2 minibatches of 128 envs (multi_skill's 3 x 4 makes three). With the
   # critic above, 30 minutes met every target (run loco30_mlpp_e1: falls 0.00, 0.101 m/s, 0.064 rad, as the
-  # 2 x 2 LSTM-critic run loco30_X's 0.00 / 0.093 / 0.057) and bench train went 0.50-0.53 -> 0.6+ on a host
-  # without bf16 (platform/learning/README.md, "A lighter update for locomotion")
+  # 2 x 2 LSTM-critic run loco30_X's 0.00 / 0.093 / 0.057) and bench train went 0.49-0.52 -> 0.60-0.69 (median
+  # of six 0.643) on that host (platform/learning/README.md, "A lighter update for locomotion")
   epochs: 1
   minibatches: 2
 trainer:
