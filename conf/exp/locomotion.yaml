@@ -12,9 +12,9 @@ model:
 algo:
   # one pass over the batch in 2 minibatches of 128 envs (multi_skill's 3 x 4 makes three). With the
   # critic above, 30 minutes met every target (run loco30_mlpp_e1: falls 0.00, 0.101 m/s, 0.064 rad; seed 1:
-  # 0.00 / 0.118 / 0.077; as the
-  # 2 x 2 LSTM-critic run loco30_X's 0.00 / 0.093 / 0.057) and bench train went 0.49-0.52 -> 0.60-0.69 (median
-  # of six 0.643) on that host (platform/learning/README.md, "A lighter update for locomotion")
+  # 0.00 / 0.118 / 0.077; the 2 x 2 LSTM-critic run loco30_X: 0.00 / 0.093 / 0.057) and bench train went
+  # 0.49-0.52 -> 0.60-0.69 (median of six 0.643) on that host (platform/learning/README.md, "A lighter update
+  # for locomotion")
   epochs: 1
   minibatches: 2
 trainer:
