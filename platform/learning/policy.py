@@ -82,8 +82,8 @@ class RunningNorm(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if x.requires_grad:
             return ((x - self.mean) / torch.sqrt(self.var + self.eps)).clamp(-self.clip, self.clip)
-        # the same three passes, the last two in place: one fresh (B, T, D) tensor, not three (a first touch
-        # of a fresh 16 MB batch cost about as much as the pass itself, so this halves the normalization)
+        # the same three passes, the last two in place: one fresh (B, T, D) tensor, not three (first touches of
+        # fresh memory are slow; the 2 x 2 update went 312 -> 305 ms CPU: platform/learning/README.md)
         return (x - self.mean).div_(torch.sqrt(self.var + self.eps)).clamp_(-self.clip, self.clip)
 
 
