@@ -1,17 +1,19 @@
 """Batched Go1 physics: B simulations, each with its own model values and MjData, on T threads.
 
 ``BatchedPhysics`` steps all B environments ``substeps`` physics steps (400 Hz) per policy step
-(100 Hz) in ONE call into MuJoCo's C++ batch API (``mujoco.batch.Batch``, persistent: one
-``MjData`` per environment, the GIL released, bit-identical to a loop of ``mj_step`` over one
-``MjData`` per environment at any thread count). The model fields that domain randomization
+(100 Hz) in ONE call into MuJoCo's C++ batch API (``mujoco.batch.Batch``: each environment's state
+is a row of the batch, loaded into one ``MjData`` per thread for the call; the GIL released,
+bit-identical to a loop of ``mj_step`` over one ``MjData`` per environment at any thread count). The model fields that domain randomization
 touches (body masses and inertias, geom sizes, the floor's friction) are per-environment copies
 ("expanded" fields), always written as nominal value x scale, so scales never compound.
 
 State and sensors are exposed as batched numpy arrays that stay valid (live views) for the
 object's life: ``qpos`` (B, nq), ``qvel`` (B, nv), ``sensordata`` (B, nsensordata). After
-``step`` positions, velocities and position/velocity sensors describe the new state
-(``mjSTAGE_VEL``); acceleration-stage sensors (touch, accelerometer, actuator force) describe
-the last substep, as after ``mj_step``. Free-joint conventions: ``qpos[:, root_qpos]`` = trunk
+``step`` positions and velocities describe the new state and every sensor the last substep, as
+after ``mj_step`` (touch, accelerometer, actuator force: that substep's; gyro, framequat: one
+substep behind). ``persistent=True`` keeps one ``MjData`` per environment instead, whose
+position/velocity sensors then describe the new state (``mjSTAGE_VEL``); it is 15 % slower inside
+the env (envs/README.md, pass 15). Free-joint conventions: ``qpos[:, root_qpos]`` = trunk
 position (world, m) and quaternion (w x y z); ``qvel[:, root_qvel]`` = trunk linear velocity
 (world frame, m/s) and angular velocity (trunk frame, rad/s).
 """
@@ -31,6 +33,7 @@ from envs.kernels import controls_kernel, divergence_kernel, reset_writes_kernel
 #: MuJoCo warnings counted as a divergence (every kind: bad qacc/qpos/qvel/ctrl, full buffers, ...).
 _WARNING_NUMBER = 1  # column of mjWarningStat.number in Batch.warning (nsim, mjNWARNING, 2)
 _STAGE_VEL = mujoco.mjtStage.mjSTAGE_VEL.value
+_STAGE_NONE = mujoco.mjtStage.mjSTAGE_NONE.value
 _AABB_HALF = slice(3, 6)  # geom_aabb rows: centre (3), half sizes (3)
 #: Reset-time batch calls on at most this many envs run one env per call, on the calling thread.
 #: Waking the pool costs 0.1-0.3 ms on a busy 2-core machine, one env's mj_forward 0.02-0.04 ms.
@@ -84,6 +87,8 @@ class BatchedPhysics:
         num_envs: B >= 1.
         threads: T >= 1 stepping threads (the calling thread is one of them).
         substeps: physics steps per policy step (4: 400 Hz physics, 100 Hz policy).
+        persistent: one ``MjData`` per environment kept between calls (position/velocity sensors at
+            the new state after a step) instead of the default batch's per-thread ``MjData``.
     """
 
     def __init__(
@@ -92,6 +97,8 @@ class BatchedPhysics:
         num_envs: int,
         threads: int,
         substeps: int = 4,
+        *,
+        persistent: bool = False,
     ) -> None:
         for key, value in (("env.num_envs", num_envs), ("env.threads", threads), ("substeps", substeps)):
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
@@ -103,7 +110,12 @@ class BatchedPhysics:
         self.threads = int(threads)
         self.substeps = int(substeps)
         self.dt_policy = self.substeps * float(self.model.opt.timestep)
-        self._batch = batch.Batch(self.model, self.num_envs, self.threads, persistent=True)
+        self.persistent = bool(persistent)
+        self._batch = batch.Batch(self.model, self.num_envs, self.threads, persistent=self.persistent)
+        # stages computed at the new state after a step: none (as mj_step) on the default batch, whose
+        # MjData is reloaded from the state row at the next call anyway; a persistent batch continues
+        # from mjSTAGE_VEL, so there its position/velocity sensors describe the new state
+        self._stage = _STAGE_VEL if self.persistent else _STAGE_NONE
         self._bind_views()
         self._expand_randomized_fields()
         self.stand_qpos = self.model.key_qpos[self.index.stand_key].copy()  # (nq,)
@@ -213,7 +225,7 @@ class BatchedPhysics:
         self._pushing = push == 1
         failed = np.zeros(self.num_envs, dtype=bool)
         try:
-            b.step(None, self.substeps, _STAGE_VEL)
+            b.step(None, self.substeps, self._stage)
         except batch.SimulationError as error:  # those envs kept their previous state
             failed[error.ids] = True
         return divergence_kernel(b.warning, _WARNING_NUMBER, self._warnings_seen, failed, self._qpos, self._qvel)
@@ -230,7 +242,7 @@ class BatchedPhysics:
             self._pushing = False
         failed = np.zeros(self.num_envs, dtype=bool)
         try:
-            b.step(None, self.substeps, _STAGE_VEL)
+            b.step(None, self.substeps, self._stage)
         except batch.SimulationError as error:  # those envs kept their previous state
             failed[error.ids] = True
         warnings = b.warning[:, :, _WARNING_NUMBER].sum(axis=1)

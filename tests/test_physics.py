@@ -21,12 +21,13 @@ def _q_des_sequence(num_steps: int, num_envs: int, seed: int) -> np.ndarray:
 
 def _single_env_rollout(
     model: mujoco.MjModel, qpos0: np.ndarray, q_des: np.ndarray, xfrc: np.ndarray, trunk: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Reference: one MjData, mj_step 4 times per policy step; returns qpos (steps, nq), qvel (steps, nv)."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Reference: one MjData, mj_step 4 times per policy step; returns qpos (steps, nq), qvel (steps, nv),
+    sensordata (steps, nsensordata)."""
     data = mujoco.MjData(model)
     data.qpos[:] = qpos0
     mujoco.mj_forward(model, data)
-    qpos, qvel = [], []
+    qpos, qvel, sensors = [], [], []
     for step in range(len(q_des)):
         data.ctrl[:] = q_des[step]
         data.xfrc_applied[trunk] = xfrc[step]
@@ -34,7 +35,8 @@ def _single_env_rollout(
             mujoco.mj_step(model, data)
         qpos.append(data.qpos.copy())
         qvel.append(data.qvel.copy())
-    return np.array(qpos), np.array(qvel)
+        sensors.append(data.sensordata.copy())
+    return np.array(qpos), np.array(qvel), np.array(sensors)
 
 
 def test_api_shapes_and_rates() -> None:
@@ -81,28 +83,40 @@ def test_large_position_error_gives_exactly_the_clipped_torque() -> None:
     np.testing.assert_array_equal(physics.joint_torque()[0], -go1.TORQUE_LIMITS)
 
 
-@pytest.mark.parametrize("threads", [1, 2])
-def test_batched_stepping_equals_single_env_mj_step_bit_for_bit(threads: int) -> None:
+@pytest.mark.parametrize(("threads", "persistent"), [(1, False), (2, False), (2, True)])
+def test_batched_stepping_equals_single_env_mj_step_bit_for_bit(threads: int, persistent: bool) -> None:
     num_envs, steps = 6, 60  # 6 > 4: the batched reset path (4 or fewer go env by env)
-    physics = BatchedPhysics(None, num_envs=num_envs, threads=threads)
+    physics = BatchedPhysics(None, num_envs=num_envs, threads=threads, persistent=persistent)
     q_des = _q_des_sequence(steps, num_envs, seed=1)
     xfrc = np.zeros((steps, num_envs, 6))
     xfrc[10:20, :, 1] = 40.0  # a 0.1 s sideways push of 40 N
     rng = np.random.default_rng(2)
     mass_scale = rng.normal(1.0, 0.05, (num_envs, physics.index.nbody))
     physics.scale_body_masses(np.arange(num_envs), mass_scale)
-    qpos_batch = []
+    qpos_batch, qvel_batch, sensors_batch = [], [], []
     for step in range(steps):
         physics.step(q_des[step], xfrc[step])
         qpos_batch.append(physics.qpos.copy())
-    qpos_batch = np.array(qpos_batch)
+        qvel_batch.append(physics.qvel.copy())
+        sensors_batch.append(physics.sensordata.copy())
+    qpos_batch, qvel_batch, sensors_batch = np.array(qpos_batch), np.array(qvel_batch), np.array(sensors_batch)
+    # the default batch's sensors are mj_step's (all of them describe the last substep); the persistent
+    # batch's position/velocity sensors describe the new state instead, its acceleration sensors the same
+    same = np.arange(physics.index.nsensordata)
+    if persistent:
+        lagging = [physics.index.sensors[name] for name in ("gyro", "orientation")]
+        same = np.setdiff1d(same, np.concatenate([np.arange(s.start, s.stop) for s in lagging]))
     for env in range(num_envs):
         model = load_model(None)
         model.body_mass[:] *= mass_scale[env]
         model.body_inertia[:] *= mass_scale[env][:, None]
         mujoco.mj_setConst(model, mujoco.MjData(model))
-        qpos_ref, _ = _single_env_rollout(model, physics.stand_qpos, q_des[:, env], xfrc[:, env], physics.index.trunk_body)
+        qpos_ref, qvel_ref, sensors_ref = _single_env_rollout(
+            model, physics.stand_qpos, q_des[:, env], xfrc[:, env], physics.index.trunk_body
+        )
         np.testing.assert_array_equal(qpos_batch[:, env], qpos_ref, err_msg=f"env {env}")
+        np.testing.assert_array_equal(qvel_batch[:, env], qvel_ref, err_msg=f"env {env}")
+        np.testing.assert_array_equal(sensors_batch[:, env][:, same], sensors_ref[:, same], err_msg=f"env {env}")
     assert np.abs(qpos_batch[-1, :, :3] - qpos_batch[0, :, :3]).max() > 0.01  # it did move
 
 
