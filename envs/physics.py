@@ -3,17 +3,18 @@
 ``BatchedPhysics`` steps all B environments ``substeps`` physics steps (400 Hz) per policy step
 (100 Hz) in ONE call into MuJoCo's C++ batch API (``mujoco.batch.Batch``: each environment's state
 is a row of the batch, loaded into one ``MjData`` per thread for the call; the GIL released,
-bit-identical to a loop of ``mj_step`` over one ``MjData`` per environment at any thread count). The model fields that domain randomization
-touches (body masses and inertias, geom sizes, the floor's friction) are per-environment copies
-("expanded" fields), always written as nominal value x scale, so scales never compound.
+bit-identical to a loop of ``mj_step`` over one ``MjData`` per environment at any thread count).
+The model fields that domain randomization touches (body masses and inertias, geom sizes, the
+floor's friction) are per-environment copies ("expanded" fields), always written as nominal value x
+scale, so scales never compound.
 
 State and sensors are exposed as batched numpy arrays that stay valid (live views) for the
 object's life: ``qpos`` (B, nq), ``qvel`` (B, nv), ``sensordata`` (B, nsensordata). After
 ``step`` positions and velocities describe the new state and every sensor the last substep, as
 after ``mj_step`` (touch, accelerometer, actuator force: that substep's; gyro, framequat: one
 substep behind). ``persistent=True`` keeps one ``MjData`` per environment instead, whose
-position/velocity sensors then describe the new state (``mjSTAGE_VEL``); it is 15 % slower inside
-the env (envs/README.md, pass 15). Free-joint conventions: ``qpos[:, root_qpos]`` = trunk
+position/velocity sensors then describe the new state (``mjSTAGE_VEL``); the env steps 10-15 % slower
+on it (envs/README.md, pass 15). Free-joint conventions: ``qpos[:, root_qpos]`` = trunk
 position (world, m) and quaternion (w x y z); ``qvel[:, root_qvel]`` = trunk linear velocity
 (world frame, m/s) and angular velocity (trunk frame, rad/s).
 """
