@@ -183,6 +183,16 @@ class ImitationEnv(EnvBase):
         diverged = self.physics.step(q_des, wrench)
         self.task.after_step(self.physics, diverged)
         obs = self.task.get_observation(self.physics)
+        step_rows = getattr(self.task, "step_rows", None)
+        if step_rows is not None:  # the compiled task wrote the (B, 1) float32 and bool outputs itself
+            rewards, done = step_rows(self.physics)
+            flags = {
+                keys.REWARD: torch.from_numpy(rewards[0]),
+                keys.TERMINATED: torch.from_numpy(done[0]),
+                keys.TRUNCATED: torch.from_numpy(done[1]),
+                keys.DONE: torch.from_numpy(done[2]),
+            }
+            return obs, {name: torch.from_numpy(rewards[1 + i]) for i, name in enumerate(self.task.reward_terms)}, flags
         reward, terms = self.task.get_reward(self.physics)
         terminated, truncated = self.task.get_termination(self.physics)
         f32 = lambda v: torch.from_numpy(v.astype(np.float32)[:, None])  # noqa: E731 (B,) -> (B, 1)
@@ -205,7 +215,9 @@ class ImitationEnv(EnvBase):
         device is the env's, so that setting it as "next" moves nothing (a device-less TensorDict
         would be copied by ``set``'s device check: about 0.1 ms a step).
         """
-        self._last_obs = obs  # fresh arrays each step: never written in place afterwards
+        # fresh arrays each step, never written in place afterwards; set in __dict__: nn.Module's __setattr__
+        # (EnvBase is one) costs 10-20 us a step for this plain attribute
+        self.__dict__["_last_obs"] = obs
         source = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
         self._mark_assembled(obs, source)
         source[keys.REWARD_TERMS] = TensorDict._new_unsafe(terms or {}, batch_size=self.batch_size, device=self.device)
@@ -306,26 +318,44 @@ class ImitationTransformedEnv(TransformedEnv):
     def step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
         """TorchRL's step_and_maybe_reset; on the lean path without its generic cases (device moves,
         post-step_mdp hooks, native auto-reset, compilation), which do not apply here."""
+        if self.step_threads <= 0 or torch.get_num_threads() == self.step_threads:  # no context manager needed
+            return self._lean_step_and_maybe_reset(tensordict)
         with torch_threads(self.step_threads):
-            plan = self._fused_plan() if self.fused_step and self.fast_reset_merge else None
-            # TransformedEnv's property asks every transform (4 us): a plan holds it for its transforms
-            device = plan.device if plan is not None else self.device
-            if (
-                tensordict.device != device
-                or self.__dict__.get("_torchrl_native_autoreset", False)
-                or self.__dict__.get("_compiled_step_and_maybe_reset") is not None
-                or not self._lean_step_applies(tensordict, known=plan is not None)
-            ):
-                return super().step_and_maybe_reset(tensordict)
-            if plan is not None:
-                return self._fused_step_and_maybe_reset(tensordict, plan, device)
-            tensordict = self._lean_step(tensordict)
-            tensordict, tensordict_ = self._post_step_mdp_hooks(tensordict, self._step_mdp(tensordict))
-            return tensordict, self.maybe_reset(tensordict_)
+            return self._lean_step_and_maybe_reset(tensordict)
+
+    def _lean_step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
+        """:meth:`step_and_maybe_reset` under the env's torch threads (not EnvBase's own _step_and_maybe_reset)."""
+        plan = self._fused_plan() if self.fused_step and self.fast_reset_merge else None
+        # TransformedEnv's device property asks every transform (4 us): a plan holds it for its transforms
+        device = plan.device if plan is not None else self.device
+        if (
+            tensordict.device != device
+            or self.__dict__.get("_torchrl_native_autoreset", False)
+            or self.__dict__.get("_compiled_step_and_maybe_reset") is not None
+            or not (
+                plan.lean_step_applies(tensordict)
+                if plan is not None
+                else self._lean_step_applies(tensordict)
+            )
+        ):
+            return super().step_and_maybe_reset(tensordict)
+        if plan is not None:
+            return self._fused_step_and_maybe_reset(tensordict, plan, device)
+        tensordict = self._lean_step(tensordict)
+        tensordict, tensordict_ = self._post_step_mdp_hooks(tensordict, self._step_mdp(tensordict))
+        return tensordict, self.maybe_reset(tensordict_)
+
+    def _transform_key(self) -> tuple[int, ...]:
+        """The ids of the base env and of the leaf transforms, in order: the key of the plan caches (a
+        changed transform list gives a new plan). Read through nn.Module's registry: ``self.transform``,
+        ``self.base_env`` and ``Compose.transforms`` go through Module.__getattr__, tens of us a step on a
+        busy machine."""
+        modules = self._modules
+        return (id(modules.get("base_env")), *(id(t) for t in _flat_transforms(modules.get("_transform"))))
 
     def _fused_plan(self) -> _FusedPlan | None:
         """The fused step's plan for the current transforms (cached), or None where it does not apply."""
-        key = tuple(id(t) for t in _flat_transforms(self.transform))
+        key = self._transform_key()
         cache = self.__dict__.get("_fused_plan_cache")
         if cache is None or cache[0] != key:
             cache = (key, _FusedPlan.of(self))
@@ -340,11 +370,11 @@ class ImitationTransformedEnv(TransformedEnv):
         step_mdp and the k-row reset merge, with one unchecked TensorDict per level for "next" and
         one for the new root. The same TensorDicts as TorchRL's path, key by key (tested); only
         for the transforms :class:`_FusedPlan` knows."""
-        base = self.base_env
+        base = plan.base_env
         b = base.num_envs
         preset = tensordict.get("next", None)  # e.g. an LSTM's next recurrent state
         obs, terms, flags = base.step_entries(tensordict.get(keys.ACTION))
-        base._last_obs = obs
+        base.__dict__["_last_obs"] = obs  # as _wrap: a plain attribute, without nn.Module's __setattr__
         nxt = {OBSERVATION_KEYS[name]: torch.from_numpy(value) for name, value in obs.items()}
         base._mark_assembled(obs, nxt)
         nxt.update({(keys.REWARD_TERMS, name): value for name, value in terms.items()})
@@ -401,7 +431,7 @@ class ImitationTransformedEnv(TransformedEnv):
     def _row_resets(self) -> list[Callable[[dict], dict]] | None:
         """Each transform's reset effect on the k reset rows (a flat dict {key: (k, ...) tensor}, see
         :meth:`ImitationEnv.reset_row_entries`), in order; None if one has no known k-row form."""
-        key = tuple(id(t) for t in _flat_transforms(self.transform))
+        key = self._transform_key()
         cache = self.__dict__.get("_row_resets_cache")
         if cache is None or cache[0] != key:
             fns = [_row_reset_of(t, self) for t in _flat_transforms(self.transform)]
@@ -441,10 +471,13 @@ class ImitationTransformedEnv(TransformedEnv):
         return tensordict.update(tensordict_reset)  # rebinds the input's entries (TorchRL returns the input)
 
 
-def _flat_transforms(transform: Transform) -> list[Transform]:
-    """The leaf transforms of a (nested) Compose, in application order."""
+def _flat_transforms(transform: Transform | None) -> list[Transform]:
+    """The leaf transforms of a (nested) Compose, in application order (none for None)."""
+    if transform is None:
+        return []
     if isinstance(transform, Compose):
-        return [leaf for t in transform.transforms for leaf in _flat_transforms(t)]
+        # Compose.transforms is a ModuleList: its registry rather than two Module.__getattr__ calls
+        return [leaf for t in transform._modules["transforms"]._modules.values() for leaf in _flat_transforms(t)]
     return [transform]
 
 
@@ -582,12 +615,23 @@ class _FusedPlan:
     no post-step_mdp hooks. Anything else: :meth:`of` gives None and the lean path runs.
     """
 
-    def __init__(self, steps: list, row_resets: list, exclude_from_root: dict, keys_from_next: list, device: torch.device) -> None:
+    def __init__(
+        self, steps: list, row_resets: list, exclude_from_root: dict, keys_from_next: list, device: torch.device,
+        base_env: ImitationEnv, batch_size: torch.Size,
+    ) -> None:  # fmt: skip
         self.steps = steps
         self.row_resets = row_resets
         self.exclude_from_root = exclude_from_root
         self.keys_from_next = keys_from_next
         self.device = device  # the TransformedEnv's (its known transforms leave the base env's device as is)
+        # held here: TransformedEnv's base_env and batch_size go through nn.Module.__getattr__ (tens of us a step)
+        self.base_env = base_env
+        self.batch_size = batch_size
+
+    def lean_step_applies(self, tensordict: TensorDictBase) -> bool:
+        """ImitationTransformedEnv._lean_step_applies(tensordict, known=True) for the env of this plan (which
+        exists only while its fast_reset_merge is on)."""
+        return tensordict.batch_size == self.batch_size and "_step" not in tensordict.keys()
 
     @classmethod
     def of(cls, env: ImitationTransformedEnv) -> _FusedPlan | None:
@@ -606,7 +650,9 @@ class _FusedPlan:
         mdp = env._step_mdp
         if not (mdp.keep_other and not mdp.exclude_action):
             return None
-        return cls(steps, row_resets, mdp.exclude_from_root, _key_tree_leaves(mdp.keys_from_next), env.device)
+        return cls(
+            steps, row_resets, mdp.exclude_from_root, _key_tree_leaves(mdp.keys_from_next), env.device, env.base_env, env.batch_size
+        )
 
 
 def _fused_step_of(transform: Transform, env: TransformedEnv) -> Callable[[TensorDictBase, dict], None] | None:

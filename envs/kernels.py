@@ -21,6 +21,7 @@ Layouts (the task's; see envs/tasks/compiled.py):
 from __future__ import annotations
 
 import os
+import threading
 
 import numba
 import numpy as np
@@ -34,8 +35,10 @@ NUM_JOINTS = 12
 NUM_TERMS = 5  # r_v, r_h, r_b, r_tau, r_j (envs/tasks/rewards.py TERMS order)
 NUM_PARAMS = 22
 
-# observe_kernel_parallel: from this many rows (a reset's few rows stay serial: a parallel launch costs ~10 us)
-PARALLEL_MIN_ROWS = 64
+# observe_kernel_parallel: from this many rows. Measured on a 2-core AMD EPYC (workqueue layer, hot, 2026-12-22):
+# the serial kernel took 131 / 261 / 826 us for 256 / 512 / 1024 rows, the parallel one on 2 threads 265 / 464 /
+# 940 us (its launch costs more than half the rows save), so below this the full batch stays serial too
+PARALLEL_MIN_ROWS = 2048
 
 
 def parallel_threads(threads: int) -> int:
@@ -57,10 +60,21 @@ def parallel_threads(threads: int) -> int:
     return max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS))
 
 
+_THREADS_SET = threading.local()  # the count use_threads last set on each thread
+
+
 def use_threads(threads: int) -> None:
-    """numba.set_num_threads for the calling thread, only when it differs (the setting is per thread)."""
+    """numba.set_num_threads for the calling thread, only when it differs (the setting is per thread).
+
+    Remembered per thread: ``numba.get_num_threads`` costs 10-30 us a call on a busy 2-core machine, once
+    per step here. Should other code on this thread change numba's count afterwards, the parallel observe
+    runs with that count: the same rows, the same values (each row is written by one thread).
+    """
+    if getattr(_THREADS_SET, "threads", None) == threads:
+        return
     if numba.get_num_threads() != threads:
         numba.set_num_threads(threads)
+    _THREADS_SET.threads = threads
 
 
 # column layout of ``cols``
@@ -143,8 +157,21 @@ def push_schedule_kernel(wait: np.ndarray, left: np.ndarray, wrench: np.ndarray)
 
 
 @njit(cache=True, nogil=True)
-def _observe_row(
-    i: int, r: int, tmp: np.ndarray, tau: np.ndarray, dtau: np.ndarray,
+def advance_kernel(clip_time: np.ndarray, step_count: np.ndarray, diverged: np.ndarray) -> int:
+    """after_step's bookkeeping in place (envs/tasks/imitation.py Imitation._advance): clip_time and
+    step_count (B,) + 1 for every env; returns how many envs diverged (diverged (B,) bool)."""
+    n = 0
+    for i in range(clip_time.shape[0]):
+        clip_time[i] += 1
+        step_count[i] += 1
+        if diverged[i]:
+            n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)
+def _observe_rows(
+    lo: int, hi: int, rows: np.ndarray, tmp: np.ndarray, tau: np.ndarray, dtau: np.ndarray,
     qpos: np.ndarray, qvel: np.ndarray, sensors: np.ndarray, cols: np.ndarray,
     tau_prev: np.ndarray, fresh: np.ndarray, use_prev_tau: bool, update_tau: bool, diverged: np.ndarray,
     clip_index: np.ndarray, clip_time: np.ndarray, step_count: np.ndarray, friction: np.ndarray, mass_scale: np.ndarray,
@@ -155,103 +182,114 @@ def _observe_row(
     base_velocity: np.ndarray, foot_contact: np.ndarray, out_clip_index: np.ndarray, out_clip_time: np.ndarray,
     out_skill: np.ndarray, out_step_count: np.ndarray, out_diverged: np.ndarray,
     terms: np.ndarray, total: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
+    done: np.ndarray, out32: np.ndarray,
 ) -> None:  # fmt: skip
-    """Row i of :func:`observe_kernel` (env r = rows[i]), with scratch tmp (30,), tau and dtau (12,)."""
+    """Rows i = lo .. hi - 1 of :func:`observe_kernel` (env r = rows[i]), with scratch tmp (30,), tau and dtau (12,).
+
+    One call per chunk of rows, the loop inside: a call per row passes ~45 arrays, whose reference counts and
+    argument copies cost more than the row's arithmetic (measured: 306 against 135 us for 256 rows, hot).
+    """
     width = observation.shape[1]
     n_win = horizon * X_REF_DIM
     vs, hs, ps, tc, trc = params[0], params[1], params[2], params[3], params[4]
     mix, jps, jvs, jpw, jvw = params[5], params[6], params[7], params[8], params[9]
-    w, x, y, z = qpos[r, cols[_QUAT]], qpos[r, cols[_QUAT + 1]], qpos[r, cols[_QUAT + 2]], qpos[r, cols[_QUAT + 3]]
-    r00 = 1.0 - 2.0 * (y * y + z * z)
-    r01 = 2.0 * (x * y - w * z)
-    r02 = 2.0 * (x * z + w * y)
-    r10 = 2.0 * (x * y + w * z)
-    r11 = 1.0 - 2.0 * (x * x + z * z)
-    r12 = 2.0 * (y * z - w * x)
-    r20 = 2.0 * (x * z - w * y)
-    r21 = 2.0 * (y * z + w * x)
-    r22 = 1.0 - 2.0 * (x * x + y * y)
-    vx, vy, vz = qvel[r, cols[_LV]], qvel[r, cols[_LV + 1]], qvel[r, cols[_LV + 2]]
-    ox, oy, oz = qvel[r, cols[_OM]], qvel[r, cols[_OM + 1]], qvel[r, cols[_OM + 2]]
-    norm = max(np.hypot(r00, r10), 1e-12)
-    c, s = r00 / norm, r10 / norm
-    v0, v1, v2 = c * vx + s * vy, c * vy - s * vx, r20 * ox + r21 * oy + r22 * oz
-    g0, g1, g2 = -r20, -r21, -r22  # r_g
-    height = qpos[r, cols[_Z]]
-    for j in range(NUM_JOINTS):
-        tmp[j] = qpos[r, cols[_QJ + j]]
-        tmp[NUM_JOINTS + j] = qvel[r, cols[_DQ + j]]
-        tau[j] = sensors[r, cols[_TAU + j]]
-        dtau[j] = 0.0 if (fresh[r] or not use_prev_tau) else tau[j] - tau_prev[r, j]
-        if update_tau:
-            tau_prev[r, j] = tau[j]
-    tmp[24], tmp[25], tmp[26], tmp[27], tmp[28], tmp[29] = ox, oy, oz, g0, g1, g2
-    for j in range(ROBOT_STATE_DIM):
-        robot_state[i, j] = tmp[j]
-        observation[i, j] = tmp[j]
-    # the reference: window, frame, target
-    ci = clip_index[r]
-    local = local_time(ci, clip_time[r], lengths, loop)
-    g = offsets[ci] + local
-    start = starts[ci] + local
-    for f in range(horizon):
+    for i in range(lo, hi):
+        r = rows[i]
+        w, x, y, z = qpos[r, cols[_QUAT]], qpos[r, cols[_QUAT + 1]], qpos[r, cols[_QUAT + 2]], qpos[r, cols[_QUAT + 3]]
+        r00 = 1.0 - 2.0 * (y * y + z * z)
+        r01 = 2.0 * (x * y - w * z)
+        r02 = 2.0 * (x * z + w * y)
+        r10 = 2.0 * (x * y + w * z)
+        r11 = 1.0 - 2.0 * (x * x + z * z)
+        r12 = 2.0 * (y * z - w * x)
+        r20 = 2.0 * (x * z - w * y)
+        r21 = 2.0 * (y * z + w * x)
+        r22 = 1.0 - 2.0 * (x * x + y * y)
+        vx, vy, vz = qvel[r, cols[_LV]], qvel[r, cols[_LV + 1]], qvel[r, cols[_LV + 2]]
+        ox, oy, oz = qvel[r, cols[_OM]], qvel[r, cols[_OM + 1]], qvel[r, cols[_OM + 2]]
+        norm = max(np.hypot(r00, r10), 1e-12)
+        c, s = r00 / norm, r10 / norm
+        v0, v1, v2 = c * vx + s * vy, c * vy - s * vx, r20 * ox + r21 * oy + r22 * oz
+        g0, g1, g2 = -r20, -r21, -r22  # r_g
+        height = qpos[r, cols[_Z]]
+        for j in range(NUM_JOINTS):
+            tmp[j] = qpos[r, cols[_QJ + j]]
+            tmp[NUM_JOINTS + j] = qvel[r, cols[_DQ + j]]
+            tau[j] = sensors[r, cols[_TAU + j]]
+            dtau[j] = 0.0 if (fresh[r] or not use_prev_tau) else tau[j] - tau_prev[r, j]
+            if update_tau:
+                tau_prev[r, j] = tau[j]
+        tmp[24], tmp[25], tmp[26], tmp[27], tmp[28], tmp[29] = ox, oy, oz, g0, g1, g2
+        for j in range(ROBOT_STATE_DIM):
+            robot_state[i, j] = tmp[j]
+            observation[i, j] = tmp[j]
+        # the reference: window, frame, target
+        ci = clip_index[r]
+        local = local_time(ci, clip_time[r], lengths, loop)
+        g = offsets[ci] + local
+        start = starts[ci] + local
+        for f in range(horizon):
+            for j in range(X_REF_DIM):
+                observation[i, ROBOT_STATE_DIM + f * X_REF_DIM + j] = ext[start + f, j]
+        for j in range(ROBOT_STATE_DIM + n_win, width):
+            observation[i, j] = 0.0
         for j in range(X_REF_DIM):
-            observation[i, ROBOT_STATE_DIM + f * X_REF_DIM + j] = ext[start + f, j]
-    for j in range(ROBOT_STATE_DIM + n_win, width):
-        observation[i, j] = 0.0
-    for j in range(X_REF_DIM):
-        reference[i, j] = x_ref[g, j]
-    for j in range(4):
-        foot_contact[i, j] = sensors[r, cols[_TOUCH + j]] > 0.0
-    trunk_touch = sensors[r, cols[_TOUCH + 4]] > 0.0
-    privileged[i, 0] = r00 * vx + r10 * vy + r20 * vz
-    privileged[i, 1] = r01 * vx + r11 * vy + r21 * vz
-    privileged[i, 2] = r02 * vx + r12 * vy + r22 * vz
-    privileged[i, 3] = height
-    privileged[i, 4] = friction[r]
-    privileged[i, 5] = mass_scale[r]
-    for j in range(4):
-        privileged[i, 6 + j] = 1.0 if foot_contact[i, j] else 0.0
-    base_velocity[i, 0], base_velocity[i, 1], base_velocity[i, 2] = v0, v1, v2
-    out_clip_index[i] = ci
-    out_clip_time[i] = clip_time[r]
-    out_skill[i] = skill_of_clip[ci]
-    out_step_count[i, 0] = step_count[r]
-    out_diverged[i, 0] = diverged[r]
-    if not with_reward:
-        return
-    # eq. (2)-(6) against x_ref[g] (float64) and dq_j_hat = joint_vel[g]
-    e_v = (v0 - x_ref[g, 0]) ** 2 + (v1 - x_ref[g, 1]) ** 2 + (v2 - x_ref[g, 2]) ** 2
-    e_b = (g0 - x_ref[g, 3]) ** 2 + (g1 - x_ref[g, 4]) ** 2 + (g2 - x_ref[g, 5]) ** 2
-    e_h = height - np.float64(x_ref[g, 6])
-    e_tau, e_dtau, e_q, e_dq = 0.0, 0.0, 0.0, 0.0
-    for j in range(NUM_JOINTS):
-        e_tau += (tc * tau[j]) ** 2
-        e_dtau += (trc * dtau[j]) ** 2
-        e_q += (tmp[j] - x_ref[g, 7 + j]) ** 2
-        e_dq += (tmp[NUM_JOINTS + j] - joint_vel[g, j]) ** 2
-    keep = not diverged[r]
-    t0 = np.exp(-vs * e_v) if keep else 0.0
-    t1 = np.exp(-hs * e_h**2) if keep else 0.0
-    t2 = np.exp(-ps * e_b) if keep else 0.0
-    t3 = mix * np.exp(-e_tau) + (1.0 - mix) * np.exp(-e_dtau) if keep else 0.0
-    t4 = jpw * np.exp(-jps * e_q) + jvw * np.exp(-jvs * e_dq) if keep else 0.0
-    terms[0, i], terms[1, i], terms[2, i], terms[3, i], terms[4, i] = t0, t1, t2, t3, t4
-    total[i] = 0.0 + params[10] * t0 + params[11] * t1 + params[12] * t2 + params[13] * t3 + params[14] * t4
-    fall = (height < params[15]) or (-g2 < params[16]) or (params[17] > 0.0 and trunk_touch)
-    drift = (abs(e_h) > params[18]) or (e_b > params[19]) or (e_q > params[20])
-    limit = drift_limit[ci]
-    if limit < np.inf:  # the trunk's horizontal drift from the reference, both from the episode's origin
-        ax = qpos[r, cols[_XY]] - (base_pos[g, 0] - origin_xy[r, 0])
-        ay = qpos[r, cols[_XY + 1]] - (base_pos[g, 1] - origin_xy[r, 1])
-        drift = drift or (ax * ax + ay * ay > limit * limit)
-    terminated[i] = fall or drift or diverged[r]
-    clip_end = (not loop[ci]) and clip_time[r] >= lengths[ci] - 1
-    truncated[i] = step_count[r] >= params[21] or clip_end
+            reference[i, j] = x_ref[g, j]
+        for j in range(4):
+            foot_contact[i, j] = sensors[r, cols[_TOUCH + j]] > 0.0
+        trunk_touch = sensors[r, cols[_TOUCH + 4]] > 0.0
+        privileged[i, 0] = r00 * vx + r10 * vy + r20 * vz
+        privileged[i, 1] = r01 * vx + r11 * vy + r21 * vz
+        privileged[i, 2] = r02 * vx + r12 * vy + r22 * vz
+        privileged[i, 3] = height
+        privileged[i, 4] = friction[r]
+        privileged[i, 5] = mass_scale[r]
+        for j in range(4):
+            privileged[i, 6 + j] = 1.0 if foot_contact[i, j] else 0.0
+        base_velocity[i, 0], base_velocity[i, 1], base_velocity[i, 2] = v0, v1, v2
+        out_clip_index[i] = ci
+        out_clip_time[i] = clip_time[r]
+        out_skill[i] = skill_of_clip[ci]
+        out_step_count[i, 0] = step_count[r]
+        out_diverged[i, 0] = diverged[r]
+        if not with_reward:
+            continue
+        # eq. (2)-(6) against x_ref[g] (float64) and dq_j_hat = joint_vel[g]
+        e_v = (v0 - x_ref[g, 0]) ** 2 + (v1 - x_ref[g, 1]) ** 2 + (v2 - x_ref[g, 2]) ** 2
+        e_b = (g0 - x_ref[g, 3]) ** 2 + (g1 - x_ref[g, 4]) ** 2 + (g2 - x_ref[g, 5]) ** 2
+        e_h = height - np.float64(x_ref[g, 6])
+        e_tau, e_dtau, e_q, e_dq = 0.0, 0.0, 0.0, 0.0
+        for j in range(NUM_JOINTS):
+            e_tau += (tc * tau[j]) ** 2
+            e_dtau += (trc * dtau[j]) ** 2
+            e_q += (tmp[j] - x_ref[g, 7 + j]) ** 2
+            e_dq += (tmp[NUM_JOINTS + j] - joint_vel[g, j]) ** 2
+        keep = not diverged[r]
+        t0 = np.exp(-vs * e_v) if keep else 0.0
+        t1 = np.exp(-hs * e_h**2) if keep else 0.0
+        t2 = np.exp(-ps * e_b) if keep else 0.0
+        t3 = mix * np.exp(-e_tau) + (1.0 - mix) * np.exp(-e_dtau) if keep else 0.0
+        t4 = jpw * np.exp(-jps * e_q) + jvw * np.exp(-jvs * e_dq) if keep else 0.0
+        terms[0, i], terms[1, i], terms[2, i], terms[3, i], terms[4, i] = t0, t1, t2, t3, t4
+        total[i] = 0.0 + params[10] * t0 + params[11] * t1 + params[12] * t2 + params[13] * t3 + params[14] * t4
+        fall = (height < params[15]) or (-g2 < params[16]) or (params[17] > 0.0 and trunk_touch)
+        drift = (abs(e_h) > params[18]) or (e_b > params[19]) or (e_q > params[20])
+        limit = drift_limit[ci]
+        if limit < np.inf:  # the trunk's horizontal drift from the reference, both from the episode's origin
+            ax = qpos[r, cols[_XY]] - (base_pos[g, 0] - origin_xy[r, 0])
+            ay = qpos[r, cols[_XY + 1]] - (base_pos[g, 1] - origin_xy[r, 1])
+            drift = drift or (ax * ax + ay * ay > limit * limit)
+        terminated[i] = fall or drift or diverged[r]
+        clip_end = (not loop[ci]) and clip_time[r] >= lengths[ci] - 1
+        truncated[i] = step_count[r] >= params[21] or clip_end
+        done[i] = terminated[i] or truncated[i]
+        out32[0, i] = total[i]  # float64 -> float32, rounded to nearest as numpy's astype
+        for j in range(NUM_TERMS):
+            out32[1 + j, i] = terms[j, i]
 
 
 @njit(cache=True, nogil=True)
-def observe_kernel(rows: np.ndarray, *args) -> None:  # noqa: ANN002 (the arguments of _observe_row after its scratch)
+def observe_kernel(rows: np.ndarray, *args) -> None:  # noqa: ANN002 (the arguments of _observe_rows after its scratch)
     """Measure, observe, and (``with_reward``) reward and terminate envs ``rows`` (k,), written into the outputs (k rows).
 
     The task's ``_measure`` + ``get_observation`` + ``get_reward`` + ``get_termination`` (envs/tasks/imitation.py),
@@ -265,27 +303,24 @@ def observe_kernel(rows: np.ndarray, *args) -> None:  # noqa: ANN002 (the argume
       clip index / time, skill, step count (k, 1), diverged (k, 1).
     - terms (5, k) float64 eq. (2)-(6) and total (k,) eq. (1), 0 where diverged; terminated (k,) (fall,
       drift (height, posture, joints; the trunk's horizontal distance from base_pos[g] - origin_xy[r] beyond
-      drift_limit[clip], inf: off), diverged) and truncated (k,) (time limit, end of a non-looping clip).
+      drift_limit[clip], inf: off), diverged) and truncated (k,) (time limit, end of a non-looping clip);
+      done (k,) = terminated | truncated; out32 (6, k) float32 = total, then the 5 terms (the env's float32
+      outputs without six casts).
 
-    Arguments after ``rows``: those of :func:`_observe_row` after its scratch arrays, in its order.
+    Arguments after ``rows``: those of :func:`_observe_rows` after its scratch arrays, in its order.
     """
-    k = rows.shape[0]
-    tmp = np.empty(ROBOT_STATE_DIM)
-    tau = np.empty(NUM_JOINTS)
-    dtau = np.empty(NUM_JOINTS)
-    for i in range(k):
-        _observe_row(i, rows[i], tmp, tau, dtau, *args)
+    _observe_rows(0, rows.shape[0], rows, np.empty(ROBOT_STATE_DIM), np.empty(NUM_JOINTS), np.empty(NUM_JOINTS), *args)
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def observe_kernel_parallel(rows: np.ndarray, *args) -> None:  # noqa: ANN002
-    """:func:`observe_kernel` with its rows split over numba's threads (the same writes, row by row)."""
+def observe_kernel_parallel(rows: np.ndarray, threads: int, *args) -> None:  # noqa: ANN002
+    """:func:`observe_kernel` with its rows split over numba's threads, one chunk for each of ``threads``
+    (the caller's numba thread count; the same writes, row by row)."""
     k = rows.shape[0]
-    tmp = np.empty((k, ROBOT_STATE_DIM))
-    tau = np.empty((k, NUM_JOINTS))
-    dtau = np.empty((k, NUM_JOINTS))
-    for i in prange(k):
-        _observe_row(i, rows[i], tmp[i], tau[i], dtau[i], *args)
+    chunks = max(1, min(k, threads))
+    for c in prange(chunks):
+        lo, hi = c * k // chunks, (c + 1) * k // chunks
+        _observe_rows(lo, hi, rows, np.empty(ROBOT_STATE_DIM), np.empty(NUM_JOINTS), np.empty(NUM_JOINTS), *args)
 
 
 @njit(cache=True, nogil=True)

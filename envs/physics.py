@@ -303,7 +303,7 @@ class BatchedPhysics:
         mass = none if mass_scale is None else _check_shape("mass_scale", mass_scale, (k, self.index.nbody))[order]
         size = none if size_scale is None else _check_shape("size_scale", size_scale, (k, self.index.ngeom))[order]
         mu = np.zeros(0) if friction is None else _check_shape("friction", friction, (k,))[order]
-        if np.any(mu < 0):
+        if mu.size and float(mu.min()) < 0:  # (np.any costs 3x as much on these few numbers)
             raise ValueError(f"floor friction must be >= 0, got {mu.tolist()}")
         if k == 0:
             return
@@ -348,7 +348,7 @@ class BatchedPhysics:
         """Set the floor's sliding friction of envs (k,) to mu (k,) (the floor has contact priority)."""
         ids, order = _env_ids(env_ids, self.num_envs)
         mu = _check_shape("mu", mu, (ids.size,))[order]
-        if np.any(mu < 0):
+        if mu.size and float(mu.min()) < 0:  # (np.any costs 3x as much on these few numbers)
             raise ValueError(f"floor friction must be >= 0, got {mu.tolist()}")
         self._geom_friction[ids, self.index.floor_geom, 0] = mu
 

@@ -146,10 +146,12 @@ def test_physics_step_compiled_equals_numpy_with_pushes_and_a_divergence() -> No
     assert flags[6].tolist() == [False, False, True, False] and not any(f.any() for f in flags[:6])
 
 
-def test_parallel_observe_equals_the_serial_kernel_bit_for_bit() -> None:
-    # B >= PARALLEL_MIN_ROWS on 2 threads: the full-batch observe runs on numba's threads (a reset's rows stay serial)
+def test_parallel_observe_equals_the_serial_kernel_bit_for_bit(monkeypatch: pytest.MonkeyPatch) -> None:
+    # B >= PARALLEL_MIN_ROWS on 2 threads: the full-batch observe runs on numba's threads (a reset's rows stay
+    # serial); the threshold lowered so that a small batch takes that path (it splits 80 rows into 2 chunks)
     from envs import kernels
 
+    monkeypatch.setattr(kernels, "PARALLEL_MIN_ROWS", 64)
     b, steps = kernels.PARALLEL_MIN_ROWS + 16, 30
     actions = 2.0 * torch.randn(steps, b, 12, generator=torch.Generator().manual_seed(1))
     runs = []

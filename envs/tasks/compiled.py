@@ -45,6 +45,8 @@ class CompiledImitation(Imitation):
         self._ext, self._starts = self.bank.extended_frames(self.horizon)
         self._assembled: list[tuple[np.ndarray, np.ndarray]] = []
         self._col_array = _columns(physics.index, self._touch)
+        if tuple(self.reward_terms) != tuple(TERMS):  # step_rows gives the kernel's terms in TERMS order
+            raise ValueError(f"CompiledImitation: reward_terms must be {tuple(TERMS)}, got {tuple(self.reward_terms)}")
         index = physics.index
         self._reference_columns = tuple(
             np.asarray(c, dtype=np.int64) for c in (index.root_qpos, index.joint_qpos, index.root_qvel, index.joint_qvel)
@@ -52,10 +54,11 @@ class CompiledImitation(Imitation):
         self._tau_prev = np.zeros((physics.num_envs, go1.NUM_JOINTS))
         self._have_tau = False  # the numpy class's "prev_tau is None": dtau = 0 for every env
         self._all_rows = np.arange(physics.num_envs)
-        # the full batch's observe on the physics' T threads (envs/kernels.py observe_kernel_parallel): the
-        # MuJoCo pool is idle while it runs; a reset's few rows stay on the calling thread
+        # a full batch of at least kernels.PARALLEL_MIN_ROWS envs is observed on the physics' T threads
+        # (envs/kernels.py observe_kernel_parallel; the MuJoCo pool is idle while it runs); smaller batches and a
+        # reset's few rows stay on the calling thread
         self._parallel_threads = kernels.parallel_threads(getattr(physics, "threads", 1))
-        self._outputs: tuple[dict, np.ndarray, dict, np.ndarray, np.ndarray] | None = None
+        self._outputs: tuple[dict, np.ndarray, dict, np.ndarray, np.ndarray, tuple] | None = None
 
     # --- stepping -------------------------------------------------------------------------------
     def before_step(self, action: np.ndarray, physics, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:  # noqa: ANN001
@@ -72,7 +75,13 @@ class CompiledImitation(Imitation):
     def after_step(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
         """Advance the clip time, put diverged envs back on their reference, then measure, observe, reward
         and terminate every env in one kernel call (the getters return its arrays)."""
-        self._advance(physics, diverged)
+        s = self._state
+        self._target = None
+        self._diverged = diverged
+        if kernels.advance_kernel(s.clip_time, s.step_count, diverged):  # Imitation._advance in one call
+            bad = np.flatnonzero(diverged)
+            self.diverged_count += int(bad.size)
+            self._set_reference_state(physics, bad)
         self._outputs = self._observe(physics, self._all_rows, use_prev_tau=self._have_tau, with_reward=True)
         self._have_tau = True
         self._state.fresh[:] = False
@@ -143,13 +152,15 @@ class CompiledImitation(Imitation):
         }
         buffer = np.empty((k, ROBOT_STATE_DIM + X_REF_DIM * self.pad_to), f32)
         terms, total = np.empty((kernels.NUM_TERMS, k)), np.empty(k)
-        terminated, truncated = np.empty(k, np.bool_), np.empty(k, np.bool_)
-        kernel = kernels.observe_kernel
+        # the env's (k, 1) outputs: total + terms as float32, and terminated / truncated / done
+        out32, flags = np.empty((1 + kernels.NUM_TERMS, k, 1), f32), np.empty((3, k, 1), np.bool_)
+        terminated, truncated = flags[0, :, 0], flags[1, :, 0]
+        kernel, lead = kernels.observe_kernel, (rows,)
         if self._parallel_threads > 1 and k >= kernels.PARALLEL_MIN_ROWS:
-            kernel = kernels.observe_kernel_parallel
             kernels.use_threads(self._parallel_threads)
+            kernel, lead = kernels.observe_kernel_parallel, (rows, self._parallel_threads)
         kernel(
-            rows, physics.qpos, physics.qvel, physics.sensordata, self._col_array,
+            *lead, physics.qpos, physics.qvel, physics.sensordata, self._col_array,
             self._tau_prev, s.fresh, use_prev_tau, with_reward, self._diverged,
             s.clip_index, s.clip_time, s.step_count, s.friction, s.trunk_mass_scale,
             bank.offsets, bank.lengths, bank.loop, bank.skill_index,
@@ -157,12 +168,12 @@ class CompiledImitation(Imitation):
             self._params, self.drift_limit, bank.base_pos, s.origin_xy, with_reward,
             obs["robot_state"], buffer, obs["privileged"], obs["reference"], obs["base_velocity"], obs["foot_contact"],
             obs["clip_index"], obs["clip_time"], obs["skill_index"], obs["step_count"], obs["diverged"],
-            terms, total, terminated, truncated,
+            terms, total, terminated, truncated, flags[2, :, 0], out32[:, :, 0],
         )  # fmt: skip
         window = buffer[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * self.horizon].reshape(k, self.horizon, X_REF_DIM)
         obs = {"robot_state": obs.pop("robot_state"), "reference_window": window, **obs}  # observation_shapes' order
         self._assembled = [*self._assembled[-1:], (window, buffer)]
-        return obs, total, dict(zip(TERMS, terms)), terminated, truncated
+        return obs, total, dict(zip(TERMS, terms)), terminated, truncated, (out32, flags)
 
     def assembled_observation(self, window: np.ndarray) -> np.ndarray | None:
         """The (k, 30 + 19 * pad_to) float32 buffer of one of the last two observations whose
@@ -196,3 +207,11 @@ class CompiledImitation(Imitation):
         if self._outputs is None:
             self.get_observation(physics)
         return self._outputs[3], self._outputs[4]
+
+    def step_rows(self, physics) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+        """The last step's outputs as the env emits them: (rewards (6, B, 1) float32: get_reward's total, then
+        its terms in ``reward_terms`` order, each cast to float32; flags (3, B, 1) bool: terminated,
+        truncated, done), written by the observe kernel, so the env makes no casts."""
+        if self._outputs is None:
+            self.get_observation(physics)
+        return self._outputs[5]
