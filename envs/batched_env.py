@@ -184,8 +184,9 @@ class ImitationEnv(EnvBase):
         self.task.after_step(self.physics, diverged)
         obs = self.task.get_observation(self.physics)
         step_rows = getattr(self.task, "step_rows", None)
-        if step_rows is not None:  # the compiled task wrote the (B, 1) float32 and bool outputs itself
-            rewards, done = step_rows(self.physics)
+        rows = None if step_rows is None else step_rows(self.physics)
+        if rows is not None:  # the compiled task wrote the (B, 1) float32 and bool outputs itself
+            rewards, done = rows
             flags = {
                 keys.REWARD: torch.from_numpy(rewards[0]),
                 keys.TERMINATED: torch.from_numpy(done[0]),

@@ -184,3 +184,41 @@ def test_init_start_prob_starts_that_share_at_frame_0_on_both_tasks() -> None:
                        num_envs=1000, seed=0)
         share = float((env.reset()[keys.CLIP_TIME] == 0).float().mean())
         assert low <= share <= high, (prob, share)
+
+
+def test_the_envs_reward_and_flags_are_the_tasks_own_values_cast_to_float32() -> None:
+    # the kernel writes the env's (B, 1) float32 reward and terms and its bool flags itself (step_rows): exactly
+    # get_reward's float64 values rounded to float32 and get_termination's flags, on steps with resets; a subclass
+    # that overrides get_reward gets its own values into the env (step_rows steps aside)
+    b, steps = 16, 60
+    actions = 2.0 * torch.randn(steps, b, 12, generator=torch.Generator().manual_seed(4))
+    env = make_env(compose_config(["env.threads=1", "randomization=paper"]), demo_clips.demo_clips(), num_envs=b, seed=2)
+    task, physics = env.base_env.task, env.base_env.physics
+    td, done_steps = env.reset(), 0
+    for a in actions:
+        td.set(keys.ACTION, a)
+        step, td = env.step_and_maybe_reset(td)
+        reward, terms = task.get_reward(physics)
+        terminated, truncated = task.get_termination(physics)
+        nxt = step["next"]
+        assert torch.equal(nxt[keys.REWARD], torch.from_numpy(reward.astype(np.float32)[:, None]))
+        for name in task.reward_terms:
+            assert torch.equal(nxt[keys.REWARD_TERMS, name], torch.from_numpy(terms[name].astype(np.float32)[:, None])), name
+        assert torch.equal(nxt[keys.TERMINATED][:, 0], torch.from_numpy(terminated))
+        assert torch.equal(nxt[keys.TRUNCATED][:, 0], torch.from_numpy(truncated))
+        assert torch.equal(nxt[keys.DONE][:, 0], torch.from_numpy(terminated | truncated))
+        done_steps += bool(nxt[keys.DONE].any())
+    assert done_steps >= 5
+
+    class Doubled(CompiledImitation):
+        def get_reward(self, physics):  # noqa: ANN001, ANN202
+            total, terms = super().get_reward(physics)
+            return 2.0 * total, terms
+
+    assert Doubled.step_rows(task, physics) is not None  # the class's own getters: the kernel's rows
+    task.__class__ = Doubled
+    td.set(keys.ACTION, actions[0])
+    step, _ = env.step_and_maybe_reset(td)
+    reward, _ = CompiledImitation.get_reward(task, physics)
+    assert task.step_rows(physics) is None
+    assert torch.equal(step["next", keys.REWARD], torch.from_numpy((2.0 * reward).astype(np.float32)[:, None]))

@@ -208,10 +208,14 @@ class CompiledImitation(Imitation):
             self.get_observation(physics)
         return self._outputs[3], self._outputs[4]
 
-    def step_rows(self, physics) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+    def step_rows(self, physics) -> tuple[np.ndarray, np.ndarray] | None:  # noqa: ANN001
         """The last step's outputs as the env emits them: (rewards (6, B, 1) float32: get_reward's total, then
         its terms in ``reward_terms`` order, each cast to float32; flags (3, B, 1) bool: terminated,
-        truncated, done), written by the observe kernel, so the env makes no casts."""
+        truncated, done), written by the observe kernel, so the env makes no casts. None on a subclass that
+        overrides get_reward or get_termination: the env then casts what those return."""
+        cls = type(self)
+        if cls.get_reward is not CompiledImitation.get_reward or cls.get_termination is not CompiledImitation.get_termination:
+            return None
         if self._outputs is None:
             self.get_observation(physics)
         return self._outputs[5]
