@@ -70,6 +70,12 @@ def _rows(value: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
     return array if array.shape == shape else np.ascontiguousarray(np.broadcast_to(array, shape))
 
 
+def _check_friction(mu: np.ndarray) -> None:
+    """Floor frictions (k,) must be >= 0 (``min``: 3 us here on a reset's few numbers, ``np.any`` 8 us)."""
+    if mu.size and float(mu.min()) < 0:
+        raise ValueError(f"floor friction must be >= 0, got {mu.tolist()}")
+
+
 def _check_shape(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     """``value`` as float64 with exactly ``shape``; a mismatch is an error naming the argument."""
     if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == shape:
@@ -303,8 +309,7 @@ class BatchedPhysics:
         mass = none if mass_scale is None else _check_shape("mass_scale", mass_scale, (k, self.index.nbody))[order]
         size = none if size_scale is None else _check_shape("size_scale", size_scale, (k, self.index.ngeom))[order]
         mu = np.zeros(0) if friction is None else _check_shape("friction", friction, (k,))[order]
-        if mu.size and float(mu.min()) < 0:  # (np.any costs 3x as much on these few numbers)
-            raise ValueError(f"floor friction must be >= 0, got {mu.tolist()}")
+        _check_friction(mu)
         if k == 0:
             return
         reset_writes_kernel(
@@ -348,8 +353,7 @@ class BatchedPhysics:
         """Set the floor's sliding friction of envs (k,) to mu (k,) (the floor has contact priority)."""
         ids, order = _env_ids(env_ids, self.num_envs)
         mu = _check_shape("mu", mu, (ids.size,))[order]
-        if mu.size and float(mu.min()) < 0:  # (np.any costs 3x as much on these few numbers)
-            raise ValueError(f"floor friction must be >= 0, got {mu.tolist()}")
+        _check_friction(mu)
         self._geom_friction[ids, self.index.floor_geom, 0] = mu
 
     def models(self) -> list[mujoco.MjModel]:

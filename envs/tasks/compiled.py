@@ -75,13 +75,7 @@ class CompiledImitation(Imitation):
     def after_step(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
         """Advance the clip time, put diverged envs back on their reference, then measure, observe, reward
         and terminate every env in one kernel call (the getters return its arrays)."""
-        s = self._state
-        self._target = None
-        self._diverged = diverged
-        if kernels.advance_kernel(s.clip_time, s.step_count, diverged):  # Imitation._advance in one call
-            bad = np.flatnonzero(diverged)
-            self.diverged_count += int(bad.size)
-            self._set_reference_state(physics, bad)
+        self._advance(physics, diverged)
         self._outputs = self._observe(physics, self._all_rows, use_prev_tau=self._have_tau, with_reward=True)
         self._have_tau = True
         self._state.fresh[:] = False
@@ -99,6 +93,17 @@ class CompiledImitation(Imitation):
             self._outputs = self._observe(physics, self._all_rows, use_prev_tau=False, with_reward=True)
             self._have_tau = True
             self._stale = False
+
+    def _advance(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
+        """Imitation._advance with the clip-time and step-count increments and the divergence count in one
+        compiled call (three numpy calls there)."""
+        s = self._state
+        self._target = None
+        self._diverged = diverged
+        if kernels.advance_kernel(s.clip_time, s.step_count, diverged):
+            bad = np.flatnonzero(diverged)
+            self.diverged_count += int(bad.size)
+            self._set_reference_state(physics, bad)
 
     def _start_episodes(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
         """Start episodes on envs env_ids (k,) of a BatchedPhysics: the draws, then the two kernels."""
