@@ -279,16 +279,16 @@ class ImitationTransformedEnv(TransformedEnv):
                 return self._lean_step(tensordict)
             return super().step(tensordict)
 
-    def _lean_step_applies(self, tensordict: TensorDictBase, *, known: bool = False) -> bool:
+    def _lean_step_applies(self, tensordict: TensorDictBase) -> bool:
         """TorchRL's step reduces to :meth:`_lean_step` here: known transforms (none with an inverse),
         no partial step ("_step"), the env's batch size (a preset "next", as an LSTM policy writes
-        its next recurrent state, is merged as TorchRL merges it). ``known``: the transforms are
-        already known to have k-row resets (a fused plan exists for them)."""
+        its next recurrent state, is merged as TorchRL merges it). Where a fused plan exists, its
+        :meth:`_FusedPlan.lean_step_applies` is the same check without the transform lookups."""
         return (
             self.fast_reset_merge
             and tensordict.batch_size == self.batch_size
             and "_step" not in tensordict.keys()
-            and (known or self._row_resets() is not None)
+            and self._row_resets() is not None
         )
 
     def _lean_step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -630,8 +630,9 @@ class _FusedPlan:
         self.batch_size = batch_size
 
     def lean_step_applies(self, tensordict: TensorDictBase) -> bool:
-        """ImitationTransformedEnv._lean_step_applies(tensordict, known=True) for the env of this plan (which
-        exists only while its fast_reset_merge is on)."""
+        """ImitationTransformedEnv._lean_step_applies for the env of this plan: a plan exists only while that
+        env's fast_reset_merge is on and its transforms have k-row resets, so the batch size and "_step" are
+        what is left to check."""
         return tensordict.batch_size == self.batch_size and "_step" not in tensordict.keys()
 
     @classmethod

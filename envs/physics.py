@@ -41,6 +41,9 @@ _AABB_HALF = slice(3, 6)  # geom_aabb rows: centre (3), half sizes (3)
 #: Measured on 3 envs (us; quiet machine / machine busy with other processes): one pool call
 #: set_const 49 / 153, forward 41 / 150; three calls set_const 92 / 95, forward 63 / 61. The
 #: pool wins by 0.05 ms when quiet and loses by 0.15 ms under load: env by env is the safe choice.
+#: (That was the persistent batch. On the default batch, 2026-12-22, idle, inside the bench's env: 210 us a step
+#: for the reset calls on the pool against 246 env by env, the step itself within the noise: envs/README.md,
+#: pass 16. Kept env by env for the loaded case.)
 _SMALL_CALL = 4
 
 
