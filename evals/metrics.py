@@ -23,7 +23,7 @@ from typing import Sequence
 
 import numpy as np
 
-from evals.rollout import TrackingLog
+from evals.tracking import TrackingLog
 
 METRICS = ("velocity", "joint", "posture")
 SLOW_SPEED = (0.1, 0.5)  # m/s: the reference's forward speed of the slow walks (the library's "slow" states: 0.4)

@@ -33,20 +33,10 @@ from torch import nn
 from tqdm import tqdm
 
 from platform.motion.clip import X_REF_DIM, Clip, derive
+from evals.schema import checked_node
 from platform.files import written_whole
 
 MODEL_VERSION = "predictability-mlp-1"
-
-
-def checked_node(schema: type, node: Mapping[str, Any] | None, group: str) -> dict[str, Any]:
-    """node as a dict; a key that is no field of the dataclass ``schema`` is a KeyError naming the
-    group, the key(s) and the allowed ones."""
-    node = dict(node or {})
-    allowed = {f.name for f in dataclasses.fields(schema)}
-    unknown = sorted(set(node) - allowed)
-    if unknown:
-        raise KeyError(f"{group}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
-    return node
 
 
 @dataclasses.dataclass(frozen=True)

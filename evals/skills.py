@@ -6,7 +6,7 @@ deterministic policy, the ``paper`` randomization (masses, sizes, friction, obse
 pushes). With the thresholds of ``SkillCriteria`` (conf/evaluate.yaml ``skills``):
 
 - kick: success iff the episode has no fall (no termination) AND the trunk's pitch (nose up,
-  ``evals.rollout.pitch_up_rad``: the x axis's elevation above the horizontal) reaches at least
+  ``evals.tracking.pitch_up_rad``: the x axis's elevation above the horizontal) reaches at least
   ``kick_pitch_deg`` AND the kicking foot (the foot the reference lifts highest) reaches at least
   ``kick_foot_height_m`` (the sphere's lowest point above the ground, as ``platform.motion stats``);
 - jump: success iff the episode has no fall AND the trunk's forward displacement from the take-off
@@ -34,8 +34,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from envs.go1 import constants as go1
-from evals.predictability import checked_node
-from evals.rollout import TrackingLog, pitch_up_rad
+from evals.schema import checked_node
+from evals.tracking import TrackingLog, pitch_up_rad
 from platform.motion.clip import Clip, derive
 from platform.motion.kinematics import feet_in_world
 from platform.motion.rotations import gravity_in_body, yaw_of

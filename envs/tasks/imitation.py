@@ -28,18 +28,13 @@ import numpy as np
 
 from envs.config import ConfigError, RandomizationConfig, ReferenceConfig, TaskConfig
 from envs.go1 import constants as go1
+from envs.layout import DQ_J, OMEGA, Q_J, R_G, ROBOT_STATE_DIM  # noqa: F401 (the task's robot state; importers read it here too)
 from envs.reference import POLICY_FPS, ClipBank, normalize_weights
 from envs.tasks import register
 from envs.tasks.randomization import Pushes, sample_domain
 from envs.tasks.rewards import TERMS, ReferenceTarget, RobotMeasurement, compute_reward
 from platform.motion.clip import H_HAT, QJ_HAT, RG_HAT, X_REF_DIM
 
-ROBOT_STATE_DIM = 30
-#: Robot state layout (keys.ROBOT_STATE): slices into the 30 numbers.
-Q_J = slice(0, 12)
-DQ_J = slice(12, 24)
-OMEGA = slice(24, 27)
-R_G = slice(27, 30)
 #: Privileged state layout (keys.PRIVILEGED): slices into the 10 numbers.
 PRIVILEGED_LAYOUT: dict[str, slice] = {
     "lin_vel_trunk": slice(0, 3),  # m/s, trunk frame

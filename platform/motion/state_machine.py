@@ -37,7 +37,7 @@ import numpy as np
 
 from platform.motion import clip as clip_format
 from platform.motion.clip import Clip, derive
-from platform.motion.library import MotionLibrary
+from platform.motion.folder import MotionLibrary
 from platform.motion.gaits import smoothstep
 from platform.motion.rotations import quat_from_euler, quat_multiply, quat_to_euler, yaw_of
 
