@@ -11,7 +11,7 @@ import dataclasses
 
 import numpy as np
 
-from envs.layout import Q_J, R_G
+from envs.robot_state import Q_J, R_G
 from platform.motion.clip import QJ_HAT, RG_HAT, V_HAT
 
 @dataclasses.dataclass

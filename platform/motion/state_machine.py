@@ -206,7 +206,6 @@ class StateMachine:
         placement = _inverse(info.planar[first])
         self._cursor = _Cursor(info.name, first, placement, start)
         self._ahead: collections.deque[tuple[np.ndarray, _Cursor, str]] = collections.deque()
-        self._history: list[np.ndarray] = []
         self._last: tuple[np.ndarray, _Cursor, str] | None = None
 
     # --- graph ---
@@ -343,7 +342,6 @@ class StateMachine:
         self._fill(1)
         self._last = self._ahead.popleft()
         self._cursor = self._last[1]
-        self._history.append(self._last[0])
         return self._last[0]
 
     def frames_ahead(self, n: int) -> np.ndarray:
@@ -353,10 +351,17 @@ class StateMachine:
 
     def window(self, n: int) -> np.ndarray:
         """x_ref (n, 19) of frames t+1 .. t+n (t = the last step), by derive() on the frames around them."""
-        past = self._history[-1:] if self._history else []
+        past = [self._last[0]] if self._last is not None else []
         frames = np.concatenate([np.asarray(past).reshape(-1, FRAME_DIM), self.frames_ahead(n + 1)])
         x_ref = derive(_frames_clip(frames, self.fps)).x_ref
         return x_ref[len(past) : len(past) + n]
+
+    @property
+    def last_frame(self) -> np.ndarray:
+        """The frame (19,) the last :meth:`step` emitted."""
+        if self._last is None:
+            raise RuntimeError("state machine: last_frame before the first step()")
+        return self._last[0]
 
     def label(self) -> dict[str, Any]:
         """The last emitted frame's clip, its kind/label (state, "A->B" or skill) and the command in force."""
