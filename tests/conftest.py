@@ -21,3 +21,32 @@ def mocap_dir() -> Path:
     if not MOCAP_DIR.is_dir():
         pytest.skip(f"motion capture not found at {MOCAP_DIR} (set GO1_SHARED_DIR)")
     return MOCAP_DIR
+
+
+#: a tiny multi-skill run (tests/test_train_loop.py's TINY budget: 2 iterations of 4 envs x 8 steps)
+TINY_RUN = ["env.num_envs=4", "env.threads=1", "trainer.rollout_steps=8", "trainer.total_frames=64",
+            "trainer.checkpoint_every=1", "trainer.progress_bar=false", "algo.epochs=1", "algo.minibatches=2",
+            "+exp=multi_skill", "logger=none", "trainer.max_minutes=null"]
+
+
+@pytest.fixture(scope="session")
+def tiny_export(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
+    """(policy folder, the export's summary) of a tiny multi-skill run trained here in seconds and exported
+    by platform.export.export_policy (its check: 2000 steps of 2 envs)."""
+    from hydra import compose, initialize_config_dir
+
+    from platform.export import export_policy
+    from platform.learning.trainer import train
+
+    root = tmp_path_factory.mktemp("tiny_policy")
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        cfg = compose("config", overrides=TINY_RUN)
+    run_dir = train(cfg, run_dir=root / "run")
+    summary = export_policy(run_dir, root / "policy", steps=2000, num_envs=2, progress=False)
+    return root / "policy", summary
+
+
+@pytest.fixture(scope="session")
+def tiny_policy_dir(tiny_export: tuple[Path, dict]) -> Path:
+    """An exported policy folder (policy.onnx, policy.json, library/) of a tiny multi-skill run."""
+    return tiny_export[0]

@@ -156,16 +156,17 @@ def derive(clip: Clip) -> ClipFeatures:
     return ClipFeatures(x_ref, base_lin_vel, base_ang_vel, joint_vel, foot_pos, foot_contact)
 
 
-def save(clip: Clip, path: str | os.PathLike, extra: dict[str, np.ndarray] | None = None) -> Path:
+def save(clip: Clip, path: str | os.PathLike, extra: dict[str, np.ndarray] | None = None, compress: bool = False) -> Path:
     """Write a clip whole (temp file in the same folder, then rename).
 
     ``extra``: more named arrays to store beside the clip (e.g. a synthesized reference's
-    per-frame labels); :func:`load` ignores them.
+    per-frame labels); :func:`load` ignores them. ``compress``: a deflated .npz (np.savez_compressed,
+    lossless; :func:`load` reads both kinds).
     """
     clip.validate(str(path))
     path = Path(path)
     with written_whole(path, ".npz.tmp") as tmp, open(tmp, "wb") as f:
-        np.savez(
+        (np.savez_compressed if compress else np.savez)(
             f,
             name=np.array(clip.name),
             source=np.array(clip.source),
