@@ -74,10 +74,10 @@ def resolve_policy(path: str | Path) -> Path:
         if not checkpoints:
             raise PlayError(f"{path}: a run folder without checkpoints; train it first")
         if not (out / SPEC_FILE).is_file() or (out / SPEC_FILE).stat().st_mtime < checkpoints[-1].stat().st_mtime:
-            from platform.export import export  # the training stack, for a run folder only  # noqa: PLC0415
+            from platform.export import export_policy  # the training stack, for a run folder only  # noqa: PLC0415
 
             print(f"play: exporting {path} to {out} ...", file=sys.stderr)
-            export(path, out, replace=True)
+            export_policy(path, out, progress=sys.stderr.isatty())
         return out
     raise PlayError(f"{path}: neither a policy folder (no {SPEC_FILE}) nor a training run folder (no checkpoints/)")
 
@@ -91,9 +91,13 @@ def training_robot_config(spec: PolicySpec) -> RobotConfig:
 def make_robot(spec: PolicySpec, model: str | Path | None = None, latency_ms: float = 0.0) -> MujocoRobot:
     """The simulated robot: the project's model with the training's robot settings, or the MJCF ``model``
     (its own bodies, contacts and solver options; physics at the policy's physics rate)."""
-    mj_model = load_model(training_robot_config(spec)) if model is None else model
-    return MujocoRobot(mj_model, spec.joint_names, spec.torque_limits, control_hz=spec.control_hz,
-                       physics_hz=spec.physics_hz, latency_s=latency_ms / 1000.0)
+    robot_cfg = training_robot_config(spec)
+    mj_model = load_model(robot_cfg) if model is None else model
+    robot = MujocoRobot(mj_model, spec.joint_names, spec.torque_limits, control_hz=spec.control_hz,
+                        physics_hz=spec.physics_hz, latency_s=latency_ms / 1000.0)
+    if model is None:
+        robot.source = str(robot_cfg.mjcf_path)
+    return robot
 
 
 # --- commands ---------------------------------------------------------------------------------------
@@ -267,13 +271,14 @@ def skill_figures(rec: Recorder) -> dict[str, dict[str, float]]:
 
 
 def executed(events: list[tuple[int, str]], rec: Recorder, dt: float) -> list[dict[str, Any]]:
-    """Each command issued (tick, name) with the time the state machine reached it (the first later tick whose
-    clip is that state's loop or that skill), None if it never did."""
+    """Each command issued (frame, name: before the state machine emitted that frame) with the time of the first
+    frame it emitted of that state's loop or that skill (None if it never did); times in seconds of frames."""
     out = []
-    for tick, name in events:
-        reached = next((i for i in range(tick, len(rec.label)) if rec.label[i]["label"] == name), None)
-        out.append({"command": name, "issued_s": round(tick * dt, 3),
-                    "reached_s": None if reached is None else round((reached + 1) * dt, 3)})
+    for frame, name in events:
+        # tick i (0-based) emits frame i + 1 and records its label
+        reached = next((i + 1 for i in range(max(frame - 1, 0), len(rec.label)) if rec.label[i]["label"] == name), None)
+        out.append({"command": name, "issued_s": round(frame * dt, 3),
+                    "reached_s": None if reached is None else round(reached * dt, 3)})
     return out
 
 
@@ -302,7 +307,7 @@ def play(
     spec, dt = controller.spec, controller.dt
     termination = FALL_DEFAULTS | dict(((spec.training.get("config") or {}).get("task") or {}).get("termination") or {})
     runner = None
-    events: list[tuple[int, str]] = []  # (tick, command): the commands as the controller applied them
+    events: list[tuple[int, str]] = []  # (frame, command): issued before the state machine emitted that frame
     if script is not None:
         skills = [c for c in controller.commands if c in controller.library.skills]
         runner = Script(script, [c for c in controller.commands if c not in skills], skills, spec.control_hz)
@@ -328,7 +333,7 @@ def play(
                 elif due is not None:
                     controller.command(due)
             tick = controller.step()
-            events += [(controller.steps - 1, name) for name in tick.commands]
+            events += [(controller.steps, name) for name in tick.commands]
             fell = fallen(robot, termination)
             rec.add(tick, robot, fell)
             if video is not None:
@@ -367,7 +372,7 @@ def play(
         "policy_p99_us": percentile_us(rec.policy_s, 99),
         "step_p99_us": percentile_us(rec.compute_s, 99),
         "commands": executed(events, rec, dt),
-        "model": robot.source,
+        "model": robot.source,  # the MJCF (the project's: envs/go1/go1.xml with the policy's robot settings)
         "physics_hz": robot.physics_hz,
         "model_timestep_s": robot.model_timestep,
         "latency_ms": robot.latency_steps / robot.physics_hz * 1000.0,

@@ -15,7 +15,8 @@ SUITES = {
     "env": "platform.bench.env",  # batched env vs raw mujoco.rollout stepping
     "train": "platform.bench.train",  # training frames/s vs env-only frames/s
     "learn": "platform.bench.learn",  # train for M minutes, then evaluate tracking
-    "skills": "platform.bench.skills",  # kick and jump success rates of a trained run (training issue 4)
+    "skills": "platform.bench.skills",  # kick and jump success rates of a trained run
+    "controller": "platform.bench.controller",  # the exported policy's controller: time per 100 Hz tick
     "lstm": "platform.bench.lstm",  # one training pass of the policy's LSTM on this CPU (why the update costs what it does)
 }
 

@@ -107,10 +107,12 @@ class Controller:
         robot: the backend (platform/deploy/robot.py).
         seed: the state machine's seed (its starting frame among the first loop's exit points).
         start: the state it starts in.
+        threads: onnxruntime's threads for the policy (1: the controller's budget is per core).
     """
 
-    def __init__(self, policy: str | Path | OnnxPolicy, robot: Robot, *, seed: int = 0, start: str = STAND) -> None:
-        self.policy = policy if isinstance(policy, OnnxPolicy) else OnnxPolicy(policy)
+    def __init__(self, policy: str | Path | OnnxPolicy, robot: Robot, *, seed: int = 0, start: str = STAND,
+                 threads: int = 1) -> None:
+        self.policy = policy if isinstance(policy, OnnxPolicy) else OnnxPolicy(policy, threads=threads)
         self.spec = self.policy.spec
         self.robot = robot
         if tuple(robot.joint_names) != tuple(self.spec.joint_names):

@@ -56,6 +56,12 @@ class Robot(Protocol):
 
     def write(self, q_des: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None: ...
 
+    def pd_torque(self) -> np.ndarray:
+        """(12,) N m: the PD law at the current state, tau = kp (q_des - q) - kd dq, clipped to the motor limits."""
+        d = self.data
+        tau = self._kp * (self._q_des - d.qpos[self.qpos_j]) - self._kd * d.qvel[self.qvel_j]
+        return np.clip(tau, -self.torque_limits, self.torque_limits)
+
     def advance(self) -> None: ...
 
 
@@ -233,8 +239,9 @@ class MujocoRobot:
             self._feet = self._find_feet()
         d, m, feet = self.data, self.model, self._feet
         height = d.geom_xpos[feet, 2] - m.geom_size[feet, 0]
-        geoms = np.concatenate([d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]])
-        return np.isin(feet, geoms), height
+        g1, g2 = d.contact.geom1[: d.ncon], d.contact.geom2[: d.ncon]
+        on_world = np.concatenate([g1[m.geom_bodyid[g2] == 0], g2[m.geom_bodyid[g1] == 0]])
+        return np.isin(feet, on_world), height
 
     def trunk_contact(self) -> bool:
         """Whether a geom of the trunk body touches the world (the floor): the training's fall by trunk contact."""
@@ -262,6 +269,12 @@ class MujocoRobot:
         # latency: the command takes effect at the physics step latency_steps after this one
         self._pending.append((self._steps + self.latency_steps, q_des.copy(), kp, kd))
 
+    def pd_torque(self) -> np.ndarray:
+        """(12,) N m: the PD law at the current state, tau = kp (q_des - q) - kd dq, clipped to the motor limits."""
+        d = self.data
+        tau = self._kp * (self._q_des - d.qpos[self.qpos_j]) - self._kd * d.qvel[self.qvel_j]
+        return np.clip(tau, -self.torque_limits, self.torque_limits)
+
     def advance(self) -> None:
         """One control period: physics_hz / control_hz steps, the PD law evaluated at each."""
         m, d, pending = self.model, self.data, self._pending
@@ -269,8 +282,7 @@ class MujocoRobot:
         for _ in range(self.substeps):
             while pending and pending[0][0] <= self._steps:
                 _, self._q_des, self._kp, self._kd = pending.popleft()
-            tau = self._kp * (self._q_des - d.qpos[self.qpos_j]) - self._kd * d.qvel[self.qvel_j]
-            ctrl[self.actuators] = np.clip(tau, -self.torque_limits, self.torque_limits)
+            ctrl[self.actuators] = self.pd_torque()
             mujoco.mj_step(m, d)
             self._steps += 1
         self.time_s = self._steps / self.physics_hz

@@ -130,13 +130,17 @@ def validate(clip: Clip, origin: str = "<memory>") -> None:
         )
 
 
-def derive(clip: Clip) -> ClipFeatures:
-    """Velocities, x_ref, foot positions and contacts of a clip, by finite differences."""
-    dt = 1.0 / clip.fps
-    quat = quat_normalize(clip.base_quat)
-    base_lin_vel = np.gradient(clip.base_pos, dt, axis=0)
+def reference_frames(base_pos: np.ndarray, base_quat: np.ndarray, joint_pos: np.ndarray, fps: float
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """x_ref (T, 19) and the velocities it comes from of a frame sequence, by finite differences (central
+    inside, one-sided at the ends): (x_ref, base_lin_vel (T, 3) world, base_ang_vel (T, 3) trunk frame,
+    joint_vel (T, 12)). Row t depends on frames t - 1, t, t + 1 only (the state machine derives its
+    look-ahead a few frames at a time with it)."""
+    dt = 1.0 / fps
+    quat = quat_normalize(base_quat)
+    base_lin_vel = np.gradient(base_pos, dt, axis=0)
     base_ang_vel = quat_log_angular_velocity(quat, dt)
-    joint_vel = np.gradient(clip.joint_pos, dt, axis=0)
+    joint_vel = np.gradient(joint_pos, dt, axis=0)
     yaw = yaw_of(quat)
     c, s = np.cos(yaw), np.sin(yaw)
     v_forward = c * base_lin_vel[:, 0] + s * base_lin_vel[:, 1]
@@ -146,12 +150,18 @@ def derive(clip: Clip) -> ClipFeatures:
         [
             np.stack([v_forward, v_lateral, yaw_rate], axis=-1),
             gravity_in_body(quat),
-            clip.base_pos[:, 2:3],
-            clip.joint_pos,
+            base_pos[:, 2:3],
+            joint_pos,
         ],
         axis=-1,
     )
-    foot_pos = feet_in_world(clip.base_pos, quat, clip.joint_pos)
+    return x_ref, base_lin_vel, base_ang_vel, joint_vel
+
+
+def derive(clip: Clip) -> ClipFeatures:
+    """Velocities, x_ref, foot positions and contacts of a clip, by finite differences."""
+    x_ref, base_lin_vel, base_ang_vel, joint_vel = reference_frames(clip.base_pos, clip.base_quat, clip.joint_pos, clip.fps)
+    foot_pos = feet_in_world(clip.base_pos, quat_normalize(clip.base_quat), clip.joint_pos)
     foot_contact = foot_pos[..., 2] - go1.FOOT_RADIUS < CONTACT_HEIGHT
     return ClipFeatures(x_ref, base_lin_vel, base_ang_vel, joint_vel, foot_pos, foot_contact)
 

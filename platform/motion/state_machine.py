@@ -30,13 +30,14 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import itertools
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from platform.motion import clip as clip_format
-from platform.motion.clip import Clip, derive
+from platform.motion.clip import Clip, derive, reference_frames
 from platform.motion.folder import MotionLibrary
 from platform.motion.gaits import smoothstep
 from platform.motion.rotations import quat_from_euler, quat_multiply, quat_to_euler, yaw_of
@@ -206,6 +207,8 @@ class StateMachine:
         placement = _inverse(info.planar[first])
         self._cursor = _Cursor(info.name, first, placement, start)
         self._ahead: collections.deque[tuple[np.ndarray, _Cursor, str]] = collections.deque()
+        #: x_ref rows of the first frames of _ahead, each from its two neighbours (window's cache)
+        self._x_ahead: collections.deque[np.ndarray] = collections.deque()
         self._last: tuple[np.ndarray, _Cursor, str] | None = None
 
     # --- graph ---
@@ -252,6 +255,7 @@ class StateMachine:
         if target not in self.library.states and target not in self.library.skills:
             raise CommandError(f"state machine: unknown command {target!r}; allowed: {', '.join(self.commands)}")
         self._ahead.clear()
+        self._x_ahead.clear()
         self._cursor = dataclasses.replace(self._cursor, target=target, skill_done=False)
 
     # --- playback ---
@@ -341,6 +345,8 @@ class StateMachine:
         """The frame (19,) of this step: base_pos (3), base_quat (4), joint_pos (12); advances one step."""
         self._fill(1)
         self._last = self._ahead.popleft()
+        if self._x_ahead:
+            self._x_ahead.popleft()
         self._cursor = self._last[1]
         return self._last[0]
 
@@ -350,11 +356,20 @@ class StateMachine:
         return np.stack([f for f, _, _ in list(self._ahead)[:n]])
 
     def window(self, n: int) -> np.ndarray:
-        """x_ref (n, 19) of frames t+1 .. t+n (t = the last step), by derive() on the frames around them."""
-        past = [self._last[0]] if self._last is not None else []
-        frames = np.concatenate([np.asarray(past).reshape(-1, FRAME_DIM), self.frames_ahead(n + 1)])
-        x_ref = derive(_frames_clip(frames, self.fps)).x_ref
-        return x_ref[len(past) : len(past) + n]
+        """x_ref (n, 19) of frames t+1 .. t+n (t = the last step), by the clip format's finite differences
+        (platform.motion.clip.reference_frames) on the frames around them: each row from its frame's two
+        neighbours, so rows are kept from step to step and only the frame entering the window is derived
+        (all n after a command re-plans the look-ahead)."""
+        self._fill(n + 1)
+        if self._last is None:  # before the first step frame t+1 starts the sequence: one-sided differences
+            frames = self.frames_ahead(n + 1)
+            return reference_frames(frames[:, 0:3], frames[:, 3:7], frames[:, 7:19], self.fps)[0][:n]
+        have = len(self._x_ahead)
+        if have < n:
+            ahead = [f for f, _, _ in itertools.islice(self._ahead, max(have - 1, 0), n + 1)]
+            block = np.stack(([self._last[0]] if have == 0 else []) + ahead)
+            self._x_ahead.extend(reference_frames(block[:, 0:3], block[:, 3:7], block[:, 7:19], self.fps)[0][1:-1])
+        return np.stack(list(itertools.islice(self._x_ahead, n)))
 
     @property
     def last_frame(self) -> np.ndarray:
