@@ -1,7 +1,8 @@
 """`python -m platform.play POLICY_DIR_OR_RUN_DIR`: the trained policy as a controller that answers commands.
 
 Commands come from a script (``--commands "stand:2,fast:4,fast-left:3,stand:1,kick,jump"``: a state
-for that many seconds, a skill once, as ``python -m platform.motion synth`` reads scripts), or live:
+for that many seconds, a skill once, as ``python -m platform.motion synth`` reads scripts; the default
+is conf/scenario/play.yaml's, the one above), or live:
 ``--viewer`` (MuJoCo's native viewer; keys 1-9 the states in order, K kick, J jump, space stand) or
 ``--web`` (a page on http://127.0.0.1:PORT with a button per command and the robot in 3D, for a
 headless server through a forwarded port). Without a script or a live input the default script runs.
@@ -36,6 +37,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
+import yaml
 
 from envs.go1.robot import RobotConfig, load_model
 from envs.robot_state import gravity_in_trunk, velocity_in_yaw_frame
@@ -49,7 +51,8 @@ from platform.files import written_whole
 from platform.motion.clip import Clip
 from platform.motion.state_machine import CommandError, parse_script
 
-DEFAULT_SCRIPT = "stand:2,fast:4,fast-left:3,stand:1,kick,jump"
+#: the default script: conf/scenario/play.yaml's, which ``python -m platform.evaluate scenarios=[play]`` runs too
+PLAY_SCENARIO = Path(__file__).resolve().parents[1] / "conf" / "scenario" / "play.yaml"
 VIDEO_FPS = 50  # every second 100 Hz tick is a frame: the video plays in real time
 #: the training's fall criteria where a policy's config lacks them (conf/task/imitation.yaml)
 FALL_DEFAULTS = {"min_height": 0.12, "max_tilt": 1.2, "trunk_contact": True}
@@ -57,6 +60,14 @@ FALL_DEFAULTS = {"min_height": 0.12, "max_tilt": 1.2, "trunk_contact": True}
 
 class PlayError(ValueError):
     """Bad input to play: the message names the argument."""
+
+
+def default_script() -> str:
+    """The command script of conf/scenario/play.yaml."""
+    return str(yaml.safe_load(PLAY_SCENARIO.read_text())["commands"])
+
+
+DEFAULT_SCRIPT = default_script()
 
 
 # --- the policy and the robot ------------------------------------------------------------------------

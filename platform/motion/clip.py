@@ -19,11 +19,9 @@ import numpy as np
 from envs.go1 import constants as go1
 from platform.motion.kinematics import feet_in_world
 from platform.motion.rotations import (
-    gravity_in_body,
     quat_log_angular_velocity,
     quat_normalize,
     quat_to_matrix,
-    yaw_of,
 )
 from platform.files import written_whole
 
@@ -130,31 +128,37 @@ def validate(clip: Clip, origin: str = "<memory>") -> None:
         )
 
 
+def finite_difference(f: np.ndarray, dt: float) -> np.ndarray:
+    """d f / dt (T, ...) of samples every dt s: central inside, one-sided at the ends (np.gradient's numbers,
+    without its generality)."""
+    out = np.empty(f.shape)
+    out[1:-1] = (f[2:] - f[:-2]) / (2.0 * dt)
+    out[0] = (f[1] - f[0]) / dt
+    out[-1] = (f[-1] - f[-2]) / dt
+    return out
+
+
 def reference_frames(base_pos: np.ndarray, base_quat: np.ndarray, joint_pos: np.ndarray, fps: float
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """x_ref (T, 19) and the velocities it comes from of a frame sequence, by finite differences (central
-    inside, one-sided at the ends): (x_ref, base_lin_vel (T, 3) world, base_ang_vel (T, 3) trunk frame,
-    joint_vel (T, 12)). Row t depends on frames t - 1, t, t + 1 only (the state machine derives its
-    look-ahead a few frames at a time with it)."""
+    """x_ref (T, 19) and the velocities it comes from of a frame sequence (T >= 2), by finite differences
+    (central inside, one-sided at the ends): (x_ref, base_lin_vel (T, 3) world, base_ang_vel (T, 3) trunk
+    frame, joint_vel (T, 12)). Row t depends on frames t - 1, t, t + 1 only (the state machine derives its
+    look-ahead a few frames at a time with it, so it is written in few numpy calls)."""
     dt = 1.0 / fps
     quat = quat_normalize(base_quat)
-    base_lin_vel = np.gradient(base_pos, dt, axis=0)
+    base_lin_vel = finite_difference(base_pos, dt)
     base_ang_vel = quat_log_angular_velocity(quat, dt)
-    joint_vel = np.gradient(joint_pos, dt, axis=0)
-    yaw = yaw_of(quat)
+    joint_vel = finite_difference(joint_pos, dt)
+    rot = quat_to_matrix(quat)
+    yaw = np.arctan2(rot[:, 1, 0], rot[:, 0, 0])  # the heading: the horizontal part of the trunk x axis
     c, s = np.cos(yaw), np.sin(yaw)
-    v_forward = c * base_lin_vel[:, 0] + s * base_lin_vel[:, 1]
-    v_lateral = -s * base_lin_vel[:, 0] + c * base_lin_vel[:, 1]
-    yaw_rate = np.einsum("tij,tj->ti", quat_to_matrix(quat), base_ang_vel)[:, 2]
-    x_ref = np.concatenate(
-        [
-            np.stack([v_forward, v_lateral, yaw_rate], axis=-1),
-            gravity_in_body(quat),
-            base_pos[:, 2:3],
-            joint_pos,
-        ],
-        axis=-1,
-    )
+    x_ref = np.empty((len(base_pos), X_REF_DIM))
+    x_ref[:, V_HAT.start] = c * base_lin_vel[:, 0] + s * base_lin_vel[:, 1]  # forward
+    x_ref[:, V_HAT.start + 1] = -s * base_lin_vel[:, 0] + c * base_lin_vel[:, 1]  # lateral
+    x_ref[:, V_HAT.start + 2] = np.einsum("tij,tj->ti", rot, base_ang_vel)[:, 2]  # yaw rate: (R omega)_z
+    x_ref[:, RG_HAT] = -rot[:, 2, :]  # gravity in the trunk frame: R^T (0, 0, -1)
+    x_ref[:, H_HAT] = base_pos[:, 2:3]
+    x_ref[:, QJ_HAT] = joint_pos
     return x_ref, base_lin_vel, base_ang_vel, joint_vel
 
 

@@ -9,22 +9,20 @@ GRAVITY_WORLD = np.array([0.0, 0.0, -1.0])
 
 def quat_normalize(q: np.ndarray) -> np.ndarray:
     """Unit quaternion(s), (..., 4)."""
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = np.asarray(q, dtype=float)
+    return q / np.sqrt(np.add.reduce(q * q, axis=-1, keepdims=True))  # np.linalg.norm's own sum, without its checks
 
 
 def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a * b, (..., 4)."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def quat_conjugate(q: np.ndarray) -> np.ndarray:
@@ -33,15 +31,13 @@ def quat_conjugate(q: np.ndarray) -> np.ndarray:
 
 def quat_to_matrix(q: np.ndarray) -> np.ndarray:
     """Rotation matrices (..., 3, 3) of unit quaternions (..., 4); columns are the body axes."""
-    w, x, y, z = np.moveaxis(quat_normalize(q), -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=-2,
-    )
+    q = quat_normalize(q)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    m = np.empty(q.shape[:-1] + (3, 3))
+    m[..., 0, 0], m[..., 0, 1], m[..., 0, 2] = 1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)
+    m[..., 1, 0], m[..., 1, 1], m[..., 1, 2] = 2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)
+    m[..., 2, 0], m[..., 2, 1], m[..., 2, 2] = 2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)
+    return m
 
 
 def matrix_to_quat(m: np.ndarray) -> np.ndarray:
@@ -86,16 +82,24 @@ def quat_from_euler(roll: np.ndarray, pitch: np.ndarray, yaw: np.ndarray) -> np.
 
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """(roll, pitch, yaw) radians, (..., 3), of quaternions (..., 4) (z-y'-x'' convention)."""
-    w, x, y, z = np.moveaxis(quat_normalize(q), -1, 0)
-    roll = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    return np.stack([roll, pitch, yaw], axis=-1)
+    q = quat_normalize(q)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    out = np.empty(q.shape[:-1] + (3,))
+    out[..., 0] = np.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    out[..., 1] = np.arcsin(np.clip(2 * (w * y - z * x), -1.0, 1.0))
+    out[..., 2] = _yaw(q)
+    return out
 
 
 def yaw_of(q: np.ndarray) -> np.ndarray:
     """Heading angle (rad) of quaternions (..., 4)."""
-    return quat_to_euler(q)[..., 2]
+    return _yaw(quat_normalize(q))
+
+
+def _yaw(q: np.ndarray) -> np.ndarray:
+    """Heading angle (rad) of unit quaternions (..., 4)."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
 
 
 def rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -104,20 +108,17 @@ def rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def gravity_in_body(q: np.ndarray) -> np.ndarray:
-    """Unit gravity direction in the trunk frame, r_g (..., 3)."""
-    return rotate_inverse(q, np.broadcast_to(GRAVITY_WORLD, q.shape[:-1] + (3,)))
+    """Unit gravity direction in the trunk frame, r_g (..., 3): R(q)^T (0, 0, -1), minus R's third row."""
+    return -quat_to_matrix(q)[..., 2, :]
 
 
 def quat_log_angular_velocity(q: np.ndarray, dt: float) -> np.ndarray:
     """Body-frame angular velocity (T, 3) of a quaternion sequence (T, 4) sampled every dt s.
 
-    Central differences inside (one-sided at the ends): omega_t = log(q_{t-1}^* q_{t+1}) / (2 dt).
+    Central differences inside (one-sided at the ends): omega_t = log(q_{t-1}^* q_{t+1}) / (2 dt), the
+    relative rotation taken the short way round (its w >= 0), so the sequence's signs do not matter.
     """
     q = quat_normalize(q)
-    # make the sequence sign-continuous so that differences take the short way round
-    signs = np.sign(np.sum(q[1:] * q[:-1], axis=-1))
-    signs = np.concatenate([[1.0], np.cumprod(np.where(signs == 0, 1.0, signs))])
-    q = q * signs[:, None]
     if len(q) < 2:
         return np.zeros((len(q), 3))
     prev = np.concatenate([q[:1], q[:-2], q[-2:-1]])
@@ -127,7 +128,7 @@ def quat_log_angular_velocity(q: np.ndarray, dt: float) -> np.ndarray:
     rel = quat_multiply(quat_conjugate(prev), nxt)
     rel *= np.where(rel[:, :1] < 0, -1.0, 1.0)
     vec = rel[:, 1:]
-    norm = np.linalg.norm(vec, axis=-1)
+    norm = np.sqrt(np.add.reduce(vec * vec, axis=-1))  # np.linalg.norm's own sum, without its checks
     angle = 2.0 * np.arctan2(norm, rel[:, 0])
     axis = vec / np.maximum(norm, 1e-12)[:, None]
     return axis * (angle / span)[:, None]

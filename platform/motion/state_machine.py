@@ -207,8 +207,8 @@ class StateMachine:
         placement = _inverse(info.planar[first])
         self._cursor = _Cursor(info.name, first, placement, start)
         self._ahead: collections.deque[tuple[np.ndarray, _Cursor, str]] = collections.deque()
-        #: x_ref rows of the first frames of _ahead, each from its two neighbours (window's cache)
-        self._x_ahead: collections.deque[np.ndarray] = collections.deque()
+        #: x_ref rows (k, 19) of the first k frames of _ahead, each from its two neighbours (window's cache)
+        self._x_ahead = np.zeros((0, clip_format.X_REF_DIM))
         self._last: tuple[np.ndarray, _Cursor, str] | None = None
 
     # --- graph ---
@@ -255,7 +255,7 @@ class StateMachine:
         if target not in self.library.states and target not in self.library.skills:
             raise CommandError(f"state machine: unknown command {target!r}; allowed: {', '.join(self.commands)}")
         self._ahead.clear()
-        self._x_ahead.clear()
+        self._x_ahead = self._x_ahead[:0]
         self._cursor = dataclasses.replace(self._cursor, target=target, skill_done=False)
 
     # --- playback ---
@@ -345,8 +345,7 @@ class StateMachine:
         """The frame (19,) of this step: base_pos (3), base_quat (4), joint_pos (12); advances one step."""
         self._fill(1)
         self._last = self._ahead.popleft()
-        if self._x_ahead:
-            self._x_ahead.popleft()
+        self._x_ahead = self._x_ahead[1:]
         self._cursor = self._last[1]
         return self._last[0]
 
@@ -368,8 +367,9 @@ class StateMachine:
         if have < n:
             ahead = [f for f, _, _ in itertools.islice(self._ahead, max(have - 1, 0), n + 1)]
             block = np.stack(([self._last[0]] if have == 0 else []) + ahead)
-            self._x_ahead.extend(reference_frames(block[:, 0:3], block[:, 3:7], block[:, 7:19], self.fps)[0][1:-1])
-        return np.stack(list(itertools.islice(self._x_ahead, n)))
+            rows = reference_frames(block[:, 0:3], block[:, 3:7], block[:, 7:19], self.fps)[0][1:-1]
+            self._x_ahead = np.concatenate([self._x_ahead, rows])
+        return self._x_ahead[:n].copy()
 
     @property
     def last_frame(self) -> np.ndarray:
