@@ -94,6 +94,7 @@ def test_page_drives_controller_in_chromium(page, tiny_policy_dir: Path, tmp_pat
         page.get_by_role("button", name="kick", exact=True).click()
         expect(_status_cell(page, "label")).to_have_text("kick", timeout=5_000)  # the kick plays for ~3.5 s
         expect(_status_cell(page, "clip")).to_have_text("kick")
+        expect(_status_cell(page, "command")).to_have_text("kick")  # the command given (the goal falls back to stand)
         pitch_text = _status_cell(page, "pitch_deg").inner_text()
         page.screenshot(path=tmp_path / "web.png")
     finally:

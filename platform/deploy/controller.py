@@ -152,6 +152,7 @@ class Controller:
             self.sm.command(command)
         self.policy.reset()
         first = self.sm.step()
+        self.commanded = command if command is not None else self.start  # the last command given
         self.steps = 0
         self.time_s = 0.0
         self.last: Tick | None = None
@@ -176,6 +177,7 @@ class Controller:
             self._queue.clear()
         for name in applied:
             self.sm.command(name)
+            self.commanded = name
         window = self.sm.window(self.spec.horizon)
         obs = self.observer(state, window)
         t0 = time.perf_counter()
@@ -201,12 +203,14 @@ class Controller:
         return self.last
 
     def status(self) -> dict[str, Any]:
-        """The controller's state for a display: time, the command in force, the clip playing, trunk pitch."""
+        """The controller's state for a display: time, the last command given, the state machine's goal (a skill,
+        once begun, falls back to stand), the clip playing, trunk pitch (deg, nose up)."""
         state = self.robot.read()
         r_g = gravity_in_body(np.asarray(state.quat, dtype=np.float64))
         label = self.last.label if self.last is not None else {"clip": self.start, "kind": "state", "label": self.start, "command": self.start}
-        return {"time_s": round(self.time_s, 3), "step": self.steps, "command": label["command"], "label": label["label"],
-                "clip": label["clip"], "kind": label["kind"], "pitch_deg": float(np.degrees(np.arcsin(np.clip(-r_g[0], -1, 1))))}
+        return {"time_s": round(self.time_s, 3), "step": self.steps, "command": self.commanded, "goal": label["command"],
+                "label": label["label"], "clip": label["clip"], "kind": label["kind"],
+                "pitch_deg": float(np.degrees(np.arcsin(np.clip(-r_g[0], -1, 1))))}
 
 
 def reference_velocities(frames: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
