@@ -32,6 +32,7 @@ import argparse
 import dataclasses
 import json
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -514,12 +515,19 @@ def _live(controller: Controller, args: argparse.Namespace) -> dict[str, Any]:
         if code in keys:
             live(keys[code])
 
-    with mujoco.viewer.launch_passive(controller.robot.model, controller.robot.data, key_callback=on_key) as viewer:
-        def on_tick(tick: Tick) -> bool:
-            viewer.sync()
-            return viewer.is_running()
+    before = set(threading.enumerate())
+    try:
+        with mujoco.viewer.launch_passive(controller.robot.model, controller.robot.data, key_callback=on_key) as viewer:
+            def on_tick(tick: Tick) -> bool:
+                viewer.sync()
+                return viewer.is_running()
 
-        return play(controller, script=None, seconds=args.seconds, realtime=True, record=args.record, on_tick=on_tick)
+            return play(controller, script=None, seconds=args.seconds, realtime=True, record=args.record, on_tick=on_tick)
+    finally:
+        # the viewer's render thread (a daemon) still tears its window down after close(): wait for it, or glfw's
+        # terminate at interpreter exit races it (a segmentation fault)
+        for thread in set(threading.enumerate()) - before:
+            thread.join(timeout=5.0)
 
 
 if __name__ == "__main__":

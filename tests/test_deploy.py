@@ -7,6 +7,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -219,3 +220,30 @@ def test_play_refuses_a_folder_that_is_no_policy(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, "-m", "platform.play", str(tmp_path)], cwd=REPO, capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 2 and "neither a policy folder" in out.stderr
+
+
+def test_a_key_in_mujocos_viewer_commands_the_controller(tiny_policy_dir: Path) -> None:
+    """play --viewer on a virtual screen (Xvfb): the key K reaches the controller as the kick command."""
+    for tool in ("Xvfb", "xdotool"):
+        if not any((Path(d) / tool).is_file() for d in os.environ.get("PATH", "/usr/bin").split(os.pathsep)):
+            pytest.fail(f"{tool} not found: `make test` installs Debian's xvfb and xdotool")
+    display = f":{90 + os.getpid() % 800}"
+    screen = subprocess.Popen(["Xvfb", display, "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    env = os.environ | {"DISPLAY": display, "MUJOCO_GL": "glfw"}
+    try:
+        play = subprocess.Popen([sys.executable, "-m", "platform.play", str(tiny_policy_dir), "--viewer", "--seconds", "8"],
+                                cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        window = subprocess.run(["xdotool", "search", "--sync", "--name", "MuJoCo"], env=env, capture_output=True,
+                                text=True, timeout=60).stdout.split()[0]
+        time.sleep(1.0)  # the viewer's first frames
+        subprocess.run(["xdotool", "windowfocus", "--sync", window], env=env, check=True, timeout=10)
+        subprocess.run(["xdotool", "key", "k"], env=env, check=True, timeout=10)  # to the focused window, as typed
+        out, err = play.communicate(timeout=60)
+    finally:
+        screen.terminate()
+        screen.wait(timeout=10)
+    assert play.returncode == 0, err
+    result = json.loads(out.strip().splitlines()[-1])
+    assert [c["command"] for c in result["commands"]] == ["kick"], result["commands"]
+    assert result["commands"][0]["reached_s"] is not None  # the state machine played it
