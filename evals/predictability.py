@@ -34,6 +34,7 @@ from tqdm import tqdm
 
 from platform.motion.clip import X_REF_DIM, Clip, derive
 from evals.schema import checked_node
+from platform import tensor_files
 from platform.files import written_whole
 
 MODEL_VERSION = "predictability-mlp-1"
@@ -344,9 +345,14 @@ def save_model(result: FitResult, path: Path) -> Path:
 
 
 def load_model(path: Path) -> tuple[PredictabilityModel, dict[str, Any]]:
-    """Read a model written by save_model; returns it and its fit summary."""
+    """Read a model written by save_model; returns it and its fit summary.
+
+    The file is read as data (tensors, numbers, strings, containers: platform.tensor_files); one carrying
+    anything else is refused with tensor_files.RefusedFile (a ValueError) naming it and the type."""
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=False)
+        payload = tensor_files.load(path)
+    except tensor_files.RefusedFile as exc:
+        raise tensor_files.RefusedFile(f"predictability model {exc}") from None
     except Exception as exc:
         raise ValueError(f"predictability model {path}: unreadable ({exc})") from exc
     if payload.get("version") != MODEL_VERSION:

@@ -50,3 +50,14 @@ def tiny_export(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
 def tiny_policy_dir(tiny_export: tuple[Path, dict]) -> Path:
     """An exported policy folder (policy.onnx, policy.json, library/) of a tiny multi-skill run."""
     return tiny_export[0]
+
+
+class CallOnLoad:
+    """Pickles as a call (``exec``) that creates the file ``marker``: what a file that runs code when it is
+    unpickled in full would do, harmlessly. A loader that reads files as data refuses it; the marker tells."""
+
+    def __init__(self, marker: Path) -> None:
+        self.marker = marker
+
+    def __reduce__(self) -> tuple:
+        return exec, (f"open({str(self.marker)!r}, 'w').close()",)

@@ -12,14 +12,19 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from evals.predictability import (
+    MODEL_VERSION,
     PredictabilityConfig,
     ReferenceSequence,
+    cache_key,
     load_or_fit,
     per_step_error,
     window_indices,
 )
+from platform.tensor_files import RefusedFile
+from tests.conftest import CallOnLoad
 
 RNG = np.random.default_rng(7)
 PHASE_SHIFT = RNG.uniform(0, 2 * np.pi, 19)
@@ -81,6 +86,16 @@ def test_cache_reuses_the_fit(fitted) -> None:
     assert summary2["cached"] and summary2["val_rmse"] == summary["val_rmse"]
     x = gait(50, 40, 0.8, 0.5)
     np.testing.assert_allclose(per_step_error(again, x), per_step_error(model, x), rtol=1e-6)
+
+
+def test_a_cache_file_carrying_a_pickled_call_is_refused_and_the_call_never_runs(tmp_path: Path) -> None:
+    marker = tmp_path / "ran"
+    cached = tmp_path / "cache" / f"{cache_key(DATASET, CFG)}.pt"  # where load_or_fit looks for this fit
+    cached.parent.mkdir()
+    torch.save({"version": MODEL_VERSION, "cfg": CallOnLoad(marker), "state_dict": {}, "fit": {}}, cached)
+    with pytest.raises(RefusedFile, match=f"^predictability model {cached} carries exec, which this file may not hold"):
+        load_or_fit(DATASET, CFG, cached.parent, progress=False)
+    assert not marker.exists()
 
 
 def test_config_errors_name_the_key() -> None:

@@ -6,6 +6,9 @@ buffers), the optimizer and lr, iteration, frames, wall seconds so far, the torc
 python RNG states and the trainer's minibatch generator. The env restarts from a full reset
 seeded by (seed, iteration) after every checkpoint in every run, so a resumed run and an
 uninterrupted one see the same env from there on (see README: exact resume).
+
+A checkpoint is read as data (platform.tensor_files): tensors, containers, numbers and strings, plus
+CHECKPOINT_TYPES; a file carrying anything else is refused (RefusedCheckpoint), never unpickled in full.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule
 from torchrl.envs import InitTracker, TransformedEnv
 
+from platform import tensor_files
 from platform.learning.config import typed_group
 from platform.learning.policy import ActorCritic, build_actor_critic
 from platform.motion.clip import Clip
@@ -33,10 +37,19 @@ log = logging.getLogger(__name__)
 
 CKPT_RE = re.compile(r"ckpt_(\d{6})\.pt$")
 REPO = Path(__file__).resolve().parents[2]
+_MT19937_KEY = np.zeros(0, np.uint32)  # the key array of numpy's global RNG state, as rng_state() saves it
+# what a checkpoint holds beyond torch's defaults: numpy's RNG state ("rng"/"numpy", a tuple around that uint32
+# array), pickled as numpy's array reconstructor, ndarray, dtype and the uint32 dtype's class
+CHECKPOINT_TYPES = (_MT19937_KEY.__reduce__()[0], np.ndarray, np.dtype, type(_MT19937_KEY.dtype))
 
 
 class CheckpointError(RuntimeError):
     """No readable checkpoint where one was asked for; the message names the file."""
+
+
+class RefusedCheckpoint(CheckpointError):
+    """A checkpoint carrying a type outside CHECKPOINT_TYPES (it could run code): never loaded, never skipped
+    over for an older one; the message names the file and the type."""
 
 
 def checkpoint_dir(run_dir: Path) -> Path:
@@ -63,7 +76,9 @@ def save_checkpoint(run_dir: Path, state: dict[str, Any], iteration: int, keep: 
 
 def _read(path: Path) -> dict[str, Any]:
     try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
+        state = tensor_files.load(path, allowed=CHECKPOINT_TYPES)
+    except tensor_files.RefusedFile as err:
+        raise RefusedCheckpoint(f"checkpoint {err}") from None
     except Exception as err:  # torch raises several types for a truncated/corrupt zip
         raise CheckpointError(f"checkpoint {path} is unreadable ({type(err).__name__}: {err})") from err
     if not isinstance(state, dict) or "model" not in state:
@@ -74,7 +89,8 @@ def _read(path: Path) -> dict[str, Any]:
 def load_checkpoint(run_dir: Path, which: str = "last") -> tuple[dict[str, Any], Path]:
     """The newest readable checkpoint ('last'), or ckpt of iteration ``which`` (an integer string).
 
-    A corrupt newest file falls back to the previous good one with a loud warning.
+    A corrupt newest file falls back to the previous good one with a loud warning; a refused one
+    (RefusedCheckpoint: it carries more than data) stops the load.
     """
     files = list_checkpoints(run_dir)
     if not files:
@@ -92,6 +108,8 @@ def load_checkpoint(run_dir: Path, which: str = "last") -> tuple[dict[str, Any],
     for path in reversed(files):
         try:
             state = _read(path)
+        except RefusedCheckpoint:
+            raise
         except CheckpointError as err:
             errors.append(str(err))
             log.error("%s; FALLING BACK to the previous checkpoint", err)

@@ -31,6 +31,7 @@ from platform.learning.logging import MetricsLogger
 from platform.learning.policy import build_actor_critic, std_ceiling, use_bf16
 from platform.learning.ppo import PPO
 from platform.learning.rollout import EpisodeStats, Rollout
+from platform.learning.run_lock import run_lock
 from platform.learning.sampler import FailureWeights, load_training_clips, skill_weighted_clips
 from platform.motion.clip import Clip
 from platform.files import written_whole
@@ -519,13 +520,22 @@ def train(cfg: DictConfig, *, run_dir: Path | None = None, env_factory: EnvFacto
           clips: Sequence[Clip] | None = None) -> Path:
     """Trains a policy as cfg says; resume=<run_dir> continues that run. Returns the run dir.
 
-    env_factory and clips replace envs.factory.make_env and the motion library (tests).
+    The run folder's lock (platform.learning.run_lock) is held from before the folder is read until the
+    training ends: a second training on a folder in use, a resume or an auto-resume of a live run too, is
+    refused with RunFolderInUse. env_factory and clips replace envs.factory.make_env and the motion library (tests).
     """
     if cfg.get("resume"):
         resume_dir = Path(cfg.resume)
         cfg = _resume_config(cfg, resume_dir)
-        return Trainer(cfg, resume_dir, env_factory, clips).run(resume=True)
+        with run_lock(resume_dir):
+            return Trainer(cfg, resume_dir, env_factory, clips).run(resume=True)
     run_dir = Path(run_dir) if run_dir is not None else hydra_run_dir()
+    with run_lock(run_dir):
+        return _train_in(cfg, run_dir, env_factory, clips)
+
+
+def _train_in(cfg: DictConfig, run_dir: Path, env_factory: EnvFactory | None, clips: Sequence[Clip] | None) -> Path:
+    """A fresh run in ``run_dir``, or its auto-resume where it holds checkpoints (the caller holds its lock)."""
     if ckpt.list_checkpoints(run_dir):
         # the same job dir again: a SLURM requeue (submitit resubmits the same job) or a rerun
         if not cfg.trainer.get("auto_resume", True):

@@ -1,0 +1,78 @@
+"""Checkpoints are read as data: what the trainer writes loads with weights_only=True and exactly the numpy
+types of its RNG state; a checkpoint carrying a pickled call is refused by name, is not skipped over for an
+older one, and the call never runs."""
+
+from __future__ import annotations
+
+import pickle
+import random
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from platform import tensor_files
+from platform.learning.checkpoint import (CHECKPOINT_TYPES, RefusedCheckpoint, list_checkpoints, load_checkpoint,
+                                          load_run, set_rng_state)
+from platform.learning.trainer import train
+from tests.conftest import CallOnLoad
+from tests.test_train_loop import TINY
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A tiny run of today's trainer: checkpoints of iterations 1 and 2."""
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        cfg = compose("config", overrides=[*TINY, "+exp=locomotion", "logger=none", "trainer.ema_decay=0.9",
+                                           "trainer.swa_start=0.25"])
+    return train(cfg, run_dir=tmp_path_factory.mktemp("run"))
+
+
+def test_a_checkpoint_loads_as_data_with_exactly_the_numpy_rng_types(run_dir: Path) -> None:
+    path = list_checkpoints(run_dir)[-1]
+    # the globals torch would refuse (the uint32 dtype's class shows only when it is built) are allowed ...
+    assert set(torch.serialization.get_unsafe_globals_in_checkpoint(path)) <= {
+        f"{t.__module__}.{t.__qualname__}" for t in CHECKPOINT_TYPES}
+    for left_out in CHECKPOINT_TYPES:  # ... and every allowed type is needed
+        with pytest.raises(tensor_files.RefusedFile, match="numpy"):
+            tensor_files.load(path, allowed=[t for t in CHECKPOINT_TYPES if t is not left_out])
+    state, loaded = load_checkpoint(run_dir)
+    assert loaded == path and state["iteration"] == 2 and {"model_ema", "model_swa"} <= set(state)
+    np.random.seed(1), random.seed(1), torch.manual_seed(1)
+    set_rng_state(state["rng"])  # a resume's RNGs: numpy's key array back as uint32, bit for bit
+    saved = state["rng"]["numpy"]
+    now = np.random.get_state()
+    assert now[0] == saved[0] and now[1].dtype == np.uint32 and np.array_equal(now[1], saved[1]) and now[2:] == saved[2:]
+    assert random.getstate() == state["rng"]["python"]
+    assert load_run(run_dir).iteration == 2
+
+
+@pytest.mark.parametrize("write", ["torch.save", "pickle protocol 2", "pickle protocol 4"])
+def test_a_checkpoint_carrying_a_pickled_call_is_refused_and_the_call_never_runs(run_dir: Path, tmp_path: Path,
+                                                                                 write: str) -> None:
+    marker = tmp_path / "ran"
+    shared = tmp_path / "shared_run"  # a run folder someone shares: two good checkpoints, the newest tampered with
+    (shared / "checkpoints").mkdir(parents=True)
+    for path in list_checkpoints(run_dir):
+        (shared / "checkpoints" / path.name).write_bytes(path.read_bytes())
+    bad = shared / "checkpoints" / "ckpt_000003.pt"
+    if write == "torch.save":  # a whole checkpoint, its numpy RNG state replaced by the call
+        state, _ = load_checkpoint(run_dir)
+        state["rng"]["numpy"] = CallOnLoad(marker)
+        torch.save(state, bad)
+    else:  # a plain pickle (torch's legacy format): protocol 4 frames it, an opcode the reader refuses first
+        bad.write_bytes(pickle.dumps({"model": {}, "rng": CallOnLoad(marker)}, protocol=int(write[-1])))
+    refused = "pickle opcode FRAME" if write == "pickle protocol 4" else "exec"
+    for load in (lambda: load_checkpoint(shared), lambda: load_run(shared), lambda: load_checkpoint(shared, "3")):
+        with pytest.raises(RefusedCheckpoint, match=f"^checkpoint {bad} carries {refused}, which this file may not hold"
+                                                    ) as err:
+            load()
+        assert "\n" not in str(err.value)
+    assert not marker.exists()
+    # the file does carry a call: unpickled in full, it runs
+    torch.load(bad, weights_only=False) if write == "torch.save" else pickle.loads(bad.read_bytes())
+    assert marker.exists()
