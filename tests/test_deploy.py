@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import subprocess
 import sys
 import time
@@ -227,15 +228,29 @@ def test_a_key_in_mujocos_viewer_commands_the_controller(tiny_policy_dir: Path) 
     for tool in ("Xvfb", "xdotool"):
         if not any((Path(d) / tool).is_file() for d in os.environ.get("PATH", "/usr/bin").split(os.pathsep)):
             pytest.fail(f"{tool} not found: `make test` installs Debian's xvfb and xdotool")
-    display = f":{90 + os.getpid() % 800}"
-    screen = subprocess.Popen(["Xvfb", display, "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    ready, told = os.pipe()  # Xvfb writes the display it took there once it accepts clients
+    screen = subprocess.Popen(["Xvfb", "-displayfd", str(told), "-screen", "0", "1024x768x24", "-nolisten", "tcp"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, pass_fds=(told,))
+    os.close(told)
+    told_display = b""
+    while not told_display.endswith(b"\n") and select.select([ready], [], [], 30)[0]:
+        chunk = os.read(ready, 32)
+        if not chunk:
+            break
+        told_display += chunk
+    os.close(ready)
+    if not told_display.strip():
+        screen.kill()
+        pytest.fail(f"Xvfb did not start (exit code {screen.poll()})")
+    display = ":" + told_display.decode().strip()
     env = os.environ | {"DISPLAY": display, "MUJOCO_GL": "glfw"}
     try:
         play = subprocess.Popen([sys.executable, "-m", "platform.play", str(tiny_policy_dir), "--viewer", "--seconds", "8"],
                                 cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        window = subprocess.run(["xdotool", "search", "--sync", "--name", "MuJoCo"], env=env, capture_output=True,
-                                text=True, timeout=60).stdout.split()[0]
+        found = subprocess.run(["xdotool", "search", "--sync", "--name", "MuJoCo"], env=env, capture_output=True,
+                               text=True, timeout=60)
+        assert found.stdout.split(), f"no viewer window: {found.returncode} {found.stderr!r}; play: {play.poll()}"
+        window = found.stdout.split()[0]
         time.sleep(1.0)  # the viewer's first frames
         subprocess.run(["xdotool", "windowfocus", "--sync", window], env=env, check=True, timeout=10)
         subprocess.run(["xdotool", "key", "k"], env=env, check=True, timeout=10)  # to the focused window, as typed
