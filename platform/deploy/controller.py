@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from envs.robot_state import gravity_in_trunk
 from platform.deploy.policy import OnnxPolicy
 from platform.deploy.robot import MujocoRobot, Robot, RobotState
 from platform.deploy.spec import PolicyFileError, PolicySpec
@@ -77,7 +78,7 @@ class Observer:
         obs[self.state["q_j"]] = state.q_j
         obs[self.state["dq_j"]] = state.dq_j
         obs[self.state["omega"]] = state.omega
-        obs[self.state["r_g"]] = gravity_in_body(np.asarray(state.quat, dtype=np.float64))
+        obs[self.state["r_g"]] = gravity_in_trunk(np.asarray(state.quat, dtype=np.float64)[None])[0]  # as the training task
         n = self.horizon * X_REF_DIM
         obs[self.window.start : self.window.start + n] = np.asarray(window)[: self.horizon].reshape(n)
         return obs

@@ -257,15 +257,19 @@ class MujocoRobot:
         """PD targets in effect from now on, whatever the latency (the motors' state before a first command)."""
         self._pending.clear()
         self._q_des = np.asarray(q_des, dtype=np.float64).reshape(self.nu).copy()
-        self._kp = np.broadcast_to(np.asarray(kp, dtype=np.float64), (self.nu,)).copy()
-        self._kd = np.broadcast_to(np.asarray(kd, dtype=np.float64), (self.nu,)).copy()
+        self._kp, self._kd = self._gains(kp), self._gains(kd)
+
+    def _gains(self, value: float | np.ndarray) -> np.ndarray:
+        """Per-joint gains (12,) float64 from a number or an array of 12 (a copy)."""
+        if type(value) is np.ndarray and value.shape == (self.nu,):
+            return value.astype(np.float64)  # the usual case: astype copies
+        return np.broadcast_to(np.asarray(value, dtype=np.float64), (self.nu,)).copy()
 
     def write(self, q_des: np.ndarray, kp: np.ndarray, kd: np.ndarray) -> None:
         q_des = np.asarray(q_des, dtype=np.float64).reshape(self.nu)
         if not np.all(np.isfinite(q_des)):
             raise RobotError(f"robot: q_des holds a non-finite value: {q_des.tolist()}")
-        kp = np.broadcast_to(np.asarray(kp, dtype=np.float64), (self.nu,)).copy()
-        kd = np.broadcast_to(np.asarray(kd, dtype=np.float64), (self.nu,)).copy()
+        kp, kd = self._gains(kp), self._gains(kd)
         # latency: the command takes effect at the physics step latency_steps after this one
         self._pending.append((self._steps + self.latency_steps, q_des.copy(), kp, kd))
 

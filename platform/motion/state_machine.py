@@ -99,8 +99,8 @@ def _place(frames: np.ndarray, placement: np.ndarray) -> np.ndarray:
     c, s = np.cos(placement[2]), np.sin(placement[2])
     out[:, 0] = placement[0] + c * frames[:, 0] - s * frames[:, 1]
     out[:, 1] = placement[1] + s * frames[:, 0] + c * frames[:, 1]
-    qz = np.array([np.cos(placement[2] / 2), 0.0, 0.0, np.sin(placement[2] / 2)])
-    out[:, 3:7] = quat_multiply(np.broadcast_to(qz, (len(frames), 4)), frames[:, 3:7])
+    qz = np.array([[np.cos(placement[2] / 2), 0.0, 0.0, np.sin(placement[2] / 2)]])
+    out[:, 3:7] = quat_multiply(qz, frames[:, 3:7])  # (1, 4) broadcast over the frames
     return out
 
 
