@@ -24,7 +24,6 @@ import json
 import logging
 import os
 import shutil
-import subprocess
 import sys
 import tempfile
 import warnings
@@ -56,6 +55,7 @@ from platform.deploy.policy import INPUTS, META_FINGERPRINT, META_FORMAT, META_V
 from platform.deploy.spec import NUM_JOINTS, PolicySpec  # noqa: E402
 from platform.files import umask  # noqa: E402
 from platform.learning.checkpoint import REPO, CheckpointError, LoadedRun, load_run, make_policy_env  # noqa: E402
+from platform.learning.provenance import git_state, training_commit  # noqa: E402
 from platform.learning.sampler import load_training_clips, skill_weighted_clips  # noqa: E402
 from platform.motion import clip as clip_format  # noqa: E402
 from platform.motion import folder as library_folder  # noqa: E402
@@ -240,26 +240,19 @@ def policy_spec(run: LoadedRun, graph: ActorGraph, root: Path, lib: library_fold
 
 
 def _training(run: LoadedRun) -> dict[str, Any]:
-    """Where the policy came from. The trainer records no commit, so ``commit`` is null and ``export_commit``
-    names the repository's HEAD at export time (null outside a git checkout)."""
+    """Where the policy came from: the run's config, the commit it was started from (its run_info.json; null where
+    the run predates that record), the repository's commit at export time, the checkpoint and its weights."""
+    run_dir = run.path.parent.parent.resolve()
     return {
         "config": OmegaConf.to_container(run.cfg, resolve=True),
-        "commit": None,
-        "export_commit": _git_head(),
+        "commit": training_commit(run_dir),
+        "export_commit": git_state(REPO)["commit"],
         "iteration": run.iteration,
         "frames": run.frames,
         "weights": run.weights,
-        "run_dir": str(run.path.parent.parent.resolve()),
+        "run_dir": str(run_dir),
         "checkpoint": run.path.name,
     }
-
-
-def _git_head() -> str | None:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, timeout=10, check=True)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() or None
 
 
 # --- the library -----------------------------------------------------------------------------------

@@ -59,6 +59,8 @@ def test_policy_json_states_the_training_layout(tiny_policy_dir: Path) -> None:
     assert spec.skills == ("locomotion", "kick", "jump") and "stand" in spec.states and "fast-left" in spec.states
     assert spec.training["weights"] in ("swa", "ema", "live") and spec.training["iteration"] == 2
     assert spec.training["config"]["task"]["action_mode"] == "residual"
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+    assert spec.training["commit"] == head  # the run's run_info.json: the commit it was started from
     lib = load_library(spec.library_dir)  # the library the run trained on, clips deflated
     assert set(spec.states) <= set(lib.states) and set(lib.skills) == {"kick", "jump"}
     with zipfile.ZipFile(spec.library_dir / lib.graph["clips"]["stand"]["file"]) as npz:

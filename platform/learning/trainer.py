@@ -25,6 +25,7 @@ from tqdm import tqdm
 
 from platform import keys
 from platform.learning import checkpoint as ckpt
+from platform.learning.provenance import record_start
 from platform.learning.config import ConfigError, validate_learning_config
 from platform.learning.evaluation import Evaluator
 from platform.learning.logging import MetricsLogger
@@ -432,6 +433,7 @@ class Trainer:
             self.resume()
             truncate_metrics(self.run_dir, self.iteration)
         (self.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(self.cfg, resolve=True))
+        record_start(self.run_dir)  # run_info.json: the commit of this start
         logger = MetricsLogger(self.run_dir, self.typed["logger"], self.cfg, resume=resume)
         self._restart_env()
         bar = tqdm(total=self.tr.total_frames, initial=self.frames, unit="frame", unit_scale=True,
