@@ -17,6 +17,7 @@ SUITES = {
     "learn": "platform.bench.learn",  # train for M minutes, then evaluate tracking
     "skills": "platform.bench.skills",  # kick and jump success rates of a trained run
     "controller": "platform.bench.controller",  # the exported policy's controller: time per 100 Hz tick
+    "sim2sim": "platform.bench.sim2sim",  # the exported policy on another Go1 model beside ours: falls, tracking, kick/jump
     "lstm": "platform.bench.lstm",  # one training pass of the policy's LSTM on this CPU (why the update costs what it does)
 }
 

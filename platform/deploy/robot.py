@@ -33,6 +33,13 @@ import numpy as np
 ROOT_JOINT_TYPE = mujoco.mjtJoint.mjJNT_FREE
 
 
+def pd_law(q_des: np.ndarray, kp: np.ndarray, kd: np.ndarray, q: np.ndarray, dq: np.ndarray,
+           torque_limits: np.ndarray) -> np.ndarray:
+    """(..., 12) N m: the motors' PD law tau = kp (q_des - q) - kd dq, clipped to +-torque_limits; any leading
+    (batch) shape (platform/deploy/batch.py steps many robots with it)."""
+    return np.clip(kp * (q_des - q) - kd * dq, -torque_limits, torque_limits)
+
+
 class RobotError(ValueError):
     """A model or command the backend cannot run: the message names the file and what is missing."""
 
@@ -276,8 +283,7 @@ class MujocoRobot:
     def pd_torque(self) -> np.ndarray:
         """(12,) N m: the PD law at the current state, tau = kp (q_des - q) - kd dq, clipped to the motor limits."""
         d = self.data
-        tau = self._kp * (self._q_des - d.qpos[self.qpos_j]) - self._kd * d.qvel[self.qvel_j]
-        return np.clip(tau, -self.torque_limits, self.torque_limits)
+        return pd_law(self._q_des, self._kp, self._kd, d.qpos[self.qpos_j], d.qvel[self.qvel_j], self.torque_limits)
 
     def advance(self) -> None:
         """One control period: physics_hz / control_hz steps, the PD law evaluated at each."""
