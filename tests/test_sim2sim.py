@@ -16,7 +16,8 @@ import pytest
 
 from platform.bench.__main__ import SUITES
 from platform.bench.sim2sim import fell, main, randomization_preset, set_ground_friction, trial_models
-from platform.deploy.batch import BatchedController, BatchedMujocoRobots, load_robot, observe, targets
+from platform.deploy.batch import BatchedController, BatchedMujocoRobots, load_robot
+from platform.deploy.controller import joint_targets
 from platform.deploy.controller import Controller, place_at_reference
 from platform.deploy.robot import MujocoRobot
 from platform.deploy.spec import load_spec
@@ -64,8 +65,8 @@ def test_batched_robots_follow_the_single_robot_backend(tiny_policy_dir: Path, m
     assert falls.any() and not falls.all()  # both outcomes compared: a robot fell on its trunk, one did not
     single = Controller(tiny_policy_dir, MujocoRobot(menagerie, spec.joint_names, spec.torque_limits))  # its own robot aside
     window, action, q_des, _, _ = single.compute(singles[0].read())
-    assert np.array_equal(observe(ctl.observer, robots.read(), window)[0], single.observer(singles[0].read(), window))
-    assert np.allclose(targets(spec, window, action[None])[0], q_des, atol=1e-12)
+    assert np.array_equal(ctl.observer(robots.read(), window)[0], single.observer(singles[0].read(), window))
+    assert np.allclose(joint_targets(spec, window, action[None])[0], q_des, atol=1e-12)
 
 
 def test_motor_strength_scales_the_gains_and_the_torque_limits(tiny_policy_dir: Path) -> None:

@@ -34,12 +34,10 @@ import mujoco
 import numpy as np
 from mujoco import batch as mj_batch
 
-from envs.robot_state import gravity_in_trunk
-from platform.deploy.controller import Controller, place_at_reference
+from platform.deploy.controller import Controller, joint_targets, place_at_reference
 from platform.deploy.policy import OnnxPolicy
 from platform.deploy.robot import MujocoRobot, RobotError, RobotState, pd_law
 from platform.deploy.spec import PolicySpec
-from platform.motion.clip import QJ_HAT, X_REF_DIM
 from platform.motion.state_machine import STAND, CommandError
 
 #: names of the contact sensors :func:`load_robot` adds (one per foot, FR FL RR RL, then the trunk's)
@@ -224,27 +222,6 @@ class BatchedMujocoRobots:
         self.time_s = self._steps / self.physics_hz
 
 
-def observe(observer: Any, state: RobotState, window: np.ndarray) -> np.ndarray:
-    """(B, obs_dim) float32: the controller's observation (``Observer``'s layout and fields) of B readings and
-    one reference window (N, 19) of frames t+1 .. t+N, the padded frames zero."""
-    num = state.q_j.shape[0]
-    obs = np.zeros((num, observer.spec.obs_dim), dtype=np.float32)
-    obs[:, observer.state["q_j"]] = state.q_j
-    obs[:, observer.state["dq_j"]] = state.dq_j
-    obs[:, observer.state["omega"]] = state.omega
-    obs[:, observer.state["r_g"]] = gravity_in_trunk(state.quat)  # as the Observer (the training task's formula)
-    n = observer.horizon * X_REF_DIM
-    obs[:, observer.window.start : observer.window.start + n] = np.asarray(window)[: observer.horizon].reshape(n)
-    return obs
-
-
-def targets(spec: PolicySpec, window: np.ndarray, action: np.ndarray) -> np.ndarray:
-    """(B, 12) q_des of actions (B, 12), as Controller.compute: qj_hat[t+1] + scale a (residual; the default pose +
-    scale a, absolute), clipped to the joint ranges."""
-    base = window[0, QJ_HAT] if spec.action_mode == "residual" else spec.default_pose
-    return np.clip(base + spec.action_scale * action.astype(np.float64), spec.joint_lower, spec.joint_upper)
-
-
 @dataclasses.dataclass
 class BatchTick:
     """What one batched tick did: the reference frame every trial tracked, the B actions and targets."""
@@ -297,11 +274,11 @@ class BatchedController:
         policy call, q_des, the write, one control period of the ``active`` robots with ``wrench``; the frame t+1."""
         c, spec = self.controller, self.spec
         window = c.sm.window(spec.horizon)
-        obs = observe(self.observer, self.robots.read(), window)
+        obs = self.observer(self.robots.read(), window)
         if noise is not None:
             noise(obs)
         action = c.policy(obs)
-        q_des = targets(spec, window, action)
+        q_des = joint_targets(spec, window, action)
         self.robots.write(q_des, spec.kp, spec.kd)
         self.robots.advance(wrench=wrench, active=active)
         frame = c.sm.step()

@@ -69,19 +69,29 @@ class Observer:
             raise PolicyFileError(f"{spec.root / 'policy.json'}: field {WINDOW_FIELD} has "
                                   f"{self.window.stop - self.window.start} numbers, pad_to x 19 = {X_REF_DIM * spec.pad_to}")
         self.horizon = spec.horizon
-        self._obs = np.zeros(spec.obs_dim, dtype=np.float32)
 
     def __call__(self, state: RobotState, window: np.ndarray) -> np.ndarray:
-        """The observation for robot ``state`` and x_ref ``window`` (N, 19) of frames t+1 .. t+N; a fresh
-        array (the padded frames zero)."""
-        obs = self._obs.copy()
-        obs[self.state["q_j"]] = state.q_j
-        obs[self.state["dq_j"]] = state.dq_j
-        obs[self.state["omega"]] = state.omega
-        obs[self.state["r_g"]] = gravity_in_trunk(np.asarray(state.quat, dtype=np.float64)[None])[0]  # as the training task
+        """The observation (obs_dim,) float32 for robot ``state`` and x_ref ``window`` (N, 19) of frames t+1 .. t+N;
+        (B, obs_dim) for a batch of readings (state arrays (B, ...)) sharing one window. A fresh array, the padded
+        frames zero."""
+        q_j = np.asarray(state.q_j)
+        obs = np.zeros(q_j.shape[:-1] + (self.spec.obs_dim,), dtype=np.float32)
+        obs[..., self.state["q_j"]] = q_j
+        obs[..., self.state["dq_j"]] = state.dq_j
+        obs[..., self.state["omega"]] = state.omega
+        quat = np.asarray(state.quat, dtype=np.float64)
+        obs[..., self.state["r_g"]] = gravity_in_trunk(quat.reshape(-1, 4)).reshape(quat.shape[:-1] + (3,))  # as the training task
         n = self.horizon * X_REF_DIM
-        obs[self.window.start : self.window.start + n] = np.asarray(window)[: self.horizon].reshape(n)
+        obs[..., self.window.start : self.window.start + n] = np.asarray(window)[: self.horizon].reshape(n)
         return obs
+
+
+def joint_targets(spec: PolicySpec, window: np.ndarray, action: np.ndarray) -> np.ndarray:
+    """q_des (..., 12) rad of actions (..., 12), as the training task maps them (envs/tasks/imitation.py before_step):
+    residual: qj_hat[t+1] (the window's first frame) + action_scale * a; absolute: the default pose + action_scale * a;
+    clipped to the joint ranges."""
+    base = window[0, QJ_HAT] if spec.action_mode == "residual" else spec.default_pose
+    return np.clip(base + spec.action_scale * np.asarray(action, dtype=np.float64), spec.joint_lower, spec.joint_upper)
 
 
 @dataclasses.dataclass
@@ -184,10 +194,7 @@ class Controller:
         t0 = time.perf_counter()
         action = self.policy(obs)
         policy_s = time.perf_counter() - t0
-        spec = self.spec
-        base = window[0, QJ_HAT] if spec.action_mode == "residual" else spec.default_pose
-        q_des = np.clip(base + spec.action_scale * action.astype(np.float64), spec.joint_lower, spec.joint_upper)
-        return window, action, q_des, applied, policy_s
+        return window, action, joint_targets(self.spec, window, action), applied, policy_s
 
     def step(self) -> Tick:
         """One tick (module docstring); returns what it did."""
