@@ -230,12 +230,20 @@ class Recorder:
         )
 
 
-def fallen(robot: MujocoRobot, termination: dict[str, Any]) -> bool:
-    """The training's fall: trunk below min_height, tilted beyond max_tilt, or (trunk_contact) touching the ground."""
-    r_g = gravity_in_trunk(robot.read().quat[None])[0]
-    low = robot.base_pos[2] < float(termination["min_height"])
-    tilted = -r_g[2] < np.cos(float(termination["max_tilt"]))
-    return bool(low or tilted or (bool(termination["trunk_contact"]) and robot.trunk_contact()))
+def fall_criteria(spec: PolicySpec) -> dict[str, Any]:
+    """The policy's training fall criteria (task.termination: min_height, max_tilt, trunk_contact)."""
+    return FALL_DEFAULTS | dict(((spec.training.get("config") or {}).get("task") or {}).get("termination") or {})
+
+
+def fallen(robot: Any, termination: dict[str, Any]) -> Any:
+    """The training's fall: trunk below min_height, tilted beyond max_tilt, or (trunk_contact) touching the ground.
+    One MujocoRobot: a bool; a batch (platform.deploy.batch.BatchedMujocoRobots): (B,) bool."""
+    quat = np.asarray(robot.read().quat)
+    r_g = gravity_in_trunk(quat.reshape(-1, 4))
+    low = np.asarray(robot.base_pos).reshape(-1, 3)[:, 2] < float(termination["min_height"])
+    tilted = -r_g[:, 2] < np.cos(float(termination["max_tilt"]))
+    out = low | tilted | (bool(termination["trunk_contact"]) & np.asarray(robot.trunk_contact()).reshape(-1))
+    return bool(out[0]) if quat.ndim == 1 else out
 
 
 def skill_figures(rec: Recorder) -> dict[str, dict[str, float]]:
@@ -317,7 +325,7 @@ def play(
     if not isinstance(robot, MujocoRobot):
         raise PlayError("play: needs a simulated robot (platform.deploy.robot.MujocoRobot)")
     spec, dt = controller.spec, controller.dt
-    termination = FALL_DEFAULTS | dict(((spec.training.get("config") or {}).get("task") or {}).get("termination") or {})
+    termination = fall_criteria(spec)
     runner = None
     events: list[tuple[int, str]] = []  # (frame, command): issued before the state machine emitted that frame
     if script is not None:

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from platform.bench.__main__ import SUITES
-from platform.bench.sim2sim import fell, main, randomization_preset, set_ground_friction, trial_models
+from platform.bench.sim2sim import main, randomization_preset, set_ground_friction, trial_models
 from platform.deploy.batch import BatchedController, BatchedMujocoRobots, load_robot
 from platform.deploy.controller import joint_targets
 from platform.deploy.controller import Controller, place_at_reference
@@ -59,8 +59,8 @@ def test_batched_robots_follow_the_single_robot_backend(tiny_policy_dir: Path, m
             worst = max(worst, float(np.abs(single.data.qpos - robots._qpos[i]).max()))
             assert np.array_equal(single.feet()[0], contact[i]) and np.allclose(single.feet()[1], height[i], atol=1e-12)
             assert single.trunk_contact() == robots.trunk_contact()[i]
-            assert fallen(single, FALL_DEFAULTS) == fell(robots, FALL_DEFAULTS)[i]
-        falls |= fell(robots, FALL_DEFAULTS) & robots.trunk_contact()
+            assert fallen(single, FALL_DEFAULTS) == fallen(robots, FALL_DEFAULTS)[i]
+        falls |= fallen(robots, FALL_DEFAULTS) & robots.trunk_contact()
     assert worst <= 1e-12, worst
     assert falls.any() and not falls.all()  # both outcomes compared: a robot fell on its trunk, one did not
     single = Controller(tiny_policy_dir, MujocoRobot(menagerie, spec.joint_names, spec.torque_limits))  # its own robot aside

@@ -72,7 +72,7 @@ from platform.files import written_whole
 from platform.motion.clip import Clip
 from platform.motion.folder import load_library
 from platform.motion.state_machine import CommandError
-from platform.play import FALL_DEFAULTS, PlayError, Script, resolve_policy, training_robot_config
+from platform.play import PlayError, Script, fall_criteria, fallen, resolve_policy, training_robot_config
 
 REPO = Path(__file__).resolve().parents[2]
 EVALUATE_YAML = REPO / "conf" / "evaluate.yaml"
@@ -266,15 +266,6 @@ def cases(spec: PolicySpec, criteria: SkillCriteria, evaluate: dict[str, Any], l
 # --- trials -------------------------------------------------------------------------------------------
 
 
-def fell(robots: BatchedMujocoRobots, termination: dict[str, Any]) -> np.ndarray:
-    """(B,) bool, play.fallen for every trial: trunk below min_height, tilted beyond max_tilt, or (trunk_contact)
-    touching the ground (tests/test_sim2sim.py compares the two)."""
-    r_g = gravity_in_trunk(robots.read().quat)
-    low = robots.base_pos[:, 2] < float(termination["min_height"])
-    tilted = -r_g[:, 2] < np.cos(float(termination["max_tilt"]))
-    return low | tilted | (bool(termination["trunk_contact"]) & robots.trunk_contact())
-
-
 class BatchRecorder:
     """Per tick, for the B trials: what evals/tracking.py's TrackingLog holds (play's Recorder, batched)."""
 
@@ -335,9 +326,9 @@ def run_scenario(ctl: BatchedController, scenario: Case, termination: dict[str, 
         tick = ctl.step(noise=disturb.noise, wrench=wrench, active=active)
         if not np.allclose(tick.frame, frames[t + 1], atol=1e-9):
             raise RuntimeError(f"sim2sim: scenario {scenario.name}: the state machine's frame {t + 1} differs from the reference's")
-        fallen = active & fell(robots, termination)
-        rec.add(t, robots, tick.reference, tick.action, active, fallen)
-        active &= ~fallen
+        fallen_now = active & fallen(robots, termination)
+        rec.add(t, robots, tick.reference, tick.action, active, fallen_now)
+        active &= ~fallen_now
     return rec.log(1.0 / fps)
 
 
@@ -522,7 +513,7 @@ def context(args: argparse.Namespace, spec: PolicySpec) -> RunContext:
     """The policy, the criteria, the scenarios and the randomization of one invocation."""
     evaluate = yaml.safe_load(EVALUATE_YAML.read_text())
     criteria = SkillCriteria.from_mapping(evaluate.get("skills"))
-    termination = FALL_DEFAULTS | dict(((spec.training.get("config") or {}).get("task") or {}).get("termination") or {})
+    termination = fall_criteria(spec)
     return RunContext(spec=spec, policy=OnnxPolicy(spec), cases=cases(spec, criteria, evaluate, args.locomotion),
                       criteria=criteria, termination=termination, randomization=randomization_preset(args.randomization),
                       push=dataclasses.replace(randomization_preset("paper").push, enabled=True), trials=args.trials,
