@@ -31,26 +31,29 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import sys
 import threading
 import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-import numpy as np
-import yaml
+os.environ.setdefault("MUJOCO_GL", "egl")  # --record renders headless unless the user chose a backend; before mujoco loads
 
-from envs.go1.robot import RobotConfig, load_model
-from envs.robot_state import gravity_in_trunk, velocity_in_yaw_frame
-from evals.metrics import tracking_metrics
-from evals.skills import jump_forward, kick_measures, kicking_foot
-from evals.tracking import TrackingLog, pitch_up_rad
-from platform.deploy.controller import Controller, Tick
-from platform.deploy.robot import MujocoRobot, RobotError
-from platform.deploy.spec import SPEC_FILE, PolicyFileError, PolicySpec, load_spec
-from platform.files import written_whole
-from platform.motion.clip import Clip
-from platform.motion.state_machine import CommandError, parse_script
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+
+from envs.go1.robot import RobotConfig, load_model  # noqa: E402
+from envs.robot_state import gravity_in_trunk, velocity_in_yaw_frame  # noqa: E402
+from evals.metrics import tracking_metrics  # noqa: E402
+from evals.skills import jump_forward, kick_measures, kicking_foot  # noqa: E402
+from evals.tracking import TrackingLog, pitch_up_rad  # noqa: E402
+from platform.deploy.controller import Controller, Tick  # noqa: E402
+from platform.deploy.robot import MujocoRobot, RobotError  # noqa: E402
+from platform.deploy.spec import SPEC_FILE, PolicyFileError, PolicySpec, load_spec  # noqa: E402
+from platform.files import written_whole  # noqa: E402
+from platform.motion.clip import Clip  # noqa: E402
+from platform.motion.state_machine import CommandError, parse_script  # noqa: E402
 
 #: the default script: conf/scenario/play.yaml's, which ``python -m platform.evaluate scenarios=[play]`` runs too
 PLAY_SCENARIO = Path(__file__).resolve().parents[1] / "conf" / "scenario" / "play.yaml"

@@ -262,3 +262,25 @@ def test_a_key_in_mujocos_viewer_commands_the_controller(tiny_policy_dir: Path) 
     result = json.loads(out.strip().splitlines()[-1])
     assert [c["command"] for c in result["commands"]] == ["kick"], result["commands"]
     assert result["commands"][0]["reached_s"] is not None  # the state machine played it
+
+
+SHIPPED = REPO / "policies" / "go1_multi_skill"
+
+
+def test_the_shipped_policy_plays_the_default_script_as_make_play_does() -> None:
+    """The committed policy on the default script (conf/scenario/play.yaml), the project's model: every command
+    reached in order, no fall, the kick and the jump at conf/evaluate.yaml's bars."""
+    import yaml
+
+    from platform.play import DEFAULT_SCRIPT, play
+
+    bars = yaml.safe_load((REPO / "conf" / "evaluate.yaml").read_text())["skills"]
+    result = play(Controller(SHIPPED, make_robot(load_spec(SHIPPED))), script=DEFAULT_SCRIPT)
+    assert [c["command"] for c in result["commands"]] == [name for name, _ in parse_script(
+        DEFAULT_SCRIPT, list(load_library(SHIPPED / "library").states), ["kick", "jump"])]
+    reached = [c["reached_s"] for c in result["commands"]]
+    assert None not in reached and reached == sorted(reached)
+    assert result["falls"] == 0
+    kick, jump = result["skills"]["kick"], result["skills"]["jump"]
+    assert kick["pitch_deg"] >= bars["kick_pitch_deg"] and kick["foot_m"] >= bars["kick_foot_height_m"], kick
+    assert jump["forward_m"] >= bars["jump_forward_m"], jump
