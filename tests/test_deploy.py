@@ -188,8 +188,8 @@ def test_an_unknown_command_is_refused_with_the_allowed_ones(tiny_policy_dir: Pa
 def test_play_runs_a_script_in_order_and_reports_it(tiny_policy_dir: Path, tmp_path: Path) -> None:
     out = subprocess.run(
         [sys.executable, "-m", "platform.play", str(tiny_policy_dir), "--commands", "stand:0.5,slow:1,kick,stand:0.5",
-         "--record", str(tmp_path / "play.mp4"), "--json", str(tmp_path / "play.json")],
-        cwd=REPO, capture_output=True, text=True, timeout=300, env=os.environ | {"MUJOCO_GL": "egl"},
+         "--json", str(tmp_path / "play.json")],
+        cwd=REPO, capture_output=True, text=True, timeout=300,
     )
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
@@ -201,8 +201,17 @@ def test_play_runs_a_script_in_order_and_reports_it(tiny_policy_dir: Path, tmp_p
     reached = [c["reached_s"] for c in result["commands"]]
     assert None not in reached and reached == sorted(reached)  # every command reached, in order
     assert set(result["skills"]) == {"kick"} and np.isfinite(result["skills"]["kick"]["pitch_deg"])
-    frames = (tmp_path / "play.mp4").stat().st_size
-    assert frames > 10_000 and not list(tmp_path.glob(".play.mp4*"))  # written whole
+
+
+def test_play_records_a_real_time_video_written_whole(tiny_policy_dir: Path, tmp_path: Path) -> None:
+    import imageio.v2 as iio
+
+    out = subprocess.run([sys.executable, "-m", "platform.play", str(tiny_policy_dir), "--commands", "stand:2", "--seconds", "0.6",
+                          "--record", str(tmp_path / "play.mp4")], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    reader = iio.get_reader(tmp_path / "play.mp4")
+    assert reader.get_meta_data()["fps"] == 50 and reader.count_frames() == 30  # every second 100 Hz tick: real time
+    assert not list(tmp_path.glob(".play.mp4*"))  # written whole
 
 
 @pytest.mark.parametrize(("argv", "message"), [
