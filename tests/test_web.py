@@ -109,7 +109,9 @@ def test_page_drives_controller_in_chromium(page, tiny_policy_dir: Path, tmp_pat
     assert np.isfinite(float(pitch_text)), pitch_text
     shot = iio.imread(tmp_path / "web.png")[:, :600, :3]  # the 3D view, left of the GUI panel
     dark = (shot.max(axis=-1) < 90).sum()  # the trunk (RGB 51, 51, 56 lit) and feet against a white floor
-    assert dark > 2000, f"robot not drawn? only {dark} dark pixels in {tmp_path / 'web.png'}"
+    # the robot seen from wherever the browser's camera is when the shot is taken (a follow camera still settling:
+    # ~500 pixels from afar, thousands close up); an empty view has none
+    assert dark > 300, f"robot not drawn? only {dark} dark pixels in {tmp_path / 'web.png'}"
 
 
 def test_port_in_use_is_an_error_naming_it() -> None:
