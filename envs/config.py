@@ -148,6 +148,10 @@ class RandomizationConfig:
     mass_std: float = 0.0  # per-body mass (and inertia) x N(1, mass_std)
     size_std: float = 0.0  # per-geom size x N(1, size_std)
     friction: tuple[float, float] | None = None  # floor sliding friction ~ U(low, high); None: the model's
+    # each leg joint's viscous damping x U(low, high) of the model's (N m s/rad); None: the model's. The Go1's
+    # published models disagree on it (this MJCF 1, Menagerie 1-2) and a policy trained on one value walks
+    # slower and falls more on the other (platform/bench/sim2sim.py measures it)
+    joint_damping: tuple[float, float] | None = None
     noise: NoiseConfig = dataclasses.field(default_factory=NoiseConfig)
     push: PushConfig = dataclasses.field(default_factory=PushConfig)
 
@@ -157,6 +161,8 @@ class RandomizationConfig:
                 raise ConfigError(f"randomization.{key} must be in [0, 0.5), got {getattr(self, key)}")
         if self.friction is not None:
             _range("randomization.friction", self.friction, low_bound=0.0)
+        if self.joint_damping is not None:
+            _range("randomization.joint_damping", self.joint_damping, low_bound=0.0)
         for f in dataclasses.fields(NoiseConfig):
             if getattr(self.noise, f.name) < 0:
                 raise ConfigError(f"randomization.noise.{f.name} must be >= 0, got {getattr(self.noise, f.name)}")

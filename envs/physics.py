@@ -173,6 +173,8 @@ class BatchedPhysics:
         self._geom_rbound = b.expand("geom_rbound")  # (B, ngeom)
         self._geom_aabb = b.expand("geom_aabb")  # (B, ngeom, 6)
         self._geom_friction = b.expand("geom_friction")  # (B, ngeom, 3)
+        self._dof_damping = b.expand("dof_damping")  # (B, nv), N m s/rad on the leg joints
+        self.nominal_joint_damping = m.dof_damping[self.index.joint_qvel].copy()  # (12,)
         self.nominal_body_mass = m.body_mass.copy()
         self.nominal_body_inertia = m.body_inertia.copy()
         self.nominal_geom_size = m.geom_size.copy()
@@ -301,9 +303,11 @@ class BatchedPhysics:
         mass_scale: np.ndarray | None = None,
         size_scale: np.ndarray | None = None,
         friction: np.ndarray | None = None,
+        damping_scale: np.ndarray | None = None,
     ) -> None:
-        """:meth:`scale_geom_sizes`, :meth:`scale_body_masses`, :meth:`set_floor_friction` (each when given),
-        then :meth:`set_state`, for envs (k,): the same model values and state, with the array writes in one
+        """:meth:`scale_geom_sizes`, :meth:`scale_body_masses`, :meth:`set_floor_friction`,
+        :meth:`scale_joint_damping` (each when given), then :meth:`set_state`, for envs (k,): the same model
+        values and state, with the array writes in one
         compiled call (envs/kernels.py) and MuJoCo's set_const (after a mass change) and mj_forward per env."""
         ids, order = _env_ids(env_ids, self.num_envs)
         k, none = ids.size, np.zeros((0, 0))
@@ -315,6 +319,8 @@ class BatchedPhysics:
         _check_friction(mu)
         if k == 0:
             return
+        if damping_scale is not None:
+            self.scale_joint_damping(env_ids, damping_scale)
         reset_writes_kernel(
             ids, qpos, qvel, self._reset_row, self._batch.state, self._batch.warning, self._warnings_seen,
             self._qpos, self._qvel, self._ctrl, self._actuator_ids, self._joint_qpos_ids,
@@ -358,6 +364,14 @@ class BatchedPhysics:
         mu = _check_shape("mu", mu, (ids.size,))[order]
         _check_friction(mu)
         self._geom_friction[ids, self.index.floor_geom, 0] = mu
+
+    def scale_joint_damping(self, env_ids: np.ndarray, scale: np.ndarray) -> None:
+        """Set the damping of the 12 leg joints of envs (k,) to nominal x scale (k, 12) (>= 0)."""
+        ids, order = _env_ids(env_ids, self.num_envs)
+        scale = _check_shape("damping scale", scale, (ids.size, self.index.joint_qvel.shape[0]))[order]
+        if not np.all(np.isfinite(scale) & (scale >= 0.0)):
+            raise ValueError(f"joint damping scales must be finite and >= 0, got min {scale.min()}")
+        self._dof_damping[ids[:, None], self.index.joint_qvel[None, :]] = self.nominal_joint_damping * scale
 
     def models(self) -> list[mujoco.MjModel]:
         """B MjModel copies, model i carrying env i's randomized values (for mujoco.rollout, tools)."""

@@ -52,7 +52,7 @@ def test_compiled_task_equals_the_numpy_task_on_a_rollout_with_resets(action_mod
     # N(0, 2^2) actions at scale 0.5 make the robots fall: many partial resets, each with new domain draws
     b, steps = 16, 60
     actions = 2.0 * torch.randn(steps, b, 12, generator=torch.Generator().manual_seed(0))
-    overrides = ["randomization=paper", f"task.action_mode={action_mode}"]
+    overrides = ["randomization=robust", f"task.action_mode={action_mode}"]  # Table 2, pushes, joint damping
     fast, reference = (_run(k, overrides, actions, b) for k in (True, False))
     steps_with = {key: sum(bool(s["next", key].any()) for s in reference[1::2]) for key in (keys.TERMINATED, keys.TRUNCATED)}
     partial = sum(0 < int(s["next", keys.DONE].sum()) < b for s in reference[1::2])

@@ -76,6 +76,29 @@ def test_randomization_is_resampled_for_exactly_the_reset_envs(paper_env) -> Non
     assert np.all(physics.body_mass[:10, 1] != mass[:10, 1]) and np.all(physics.floor_friction[:10] != mu[:10])
 
 
+def test_robust_preset_scales_each_joints_damping_by_uniform_05_25_per_reset() -> None:
+    env = make_env(compose_config(["randomization=robust"]), demo_clips.demo_clips(), num_envs=B, seed=0)
+    td = env.reset()
+    physics = env.base_env.physics
+    dofs = physics.index.joint_qvel
+    scale = physics._dof_damping[:, dofs] / physics.nominal_joint_damping  # (512, 12)
+    # U(0.5, 2.5): mean 1.5, std 2 / sqrt(12) = 0.577; 6144 samples: standard error of the mean 0.0074
+    assert scale.min() >= 0.5 and scale.max() <= 2.5
+    assert abs(scale.mean() - 1.5) < 0.04 and abs(scale.std() - 0.577) < 0.03
+    assert np.histogram(scale, bins=4, range=(0.5, 2.5))[0].min() > scale.size / 4 * 0.8
+    # each joint its own draw; the other dofs (the trunk's free joint) keep the model's damping
+    assert np.all(scale[:, 0] != scale[:, 1])
+    others = np.setdiff1d(np.arange(physics.index.nv), dofs)
+    np.testing.assert_array_equal(physics._dof_damping[:, others], np.broadcast_to(physics.model.dof_damping[others], (B, others.size)))
+    before = physics._dof_damping.copy()
+    flags = torch.zeros(B, 1, dtype=torch.bool)
+    flags[:10] = True
+    td.set("_reset", flags)
+    env.reset(td)
+    np.testing.assert_array_equal(physics._dof_damping[10:], before[10:])
+    assert np.all(physics._dof_damping[:10, dofs[0]] != before[:10, dofs[0]])
+
+
 def test_none_preset_keeps_the_nominal_model() -> None:
     env = make_env(compose_config(["randomization=none"]), demo_clips.demo_clips(), num_envs=8, seed=0)
     env.reset()

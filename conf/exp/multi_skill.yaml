@@ -1,5 +1,7 @@
 # @package _global_
 # One policy for every skill (the paper's main result): locomotion states and transitions, kick, jump.
+defaults:
+  - override /randomization: robust  # Table 2, pushes and the joints' damping: the shipped policy must also walk on other Go1 models
 task:
   action_mode: residual
   action_scale: 0.1  # more authority than locomotion's 0.05 for the dynamic skills (README)

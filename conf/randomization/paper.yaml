@@ -8,6 +8,7 @@ noise:
   joint_vel: 0.3  # rad/s
   posture: 0.1  # rad (rotation of r_g)
   angular_velocity: 0.3  # rad/s
+joint_damping: null  # null: the model's joint damping (robust.yaml randomizes it)
 push:
   enabled: true
   force_max: 30.0  # N, horizontal, uniform direction

@@ -20,7 +20,7 @@ from envs import kernels
 from envs.go1 import constants as go1
 from envs.reference import start_draws
 from envs.tasks.imitation import PRIVILEGED_DIM, ROBOT_STATE_DIM, Imitation
-from envs.tasks.randomization import SCALE_BAND
+from envs.tasks.randomization import SCALE_BAND, joint_damping_scales
 from envs.tasks.rewards import TERMS
 from platform.motion.clip import X_REF_DIM
 
@@ -113,6 +113,7 @@ class CompiledImitation(Imitation):
         mass_normal = rng.standard_normal((k, index.nbody)) if cfg.mass_std > 0 else empty
         size_normal = rng.standard_normal((k, index.ngeom)) if cfg.size_std > 0 else empty
         friction = rng.uniform(cfg.friction[0], cfg.friction[1], size=k) if cfg.friction is not None else np.zeros(0)
+        damping = joint_damping_scales(cfg, k, rng)
         u_clip = rng.random(k)
         u_start = start_draws(rng, k, self.cfg.init_start_prob) if self.cfg.init == "random" else np.zeros(0)
         mass_scale, size_scale = np.empty((k, index.nbody)), np.empty((k, index.ngeom))
@@ -132,6 +133,7 @@ class CompiledImitation(Imitation):
             mass_scale=mass_scale if cfg.mass_std > 0 else None,
             size_scale=size_scale if cfg.size_std > 0 else None,
             friction=friction if cfg.friction is not None else None,
+            damping_scale=damping,
         )  # fmt: skip
         if self.randomization.push.enabled:
             self._pushes.reset_compiled(env_ids, rng)

@@ -16,7 +16,7 @@ the robot for 0.01 s, the clip time becomes t+1 and the reward compares the robo
 
 ``physics`` is anything with the BatchedPhysics surface used here: ``num_envs``, ``index``
 (envs.go1.robot.RobotIndex), ``qpos`` (B, nq), ``qvel`` (B, nv), ``sensordata`` (B, nsensordata),
-``set_state``, ``scale_body_masses``, ``scale_geom_sizes``, ``set_floor_friction``,
+``set_state``, ``scale_body_masses``, ``scale_geom_sizes``, ``set_floor_friction``, ``scale_joint_damping``,
 ``foot_contact()``, ``trunk_contact()``, ``nominal_floor_friction``.
 """
 
@@ -256,6 +256,8 @@ class Imitation:
         if sample.friction is not None:
             physics.set_floor_friction(env_ids, sample.friction)
             self._state.friction[env_ids] = sample.friction
+        if sample.damping_scale is not None:
+            physics.scale_joint_damping(env_ids, sample.damping_scale)
 
     def reference_state(self, clip_index: np.ndarray, clip_time: np.ndarray, nq: int, nv: int, index) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
         """Simulator state (qpos (k, nq), qvel (k, nv)) of the reference at (clip_index, clip_time) (k,).

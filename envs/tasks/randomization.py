@@ -2,7 +2,7 @@
 
 Sampled per episode, at reset, for exactly the environments being reset (``env_ids``):
 per-body mass (and inertia) scale ~ N(1, mass_std), per-geom size scale ~ N(1, size_std),
-floor friction ~ U(low, high). Scales multiply the model's NOMINAL values (the physics keeps
+floor friction ~ U(low, high), each leg joint's damping scale ~ U(low, high). Scales multiply the model's NOMINAL values (the physics keeps
 copies), so they never compound across episodes. The world body and the floor plane keep scale 1.
 
 Pushes: each environment waits an interval ~ U(interval) s, then a wrench is applied to the trunk
@@ -17,6 +17,7 @@ import dataclasses
 import numpy as np
 
 from envs.config import PushConfig, RandomizationConfig
+from envs.go1.constants import NUM_JOINTS
 from envs.kernels import push_reset_kernel, push_schedule_kernel
 
 #: Scales are clipped to this band so that a far tail sample can never make a mass or size <= 0.
@@ -25,11 +26,13 @@ SCALE_BAND = (0.5, 1.5)
 
 @dataclasses.dataclass(frozen=True)
 class DomainSample:
-    """One draw for k environments: mass_scale (k, nbody), size_scale (k, ngeom), friction (k,) or None."""
+    """One draw for k environments: mass_scale (k, nbody), size_scale (k, ngeom), friction (k,) or None,
+    damping_scale (k, 12) (leg joints, the robot's joint order) or None."""
 
     mass_scale: np.ndarray
     size_scale: np.ndarray
     friction: np.ndarray | None
+    damping_scale: np.ndarray | None = None
 
 
 def _scales(rng: np.random.Generator, std: float, shape: tuple[int, int], keep: np.ndarray) -> np.ndarray:
@@ -58,7 +61,14 @@ def sample_domain(
     if cfg.friction is not None:
         low, high = cfg.friction
         friction = rng.uniform(low, high, size=k)
-    return DomainSample(mass, size, friction)
+    return DomainSample(mass, size, friction, joint_damping_scales(cfg, k, rng))
+
+
+def joint_damping_scales(cfg: RandomizationConfig, k: int, rng: np.random.Generator) -> np.ndarray | None:
+    """(k, 12) scales of the leg joints' damping ~ U(cfg.joint_damping), or None (no draw) where it is not randomized."""
+    if cfg.joint_damping is None:
+        return None
+    return rng.uniform(cfg.joint_damping[0], cfg.joint_damping[1], size=(k, NUM_JOINTS))
 
 
 class Pushes:

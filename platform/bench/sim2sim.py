@@ -196,14 +196,15 @@ def trial_models(robot: MujocoRobot, cfg: RandomizationConfig, friction: float |
     notes: dict[str, Any] = {"floor_geom": None if floor is None else (model.geom(floor).name or str(floor))}
     if floor is None and (friction is not None or cfg.friction is not None):
         raise RobotError(f"robot model {robot.source}: no plane geom on the world body (the floor): cannot set the ground friction")
-    if not (cfg.mass_std or cfg.size_std or cfg.friction is not None or friction is not None):
+    if not (cfg.mass_std or cfg.size_std or cfg.friction is not None or cfg.joint_damping is not None
+            or friction is not None):
         return None, notes
     fixed_geoms = unscaled.copy()
     if floor is not None:
         fixed_geoms[floor] = True
     draw = sample_domain(cfg, num, np.arange(model.nbody) == 0, fixed_geoms, rng)
     mu = np.full(num, friction) if friction is not None else draw.friction
-    if not (cfg.mass_std or cfg.size_std) and friction is not None:  # one ground for every trial: one model
+    if not (cfg.mass_std or cfg.size_std or cfg.joint_damping is not None) and friction is not None:  # one model
         draw, num = dataclasses.replace(draw, mass_scale=draw.mass_scale[:1], size_scale=draw.size_scale[:1]), 1
     models = []
     for i in range(num):
@@ -211,11 +212,14 @@ def trial_models(robot: MujocoRobot, cfg: RandomizationConfig, friction: float |
         scale_model(m, draw.mass_scale[i], draw.size_scale[i])
         if mu is not None:
             set_ground_friction(m, floor, float(mu[i]))
+        if draw.damping_scale is not None:  # the model's own damping of each leg joint x the draw
+            m.dof_damping[robot.qvel_j] = model.dof_damping[robot.qvel_j] * draw.damping_scale[i]
         models.append(m)
     notes |= {"mass_scaled_bodies": int(model.nbody - 1) if cfg.mass_std else 0,
               "size_scaled_geoms": int((~fixed_geoms).sum()) if cfg.size_std else 0,
               "unscaled_geoms": [model.geom(int(g)).name or str(int(g)) for g in np.flatnonzero(unscaled & (model.geom_bodyid != 0))],
-              "friction": [float(mu.min()), float(mu.max())] if mu is not None else None}
+              "friction": [float(mu.min()), float(mu.max())] if mu is not None else None,
+              "joint_damping_scale": None if cfg.joint_damping is None else list(cfg.joint_damping)}
     return models, notes
 
 
