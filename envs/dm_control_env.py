@@ -53,6 +53,7 @@ class SinglePhysics:
         self.nominal_geom_size = model.geom_size.copy()
         self.nominal_geom_rbound = model.geom_rbound.copy()
         self.nominal_geom_aabb = model.geom_aabb.copy()
+        self.nominal_joint_damping = model.dof_damping[self.index.joint_qvel].copy()  # (12,) N m s/rad
         self.nominal_floor_friction = float(model.geom_friction[self.index.floor_geom, 0])
 
     @property
@@ -102,6 +103,9 @@ class SinglePhysics:
 
     def set_floor_friction(self, env_ids: np.ndarray, mu: np.ndarray) -> None:
         self._model.geom_friction[self.index.floor_geom, 0] = mu[0]
+
+    def scale_joint_damping(self, env_ids: np.ndarray, scale: np.ndarray) -> None:
+        self._model.dof_damping[self.index.joint_qvel] = self.nominal_joint_damping * scale[0]
 
     def foot_contact(self) -> np.ndarray:  # (1, 4) bool
         return self.sensordata[:, self.index.foot_touch] > 0.0
