@@ -91,6 +91,7 @@ class ImitationEnv(EnvBase):
         )
         self.observation_spec = Composite(observation, shape=(b,))
         self.action_spec = Unbounded(shape=(b, NUM_JOINTS))
+        self._action_shape = torch.Size((b, NUM_JOINTS))  # what step_entries accepts (the kernels index rows of 12)
         self.reward_spec = Unbounded(shape=(b, 1))
         flag = lambda: Binary(n=1, shape=(b, 1), dtype=torch.bool)  # noqa: E731
         self.full_done_spec = Composite(
@@ -177,7 +178,13 @@ class ImitationEnv(EnvBase):
 
     def step_entries(self, action: torch.Tensor) -> tuple[dict[str, np.ndarray], dict[str, torch.Tensor], dict[str, torch.Tensor]]:
         """One policy step from action (B, 12): (the task's observation arrays, by task name; the
-        reward terms {name: (B, 1)}; REWARD, TERMINATED, TRUNCATED, DONE (B, 1)), before any wrapping."""
+        reward terms {name: (B, 1)}; REWARD, TERMINATED, TRUNCATED, DONE (B, 1)), before any wrapping.
+        An action of another shape or a non-floating dtype is a ValueError naming both."""
+        if action.shape != self._action_shape or not action.dtype.is_floating_point:
+            raise ValueError(
+                f"action: expected a floating-point tensor of shape {tuple(self._action_shape)} (B, {NUM_JOINTS}), "
+                f"got {action.dtype} of shape {tuple(action.shape)}"
+            )
         action = action.detach().cpu().numpy().astype(np.float64)
         q_des, wrench = self.task.before_step(action, self.physics, self._np_rng)
         diverged = self.physics.step(q_des, wrench)

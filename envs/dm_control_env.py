@@ -149,7 +149,10 @@ class ImitationTaskAdapter(base.Task):
 
     def before_step(self, action: np.ndarray, physics: dm_mujoco.Physics) -> None:
         view = self._bind(physics)
-        q_des, wrench = self.task.before_step(np.asarray(action, dtype=np.float64)[None], view, self.rng)
+        action = np.asarray(action)
+        if action.shape != (NUM_JOINTS,) or action.dtype.kind != "f":
+            raise ValueError(f"action: expected a floating-point array of shape ({NUM_JOINTS},), got {action.dtype} of shape {action.shape}")
+        q_des, wrench = self.task.before_step(action.astype(np.float64)[None], view, self.rng)
         view.apply(q_des, wrench)
 
     def after_step(self, physics: dm_mujoco.Physics) -> None:

@@ -11,8 +11,10 @@ from envs.go1 import constants as go1
 from platform.motion.cli_inspect import clip_stats
 from platform.motion.clip import derive
 from platform.motion.mocap import Keypoints, MocapError, convert_axes, load_keypoints, read_keypoint_file
+from platform.motion.kinematics import feet_ik, feet_in_world, feet_world_to_trunk
 from platform.motion.retarget import (
     RetargetConfig,
+    feet_ik_above_ground,
     kabsch,
     retarget,
     retarget_file,
@@ -77,6 +79,40 @@ def test_kabsch_is_least_squares_with_noise() -> None:
     residual = np.sum((np.einsum("tij,kj->tki", rot, go1.HIP_OFFSETS) + t[:, None] - points) ** 2)
     # identity is the true motion; the fit can only do as well or better on the noisy points
     assert residual <= np.sum((go1.HIP_OFFSETS[None] - points) ** 2)
+
+
+def _level_trunk_with_fr_target(xy: tuple[float, float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A level trunk at 0.2 m, every foot on the ground under the stand pose, FR's target moved to ``xy`` (m)."""
+    base_pos, base_quat = np.array([[0.0, 0.0, 0.2]]), np.array([[1.0, 0.0, 0.0, 0.0]])
+    targets = feet_in_world(base_pos, base_quat, np.tile([0.0, 0.9, -1.8], 4)[None])
+    targets[..., 2] = go1.FOOT_RADIUS
+    targets[0, 0, :2] = xy
+    return base_pos, base_quat, targets
+
+
+def test_a_clamped_foot_is_lifted_out_of_the_ground() -> None:
+    # FR's target 0.4 m right of the trunk centre (0.35 m outside its hip), 0.25 m ahead, on the ground:
+    # the abduction clamps at -0.863 rad and, keeping the foot's distance from the hip axis, turns it
+    # 9.2 mm into the ground
+    base_pos, base_quat, targets = _level_trunk_with_fr_target((0.25, -0.4))
+    plain = feet_ik(feet_world_to_trunk(base_pos, base_quat, targets))
+    low = feet_in_world(base_pos, base_quat, plain.joints)[0, :, 2] - go1.FOOT_RADIUS
+    assert low[0] == pytest.approx(-0.00919, abs=1e-5) and plain.joints[0, 0] == pytest.approx(-0.863)
+    lifted = feet_ik_above_ground(base_pos, base_quat, targets)
+    height = feet_in_world(base_pos, base_quat, lifted.joints)[0, :, 2] - go1.FOOT_RADIUS
+    assert height[0] >= -1e-9 and height[0] < 0.001  # on the ground, not above it
+    np.testing.assert_array_equal(lifted.joints[0, 3:], plain.joints[0, 3:])  # the other legs as they were
+    assert lifted.reachable.tolist() == [[False, True, True, True]]
+    assert lifted.error[0, 0] == pytest.approx(0.0234, abs=1e-4)  # the miss is measured from the target as given
+
+
+def test_a_lift_never_swings_the_leg_over_the_hip() -> None:
+    # 0.45 m right and 0.2 m ahead: a lifted target would take the IK's other branch (the foot over the hip,
+    # 0.37 m up); the lift is refused and the depth is left for the retarget bar to see
+    base_pos, base_quat, targets = _level_trunk_with_fr_target((0.2, -0.45))
+    lifted = feet_ik_above_ground(base_pos, base_quat, targets)
+    height = feet_in_world(base_pos, base_quat, lifted.joints)[0, 0, 2] - go1.FOOT_RADIUS
+    assert -0.0123 < height < -0.012
 
 
 def _step_sequence() -> tuple[np.ndarray, np.ndarray]:

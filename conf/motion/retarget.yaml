@@ -28,6 +28,20 @@ retarget:
   foot_rise_s: 0.05
   foot_free_band_m: 0.02
   swing_clearance_m: 0.03  # a swinging foot is at least this high once it has risen
+  # a held stance foot stays within this distance of its captured position (m): above the largest
+  # stance drift of the seven captures (0.109 m, dog_walk09), so they are held as before; a foot the
+  # capture drags farther (a dog turning on the spot) is pulled along at this distance
+  stance_hold_radius_m: 0.12
+  # input checks, before any fitting: every keypoint coordinate within this distance of the origin
+  # (m; the captures stay within 11 m) and no keypoint faster than this between two frames (m/s; the
+  # captures' fastest is 10.8 m/s, a galloping dog's body about 15)
+  max_abs_coordinate_m: 100.0
+  max_keypoint_speed_mps: 30.0
+  # the clip's own bars: `retarget` exits non-zero when a figure misses one (--force writes it anyway)
+  max_foot_rmse_m: 0.01
+  max_unreachable_fraction: 0.02
+  max_joint_limit_violation_rad: 0.0
+  min_foot_height_m: -0.001  # the lowest foot-sphere bottom (m): on or above the ground within 1 mm
 
 segmentation:
   stand_speed_mps: 0.12  # |forward speed| below: stand

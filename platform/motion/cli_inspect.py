@@ -1,8 +1,9 @@
 """`python -m platform.motion {retarget,stats,show,render} ...`: make and inspect clips.
 
-- ``retarget KEYPOINTS.txt --out CLIP.npz [--config FILE]``: dog keypoints -> Go1 clip; the last
-  line printed is a JSON object (foot_rmse_m, unreachable_fraction,
-  max_joint_limit_violation_rad, min_foot_height_m, frames, ...).
+- ``retarget KEYPOINTS.txt --out CLIP.npz [--config FILE] [--force]``: dog keypoints -> Go1 clip; the
+  JSON object printed (foot_rmse_m, unreachable_fraction, max_joint_limit_violation_rad,
+  min_foot_height_m, frames, ...) is held to the config's bars: a clip that misses one is not written
+  and the command exits non-zero naming the figures (``--force`` writes it and lists them).
 - ``stats CLIP.npz``: one JSON object of clip statistics (:func:`clip_stats`).
 - ``show CLIP_OR_REF --out DIR``: PNG plots (platform/motion/plots.py).
 - ``render CLIP --out FILE.mp4``: MP4 of the kinematic replay (platform/motion/render.py).
@@ -23,7 +24,7 @@ from platform.cli import bad_input_as_one_line
 from platform.motion.clip import Clip, ClipError, derive, load, save
 from platform.motion.mocap import MocapError
 from platform.motion.plots import contact_runs, write_all
-from platform.motion.retarget import RetargetConfig, load_section, retarget_file
+from platform.motion.retarget import RetargetConfig, load_section, retarget_failures, retarget_file
 from platform.motion.rotations import quat_to_matrix, yaw_of
 from platform.motion.segmentation import SegmentationConfig, label_frames
 
@@ -91,14 +92,28 @@ def _find(extras: dict[str, np.ndarray], keys: tuple[str, ...], frames: int, kin
     return None
 
 
+class RetargetBarError(ValueError):
+    """A retargeted clip whose figures miss the config's bars (the message names them)."""
+
+
 def cmd_retarget(args: argparse.Namespace) -> dict[str, Any]:
     settings = load_section("retarget")
     if args.config is not None:
         settings.update(load_section("retarget", args.config))
-    result = retarget_file(args.keypoints, RetargetConfig.from_mapping(settings))
+    cfg = RetargetConfig.from_mapping(settings)
+    result = retarget_file(args.keypoints, cfg)
+    failures = retarget_failures(result.metrics, cfg)
+    if failures and not args.force:
+        print(json.dumps({**result.metrics, "failures": failures, "out": None}))
+        raise RetargetBarError(
+            f"{args.keypoints}: the clip misses the retarget bars: {'; '.join(failures)}; not written "
+            f"(--force writes it anyway)"
+        )
     path = save(result.clip, args.out)
     print(f"retargeted {args.keypoints} -> {path} ({result.clip.num_frames} frames at {result.clip.fps:g} Hz)")
-    return {**result.metrics, "out": str(path)}
+    for failure in failures:
+        print(f"warning: {args.keypoints}: kept with --force, misses the retarget bar: {failure}", file=sys.stderr)
+    return {**result.metrics, "failures": failures, "out": str(path)}
 
 
 def cmd_stats(args: argparse.Namespace) -> dict[str, Any]:
@@ -125,6 +140,21 @@ def cmd_render(args: argparse.Namespace) -> dict[str, Any]:
     return {"out": str(path), "bytes": path.stat().st_size}
 
 
+def _positive(kind: type[float] | type[int]) -> Any:
+    """An argparse type: a finite number of ``kind`` greater than 0 (a frame rate, a size in pixels)."""
+
+    def parse(text: str) -> float | int:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a{'n integer' if kind is int else ' number'} > 0, got {text!r}") from None
+        if not (np.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+        return value
+
+    return parse
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m platform.motion", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
@@ -132,6 +162,7 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("keypoints", type=Path)
     r.add_argument("--out", type=Path, required=True)
     r.add_argument("--config", type=Path, help="YAML with a 'retarget' section overriding conf/motion/retarget.yaml")
+    r.add_argument("--force", action="store_true", help="write the clip even where it misses the retarget bars")
     r.set_defaults(run=cmd_retarget)
     s = sub.add_parser("stats", help="one JSON object of clip statistics")
     s.add_argument("clip", type=Path)
@@ -143,9 +174,9 @@ def parser() -> argparse.ArgumentParser:
     rd = sub.add_parser("render", help="MP4 of the kinematic replay")
     rd.add_argument("clip", type=Path)
     rd.add_argument("--out", type=Path, required=True)
-    rd.add_argument("--fps", type=float, default=50.0)
-    rd.add_argument("--width", type=int, default=640)
-    rd.add_argument("--height", type=int, default=480)
+    rd.add_argument("--fps", type=_positive(float), default=50.0)
+    rd.add_argument("--width", type=_positive(int), default=640)
+    rd.add_argument("--height", type=_positive(int), default=480)
     rd.set_defaults(run=cmd_render)
     return p
 
@@ -153,9 +184,9 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> None:
     """Entry of the retarget/stats/show/render subcommands; argv starts with the subcommand."""
     args = parser().parse_args(sys.argv[1:] if argv is None else argv)
-    with bad_input_as_one_line(f"python -m platform.motion {args.command}", (ClipError, MocapError, ValueError, FileNotFoundError)):
+    with bad_input_as_one_line(f"python -m platform.motion {args.command}", (ClipError, MocapError, ValueError, OSError)):
         result = args.run(args)
-    print(json.dumps(result))
+    print(json.dumps(result, allow_nan=False))
 
 
 if __name__ == "__main__":

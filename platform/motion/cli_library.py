@@ -19,10 +19,11 @@ from omegaconf import OmegaConf
 
 from platform.cli import bad_input_as_one_line
 from platform.motion import library
+from platform.motion.inputs import read_yaml_mapping
 
 
 def _build(args: argparse.Namespace) -> None:
-    cfg = OmegaConf.load(args.config) if args.config else None
+    cfg = OmegaConf.create(read_yaml_mapping(args.config, "motion config", library.LibraryError)) if args.config else None
     report = library.build_library(Path(args.out), cfg, mocap_dir=args.mocap_dir, progress=not args.quiet)
     print(f"library {args.out}: {report['states']} states, {report['transitions']} transitions, skills {', '.join(report['skills']) or 'none'}")
     print(f"  from data: {report['states_from_data']} states, {report['transitions_from_data']} transitions")

@@ -11,7 +11,9 @@ reference frames x_ref, foot positions and foot contacts come from :func:`derive
 from __future__ import annotations
 
 import dataclasses
+import io
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +26,7 @@ from platform.motion.rotations import (
     quat_to_matrix,
 )
 from platform.files import written_whole
+from platform.motion.inputs import read_bytes
 
 SOURCES = ("mocap", "sketch", "trajopt", "synthetic")
 X_REF_DIM = 19
@@ -179,6 +182,8 @@ def save(clip: Clip, path: str | os.PathLike, extra: dict[str, np.ndarray] | Non
     """
     clip.validate(str(path))
     path = Path(path)
+    if path.is_dir():
+        raise ClipError(f"clip {path}: is a folder; expected the path of a .npz file to write")
     with written_whole(path, ".npz.tmp") as tmp, open(tmp, "wb") as f:
         (np.savez_compressed if compress else np.savez)(
             f,
@@ -196,31 +201,73 @@ def save(clip: Clip, path: str | os.PathLike, extra: dict[str, np.ndarray] | Non
 
 
 _REQUIRED = ("name", "source", "fps", "loop", "base_pos", "base_quat", "joint_pos")
+#: what :func:`load` reads a file as, for its error messages
+NPZ_CLIP = "a clip .npz file (platform/motion/clip.py: name, source, fps, loop, base_pos, base_quat, joint_pos)"
+
+
+def _text_field(data: Mapping[str, np.ndarray], key: str, path: Path) -> str:
+    """A 0-d string field of a clip file."""
+    value = data[key]
+    if value.ndim != 0 or value.dtype.kind not in "US":
+        raise _fail(str(path), key, f"must be a string, got {value.dtype} of shape {value.shape}")
+    return str(value)
+
+
+def _number_field(data: Mapping[str, np.ndarray], key: str, path: Path) -> float:
+    """A 0-d real number field of a clip file (a bool or a string is refused, not converted)."""
+    value = data[key]
+    if value.ndim != 0 or value.dtype.kind not in "iuf":
+        raise _fail(str(path), key, f"must be a number, got {value.dtype} of shape {value.shape} ({_shown(value)})")
+    return float(value)
+
+
+def _flag_field(data: Mapping[str, np.ndarray], key: str, path: Path) -> bool:
+    """A 0-d boolean field of a clip file: numpy bool, or an integer 0 or 1; a string such as 'False' is
+    refused (bool('False') would read as True)."""
+    value = data[key]
+    if value.ndim == 0 and (value.dtype.kind == "b" or (value.dtype.kind in "iu" and int(value) in (0, 1))):
+        return bool(value)
+    raise _fail(str(path), key, f"must be a boolean (True/False), got {value.dtype} of shape {value.shape} ({_shown(value)})")
+
+
+def _array_field(data: Mapping[str, np.ndarray], key: str, path: Path) -> np.ndarray:
+    """A real-valued array field of a clip file as float64."""
+    value = data[key]
+    if value.dtype.kind not in "iuf":
+        raise _fail(str(path), key, f"must hold numbers, got {value.dtype}")
+    return np.asarray(value, dtype=np.float64)
+
+
+def _shown(value: np.ndarray) -> str:
+    """A short display of a field's value for an error message."""
+    return repr(value.item()) if value.ndim == 0 else f"{value.size} values"
 
 
 def load(path: str | os.PathLike) -> Clip:
     """Read and validate a clip; a malformed file raises ClipError naming file and field."""
     path = Path(path)
+    raw = read_bytes(path, "clip", ClipError, NPZ_CLIP)
+    if not raw.startswith(b"PK"):  # the zip archive's signature, which every .npz starts with
+        raise ClipError(f"clip {path}: not an .npz file (no zip archive, {len(raw)} bytes); expected {NPZ_CLIP}")
     try:
-        data = np.load(path, allow_pickle=False)
-    except FileNotFoundError:
-        raise ClipError(f"clip {path}: file not found") from None
-    except Exception as exc:  # zip or pickle errors from a corrupt file
-        raise ClipError(f"clip {path}: not a readable .npz clip ({exc})") from exc
-    with data:
-        missing = [k for k in _REQUIRED if k not in data.files]
-        if missing:
-            raise ClipError(f"clip {path}: missing field(s) {', '.join(missing)}; a clip needs {', '.join(_REQUIRED)}")
-        clip = Clip(
-            name=str(data["name"]),
-            source=str(data["source"]),
-            fps=float(data["fps"]),
-            loop=bool(data["loop"]),
-            base_pos=np.asarray(data["base_pos"], dtype=np.float64),
-            base_quat=np.asarray(data["base_quat"], dtype=np.float64),
-            joint_pos=np.asarray(data["joint_pos"], dtype=np.float64),
-            skill=str(data["skill"]) if "skill" in data.files else "locomotion",
-        )
+        data = np.load(io.BytesIO(raw), allow_pickle=False)
+        files = list(data.files)
+        arrays = {k: data[k] for k in files if k in _REQUIRED or k == "skill"}
+    except Exception as exc:  # zip, format or pickle errors from a corrupt file
+        raise ClipError(f"clip {path}: not a readable .npz clip ({exc}); expected {NPZ_CLIP}") from None
+    missing = [k for k in _REQUIRED if k not in files]
+    if missing:
+        raise ClipError(f"clip {path}: missing field(s) {', '.join(missing)}; a clip needs {', '.join(_REQUIRED)}")
+    clip = Clip(
+        name=_text_field(arrays, "name", path),
+        source=_text_field(arrays, "source", path),
+        fps=_number_field(arrays, "fps", path),
+        loop=_flag_field(arrays, "loop", path),
+        base_pos=_array_field(arrays, "base_pos", path),
+        base_quat=_array_field(arrays, "base_quat", path),
+        joint_pos=_array_field(arrays, "joint_pos", path),
+        skill=_text_field(arrays, "skill", path) if "skill" in arrays else "locomotion",
+    )
     return clip.validate(str(path))
 
 

@@ -13,6 +13,7 @@ from typing import Any
 
 from platform.motion import clip as clip_format
 from platform.motion.clip import Clip
+from platform.motion.inputs import read_text
 
 GRAPH_FILE = "graph.json"
 GRAPH_VERSION = 1
@@ -68,12 +69,18 @@ class MotionLibrary:
 
 def _read_graph(root: Path) -> dict[str, Any]:
     path = root / GRAPH_FILE
-    if not path.is_file():
+    if not root.is_dir():
+        what = "is a file" if root.exists() else "not found"
+        raise LibraryError(f"library {root}: {what}; expected a library folder (build one with `python -m platform.motion build --out {root}`)")
+    if not path.exists():
         raise LibraryError(f"library {root}: no {GRAPH_FILE} (build one with `python -m platform.motion build --out {root}`)")
+    text = read_text(path, "library", LibraryError, f"the library's {GRAPH_FILE} (a JSON object)")
     try:
-        graph = json.loads(path.read_text())
+        graph = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise LibraryError(f"library {path}: not valid JSON ({exc})") from exc
+        raise LibraryError(f"library {path}: not valid JSON ({exc})") from None
+    if not isinstance(graph, dict):
+        raise LibraryError(f"library {path}: holds a JSON {type(graph).__name__}; expected an object with states, transitions, skills, clips")
     for field in ("states", "transitions", "skills", "clips"):
         if not isinstance(graph.get(field), dict):
             raise LibraryError(f"library {path}: field '{field}' missing or not an object")
@@ -86,8 +93,8 @@ def load_library(path: Path) -> MotionLibrary:
     graph = _read_graph(root)
     clips: dict[str, Clip] = {}
     for name, entry in graph["clips"].items():
-        if "file" not in entry:
-            raise LibraryError(f"library {root / GRAPH_FILE}: clip '{name}' has no field 'file'")
+        if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
+            raise LibraryError(f"library {root / GRAPH_FILE}: clip '{name}' has no field 'file' (the clip's path in the folder)")
         clip = clip_format.load(root / entry["file"])
         clips[name] = dataclasses.replace(clip, name=name, skill=entry.get("skill", clip.skill))
     for field in ("states", "transitions", "skills"):

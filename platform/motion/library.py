@@ -123,15 +123,26 @@ def _locomotion(
     return states, transitions, from_data
 
 
+def capture_files(mocap_dir: Path) -> list[Path]:
+    """The ``*_joint_pos.txt`` captures in folder ``mocap_dir``, sorted; LibraryError naming the folder where
+    it is missing, a file, or holds none."""
+    mocap_dir = Path(mocap_dir)
+    if not mocap_dir.is_dir():
+        what = "is a file" if mocap_dir.exists() else "not found"
+        raise LibraryError(f"mocap_dir {mocap_dir}: {what}; expected a folder of *_joint_pos.txt dog captures")
+    files = sorted(mocap_dir.glob("*_joint_pos.txt"))
+    if not files:
+        raise LibraryError(f"mocap_dir {mocap_dir}: no *_joint_pos.txt capture files; expected a folder of dog captures (../shared/mocap/README.md)")
+    return files
+
+
 def segment_capture(mocap_dir: Path, cfg: DictConfig, progress: bool) -> tuple[dict[str, Clip], dict[tuple[str, str], Clip]]:
     """Retarget every ``*_joint_pos.txt`` capture in ``mocap_dir`` and cut it into states and transitions
     (M1's retarget + segment_library; their settings from ``cfg.retarget`` / ``cfg.segmentation``
     or conf/motion/retarget.yaml)."""
     from platform.motion import retarget, segmentation
 
-    files = sorted(Path(mocap_dir).glob("*_joint_pos.txt"))
-    if not files:
-        raise LibraryError(f"mocap_dir {mocap_dir}: no *_joint_pos.txt capture files")
+    files = capture_files(mocap_dir)
     section = lambda name: cfg[name] if name in cfg else retarget.load_section(name)  # noqa: E731
     rcfg = retarget.config_from_mapping(retarget.RetargetConfig, OmegaConf.to_container(OmegaConf.create(section("retarget"))), "retarget")
     if progress:
@@ -193,6 +204,8 @@ def _write_folder(out: Path, clips: dict[str, Clip], graph: dict[str, Any], repl
 
     replace=False (a cache): if another process has put a library at ``out`` meanwhile, keep
     that one and drop ours (renaming onto an existing folder fails atomically)."""
+    if out.exists() and not out.is_dir():
+        raise LibraryError(f"library {out}: is a file; expected a folder to write the library into")
     if out.exists() and any(out.iterdir()) and not (out / GRAPH_FILE).is_file():
         raise LibraryError(f"library {out}: the folder exists and is not a motion library (no {GRAPH_FILE}); refusing to replace it")
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -227,6 +240,8 @@ def build_library(
     cfg = motion_config(cfg)
     if mocap_dir is None and cfg.get("mocap_dir"):
         mocap_dir = _resolve_dir(cfg.mocap_dir, REPO_ROOT)
+    if mocap_dir is not None:
+        capture_files(mocap_dir)  # a wrong folder is named before the generators run
     states, transitions, from_data = _locomotion(cfg, mocap_dir, progress)
     solver_reports: dict[str, Any] = {}
     skills = _build_skills(cfg, progress, solver_reports)

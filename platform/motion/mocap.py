@@ -16,9 +16,12 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+
+from platform.motion.inputs import read_text
 
 NUM_KEYPOINTS = 27
 CAPTURE_FPS = 60.0
@@ -88,19 +91,50 @@ def _is_float(text: str) -> bool:
     return True
 
 
+#: what :func:`read_keypoint_file` reads a file as, for its error messages
+KEYPOINT_TEXT = "a text file of frames, one a line, 81 comma-separated numbers each (27 joints x xyz, ../shared/mocap/README.md)"
+
+
 def read_keypoint_file(path: str | os.PathLike) -> np.ndarray:
     """Raw keypoints (T, 27, 3) in the capture's own axes; MocapError on a malformed file."""
     path = Path(path)
-    if not path.is_file():
-        raise MocapError(f"{path}: keypoint file not found")
-    rows = []
-    with path.open() as f:
-        for line_no, text in enumerate(f, start=1):
-            if text.strip():
-                rows.append(_parse_line(text, path, line_no))
+    text = read_text(path, "keypoint file", MocapError, KEYPOINT_TEXT)
+    rows = [_parse_line(line, path, line_no) for line_no, line in enumerate(text.split("\n"), start=1) if line.strip()]
     if len(rows) < 2:
-        raise MocapError(f"{path}: needs at least 2 frames, got {len(rows)}")
+        raise MocapError(f"{path}: needs at least 2 frames, got {len(rows)}; expected {KEYPOINT_TEXT}")
     return np.stack(rows).reshape(-1, NUM_KEYPOINTS, 3)
+
+
+def check_keypoints(keypoints: Keypoints, max_abs_m: float, max_speed_mps: float, roles: Mapping[int, str] | None = None) -> None:
+    """MocapError naming the frame (0-based) and keypoint of the first impossible value: a non-finite
+    coordinate, one farther than ``max_abs_m`` from the origin along an axis (m), or a keypoint moving
+    faster than ``max_speed_mps`` between two frames (m/s: a wild frame jumps in and out). ``roles``
+    names keypoints in the message (e.g. {10: "toe FR"})."""
+    pos = keypoints.positions
+    roles = roles or {}
+    label = lambda k: f"keypoint {k}" + (f" ({roles[k]})" if k in roles else "")  # noqa: E731
+    where = f"keypoints of {keypoints.name}"
+    if pos.ndim != 3 or pos.shape[1:] != (NUM_KEYPOINTS, 3) or len(pos) < 2:
+        raise MocapError(f"{where}: positions must have shape (T >= 2, {NUM_KEYPOINTS}, 3), got {pos.shape}")
+    bad = ~np.isfinite(pos).all(axis=-1)
+    if bad.any():
+        t, k = (int(i) for i in np.argwhere(bad)[0])
+        raise MocapError(f"{where}: frame {t}, {label(k)}: non-finite coordinate {pos[t, k].tolist()}")
+    far = np.abs(pos).max(axis=-1) > max_abs_m
+    if far.any():
+        t, k = (int(i) for i in np.argwhere(far)[0])
+        raise MocapError(
+            f"{where}: frame {t}, {label(k)}: coordinate {np.abs(pos[t, k]).max():.4g} m from the origin; "
+            f"allowed: within {max_abs_m:g} m ({int(far.sum())} such values)"
+        )
+    speed = np.linalg.norm(np.diff(pos, axis=0), axis=-1) * keypoints.fps  # (T - 1, 27) m/s
+    fast = speed > max_speed_mps
+    if fast.any():
+        t, k = (int(i) for i in np.argwhere(fast)[0])
+        raise MocapError(
+            f"{where}: frame {t + 1}, {label(k)}: jumps {speed[t, k] / keypoints.fps:.4g} m from frame {t} "
+            f"({speed[t, k]:.4g} m/s); allowed: at most {max_speed_mps:g} m/s ({int(fast.sum())} such jumps)"
+        )
 
 
 def load_keypoints(

@@ -16,8 +16,11 @@ Steps, per capture (all batched over frames):
    the height rises smoothly (C1) back to the captured one (:func:`threshold_foot`); the foot
    centre is a foot radius higher;
 6. joint angles by analytic IK per foot (platform/motion/kinematics.py), within the joint
-   limits, unreachable targets clamped and counted.
-The clip starts at the origin heading +x.
+   limits, unreachable targets clamped and counted, no foot below the ground
+   (:func:`feet_ik_above_ground`).
+The clip starts at the origin heading +x. Before any of it the keypoints are checked
+(:func:`platform.motion.mocap.check_keypoints`: finite, within reach of the origin, no jumps a dog
+cannot make); after it the clip's figures are held to the config's bars (:func:`retarget_failures`).
 """
 
 from __future__ import annotations
@@ -33,9 +36,10 @@ from scipy.ndimage import distance_transform_edt, gaussian_filter1d
 
 from envs.go1 import constants as go1
 from platform.motion.clip import CONTACT_HEIGHT, Clip
-from platform.motion.kinematics import feet_ik, feet_in_world, feet_world_to_trunk
-from platform.motion.mocap import AXES, Keypoints, load_keypoints
-from platform.motion.rotations import matrix_to_quat, yaw_of
+from platform.motion.inputs import read_yaml_mapping
+from platform.motion.kinematics import IKResult, feet_ik, feet_in_world, feet_world_to_trunk
+from platform.motion.mocap import AXES, Keypoints, check_keypoints, load_keypoints
+from platform.motion.rotations import matrix_to_quat, quat_to_matrix, yaw_of
 
 CONFIG_FILE = Path(__file__).resolve().parents[2] / "conf" / "motion" / "retarget.yaml"
 T = TypeVar("T")
@@ -61,12 +65,10 @@ def config_from_mapping(cls: type[T], mapping: Mapping[str, Any] | None, section
 
 def load_section(section: str, path: str | Path | None = None) -> dict[str, Any]:
     """The ``section`` of a YAML config file (default conf/motion/retarget.yaml) as a plain dict."""
-    from omegaconf import OmegaConf
-
     path = Path(path) if path is not None else CONFIG_FILE
-    cfg = OmegaConf.to_container(OmegaConf.load(path), resolve=True)
-    if not isinstance(cfg, dict) or section not in cfg:
-        raise ValueError(f"{path}: has no '{section}' section")
+    cfg = read_yaml_mapping(path, "config", ValueError)
+    if not isinstance(cfg.get(section), dict):
+        raise ValueError(f"config {path}: has no '{section}' section (a mapping of its keys); sections: {', '.join(map(str, cfg)) or 'none'}")
     return dict(cfg[section])
 
 
@@ -106,6 +108,13 @@ class RetargetConfig(SectionConfig):
     foot_rise_s: float = 0.05
     foot_free_band_m: float = 0.02
     swing_clearance_m: float = 0.03
+    stance_hold_radius_m: float = 0.12
+    max_abs_coordinate_m: float = 100.0
+    max_keypoint_speed_mps: float = 30.0
+    max_foot_rmse_m: float = 0.01
+    max_unreachable_fraction: float = 0.02
+    max_joint_limit_violation_rad: float = 0.0
+    min_foot_height_m: float = -0.001
 
     def __post_init__(self) -> None:
         if self.axes not in AXES:
@@ -116,7 +125,9 @@ class RetargetConfig(SectionConfig):
             ids = getattr(self, key)
             if len(ids) != go1.NUM_LEGS or not all(0 <= i < 27 for i in ids):
                 raise ValueError(f"retarget.{key}: needs 4 joint ids in 0..26 (leg order FR FL RR RL), got {ids}")
-        for key in ("scale", "fps", "capture_fps", "stance_speed_mps", "foot_rise_s", "foot_free_band_m"):
+        positive = ("scale", "fps", "capture_fps", "stance_speed_mps", "foot_rise_s", "foot_free_band_m",
+                    "stance_hold_radius_m", "max_abs_coordinate_m", "max_keypoint_speed_mps")
+        for key in positive:
             if not getattr(self, key) > 0:
                 raise ValueError(f"retarget.{key}: must be > 0, got {getattr(self, key)}")
         if not 0.0 <= self.ground_percentile <= 50.0:
@@ -158,12 +169,16 @@ def stance_mask(height: np.ndarray, speed: np.ndarray, threshold: float, stance_
 
 
 def threshold_foot(
-    height: np.ndarray, xy: np.ndarray, stance: np.ndarray, rise_frames: float, free_band: float, clearance: float
+    height: np.ndarray, xy: np.ndarray, stance: np.ndarray, rise_frames: float, free_band: float, clearance: float,
+    hold_radius: float = np.inf,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Foot-height thresholding (Kang et al. 2021) with the stance foot held still, one foot.
 
     height: (T,) captured height above ground (m); xy: (T, 2) horizontal position (m); stance:
-    (T,) bool (:func:`stance_mask`). In stance the height is 0 and xy is the stance phase's median.
+    (T,) bool (:func:`stance_mask`). In stance the height is 0 and xy is the stance phase's median,
+    as long as that lies within ``hold_radius`` m of the captured xy; a captured foot that slides
+    farther (a dog turning on the spot drags its feet round) pulls the held point along at that
+    distance, so the target stays within the leg's reach of the trunk above it.
     Off stance the height rises back to the captured one, h' = w max(h, clearance) with
     w = smoothstep(d / rise_frames), d = frames to the nearest stance frame (C1 in time; a
     swinging foot is at least ``clearance`` m up once the rise is over); the foot leaves its
@@ -180,6 +195,8 @@ def threshold_foot(
     for a, b in zip(edges[0::2], edges[1::2]):  # per stance phase, a few per second
         lock[a:b] = np.median(xy[a:b], axis=0)
     lock = lock[nearest]
+    pull = lock - xy
+    lock = xy + pull * np.minimum(1.0, hold_radius / np.maximum(np.linalg.norm(pull, axis=-1), 1e-12))[:, None]
     h = smoothstep(dist / rise_frames) * np.maximum(height, clearance)
     g = smoothstep((h - CONTACT_HEIGHT) / free_band)
     return h, lock + g[:, None] * (xy - lock)
@@ -266,20 +283,77 @@ def foot_targets(toes: np.ndarray, rot: np.ndarray, cfg: RetargetConfig) -> np.n
             max(1, int(round(cfg.min_phase_s * cfg.fps))),
         )
         height, out[:, leg, :2] = threshold_foot(
-            toes[:, leg, 2], xy[:, leg], stance, cfg.foot_rise_s * cfg.fps, cfg.foot_free_band_m, cfg.swing_clearance_m
+            toes[:, leg, 2], xy[:, leg], stance, cfg.foot_rise_s * cfg.fps, cfg.foot_free_band_m, cfg.swing_clearance_m,
+            cfg.stance_hold_radius_m,
         )
         out[:, leg, 2] = height + go1.FOOT_RADIUS
     return out
 
 
+#: Lifts of a target whose clamped foot lies below the ground (:func:`feet_ik_above_ground`), by the secant
+#: method on the foot's height over the lift; 3 to 5 suffice on the spinning captures of
+#: tests/test_fuzz_motion.py.
+GROUND_LIFTS = 20
+#: Depth below the ground (m) that counts as on it: float round-off of the kinematics.
+GROUND_TOLERANCE_M = 1e-9
+#: Smallest rate at which a clamped foot rises with its target (m/m): caps one lift at 4 times the depth.
+MIN_LIFT_SLOPE = 0.25
+
+
+def feet_ik_above_ground(base_pos: np.ndarray, base_quat: np.ndarray, targets: np.ndarray) -> IKResult:
+    """Joints (T, 12) for world foot-centre targets (T, 4, 3) of a trunk (base_pos (T, 3), base_quat (T, 4)),
+    with no foot sphere below the ground (z = 0) where a small lift of its target avoids it.
+
+    A target out of reach is clamped by the IK (kinematics.leg_ik), and a clamped foot can land below
+    the ground: a clamped abduction keeps the foot's distance from the hip's axis and turns it down, a
+    clamped thigh swings it down in the sagittal plane. Such a target is raised until its foot is on
+    the ground: by the depth divided by the rate at which the foot rose with the last lift (secant
+    method; 1 at first: a reachable foot follows its target), up to GROUND_LIFTS times. A lift that
+    puts the foot above its hip is refused and the next one is half as high: the IK took its other
+    branch there (the leg swung up over the hip), a jump no clip may make. What depth remains is left
+    to the retarget bar. ``reachable`` (T, 4) and ``error`` (T, 4) (m) refer to the targets as given.
+    """
+    ik = feet_ik(feet_world_to_trunk(base_pos, base_quat, targets))
+    joints = ik.joints.reshape(-1, go1.NUM_LEGS, 3).copy()
+    feet = feet_in_world(base_pos, base_quat, ik.joints)
+    lift, slope = np.zeros(feet.shape[:2]), np.ones(feet.shape[:2])  # (T, 4): m added to the target; m/m
+    active = feet[..., 2] - go1.FOOT_RADIUS < -GROUND_TOLERANCE_M
+    hip_z = np.einsum("tj,kj->tk", quat_to_matrix(base_quat)[:, 2], go1.HIP_OFFSETS) + base_pos[:, 2:3]  # (T, 4) m
+    for _ in range(GROUND_LIFTS):
+        if not active.any():
+            break
+        rows = np.flatnonzero(active.any(axis=-1))
+        step = np.where(active[rows], (go1.FOOT_RADIUS - feet[rows, :, 2]) / slope[rows], 0.0)  # (n, 4) m
+        lifted = targets[rows].copy()
+        lifted[..., 2] += lift[rows] + step
+        trial = feet_ik(feet_world_to_trunk(base_pos[rows], base_quat[rows], lifted)).joints
+        trial_feet = feet_in_world(base_pos[rows], base_quat[rows], trial)
+        ok = active[rows] & (trial_feet[..., 2] < hip_z[rows])
+        rate = (trial_feet[..., 2] - feet[rows, :, 2]) / np.where(ok, step, 1.0)
+        kept_joints, kept_feet = joints[rows], feet[rows]
+        kept_joints[ok], kept_feet[ok] = trial.reshape(-1, go1.NUM_LEGS, 3)[ok], trial_feet[ok]
+        joints[rows], feet[rows] = kept_joints, kept_feet
+        lift[rows] += np.where(ok, step, 0.0)
+        slope[rows] = np.where(ok, np.clip(rate, MIN_LIFT_SLOPE, 1.0), 2.0 * slope[rows])
+        active[rows] &= feet[rows, :, 2] - go1.FOOT_RADIUS < -GROUND_TOLERANCE_M
+    error = np.linalg.norm(feet - targets, axis=-1)
+    return IKResult(joints.reshape(-1, go1.NUM_JOINTS), ik.reachable, error)
+
+
 def retarget(keypoints: Keypoints, cfg: RetargetConfig | None = None, name: str | None = None) -> RetargetResult:
-    """Retarget captured keypoints (T0, 27, 3) at keypoints.fps to a Go1 clip at cfg.fps."""
+    """Retarget captured keypoints (T0, 27, 3) at keypoints.fps to a Go1 clip at cfg.fps.
+
+    Keypoints that are non-finite, absurdly far or jumping raise MocapError naming the frame and the
+    keypoint (:func:`platform.motion.mocap.check_keypoints`), before any fitting."""
     cfg = cfg or RetargetConfig()
+    roles = {k: f"shoulder/hip {leg}" for k, leg in zip(cfg.shoulder_ids, go1.LEGS)}
+    roles |= {k: f"toe {leg}" for k, leg in zip(cfg.toe_ids, go1.LEGS)}
+    check_keypoints(keypoints, cfg.max_abs_coordinate_m, cfg.max_keypoint_speed_mps, roles)
     pos = _prepare(keypoints, cfg)
     rot, base_pos = kabsch(go1.HIP_OFFSETS, pos[:, list(cfg.shoulder_ids)])
     base_quat = matrix_to_quat(rot)
     targets = foot_targets(pos[:, list(cfg.toe_ids)], rot, cfg)
-    ik = feet_ik(feet_world_to_trunk(base_pos, base_quat, targets))
+    ik = feet_ik_above_ground(base_pos, base_quat, targets)
     clip = Clip(
         name=name or keypoints.name,
         source="mocap",
@@ -310,7 +384,29 @@ def retarget_metrics(clip: Clip, targets: np.ndarray, reachable: np.ndarray) -> 
     }
 
 
+#: metric -> (config bar, the bar's sense: the metric must be at most / at least the bar)
+BARS: dict[str, tuple[str, str]] = {
+    "foot_rmse_m": ("max_foot_rmse_m", "at most"),
+    "unreachable_fraction": ("max_unreachable_fraction", "at most"),
+    "max_joint_limit_violation_rad": ("max_joint_limit_violation_rad", "at most"),
+    "min_foot_height_m": ("min_foot_height_m", "at least"),
+}
+
+
+def retarget_failures(metrics: Mapping[str, float | int], cfg: RetargetConfig) -> list[str]:
+    """The retarget figures that miss their bar in ``cfg`` (a non-finite figure misses every bar), each as
+    'name value (allowed: at most/at least bar)'; empty when the clip meets them all."""
+    failures = []
+    for name, (key, sense) in BARS.items():
+        value, bar = float(metrics[name]), float(getattr(cfg, key))
+        ok = value <= bar if sense == "at most" else value >= bar
+        if not (ok and np.isfinite(value)):
+            failures.append(f"{name} {value:.6g} (allowed: {sense} {bar:g})")
+    return failures
+
+
 def retarget_file(path: str | Path, cfg: RetargetConfig | None = None) -> RetargetResult:
     """Load a ``*_joint_pos.txt`` capture and retarget it."""
     cfg = cfg or RetargetConfig()
-    return retarget(load_keypoints(path, axes=cfg.axes, fps=cfg.capture_fps), cfg)
+    keypoints = load_keypoints(path, axes=cfg.axes, fps=cfg.capture_fps)
+    return retarget(dataclasses.replace(keypoints, name=str(path)), cfg, name=keypoints.name)

@@ -31,6 +31,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import itertools
+import math
 from pathlib import Path
 from typing import Any
 
@@ -418,8 +419,8 @@ def parse_script(script: str, allowed_states: list[str], allowed_skills: list[st
             seconds = float(secs)
         except ValueError:
             raise CommandError(f"command script: {raw!r} needs STATE:SECONDS with a number of seconds") from None
-        if seconds <= 0:
-            raise CommandError(f"command script: {raw!r}: seconds must be > 0")
+        if not (math.isfinite(seconds) and seconds > 0):
+            raise CommandError(f"command script: {raw!r}: seconds must be a finite number > 0, got {secs}")
         items.append((name, seconds))
     if not items:
         raise CommandError("command script: empty; e.g. 'stand:2,slow:3,fast:4,fast-left:3,stand:2,kick,jump'")
@@ -472,6 +473,11 @@ def synthesize(library: MotionLibrary, script: str, seed: int = 0, max_seconds: 
             one_step()
             while not sm.skill_done:
                 one_step()
+    if len(frames) < 2:
+        raise CommandError(
+            f"command script {script!r}: lasts {len(frames)} frame(s) at {sm.fps:g} Hz; a reference needs at least 2 "
+            f"({2 / sm.fps:g} s)"
+        )
     arr = np.stack(frames)
     vel = _state_velocity(library)
     base = _frames_clip(arr, sm.fps)
