@@ -4,6 +4,7 @@ Menagerie's Go1 and its JSON, and bad models refused in one line."""
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import subprocess
@@ -15,7 +16,8 @@ import numpy as np
 import pytest
 
 from platform.bench.__main__ import SUITES
-from platform.bench.sim2sim import main, randomization_preset, set_ground_friction, trial_models
+from platform.bench.sim2sim import (FOOT_FIELDS, main, model_differences, models_under_test, prepared_robot,
+                                   randomization_preset, set_ground_friction, trial_models)
 from platform.deploy.batch import BatchedController, BatchedMujocoRobots, load_robot
 from platform.deploy.controller import joint_targets
 from platform.deploy.controller import Controller, place_at_reference
@@ -108,6 +110,39 @@ def test_paper_randomization_maps_onto_menagerie(tiny_policy_dir: Path, menageri
         assert feet and 0.4 <= mu <= 1.2 and all(data.contact.friction[i, 0] == pytest.approx(mu) for i in feet)
     set_ground_friction(models[0], floor, 0.4)
     assert models[0].geom_friction[mujoco.mj_name2id(models[0], mujoco.mjtObj.mjOBJ_GEOM, "FR"), 0] == 0.4
+
+
+def test_robust_randomization_scales_menageries_own_joint_damping(tiny_policy_dir: Path, menagerie: Path) -> None:
+    """The training's joint-damping draws act on the model's own damping (Menagerie: 2 on thigh and calf, 1 on the
+    abduction), joint by joint, within x [0.5, 2.5]; the trunk's free joint keeps its own."""
+    spec = load_spec(tiny_policy_dir)
+    robot = load_robot(menagerie, spec.joint_names, spec.torque_limits)
+    models, notes = trial_models(robot, randomization_preset("robust"), None, 4, np.random.default_rng(0))
+    nominal = robot.model.dof_damping[robot.qvel_j]
+    assert sorted(set(nominal.tolist())) == [1.0, 2.0] and notes["joint_damping_scale"] == [0.5, 2.5]
+    for m in models:
+        ratio = m.dof_damping[robot.qvel_j] / nominal
+        assert np.all((ratio >= 0.5) & (ratio <= 2.5)) and np.unique(ratio).size == 12
+        assert np.array_equal(m.dof_damping[:6], robot.model.dof_damping[:6])
+
+
+def test_ablation_names_menageries_differences_and_undoes_them(tiny_policy_dir: Path, menagerie: Path) -> None:
+    """Menagerie differs from the project's model in joint damping, friction cone and foot contacts (not in armature
+    or frictionloss); each edit sets those fields to the project's values, by joint and foot name."""
+    spec = load_spec(tiny_policy_dir)
+    muts = models_under_test(spec, menagerie)
+    train, other = (prepared_robot(muts[k], spec, 0.0) for k in ("train", "other"))
+    edits = model_differences(train, other)
+    assert {"joint_damping", "friction_cone", "foot_contact", "all_of_the_above"} <= set(edits)
+    assert "joint_armature" not in edits and "joint_frictionloss" not in edits
+    model = copy.copy(other.model)
+    edits["all_of_the_above"](model)
+    assert np.array_equal(model.dof_damping[other.qvel_j], train.model.dof_damping[train.qvel_j])
+    assert model.opt.cone == train.model.opt.cone and model.opt.impratio == train.model.opt.impratio
+    for field in FOOT_FIELDS:
+        assert np.array_equal(getattr(model, field)[other._find_feet()], getattr(train.model, field)[train._find_feet()]), field
+    assert not np.array_equal(other.model.dof_damping[other.qvel_j], train.model.dof_damping[train.qvel_j])  # the source is kept
+    assert not model_differences(train, train)
 
 
 def test_sim2sim_on_menagerie_reports_both_models(tiny_policy_dir: Path, menagerie: Path, tmp_path: Path,

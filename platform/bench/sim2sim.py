@@ -37,6 +37,11 @@ and its limit, scaled: the same as kp, kd and the torque limits x s), ground fri
 above, on every trial), and the training's pushes (conf/randomization/paper.yaml ``push``: up to 30 N and 5 N m,
 every 2-6 s); one JSON line per setting, then PATH.json (every row) and PATH.png (success and falls per setting,
 one line per model). ``--out`` alone writes the single run's JSON there.
+
+``--ablate --out PATH.json``: which difference between the models costs what. The other model runs as it is, then
+with each of its differences from the project's model set to the project's value, one at a time, then all at once
+(leg joints' damping, armature, frictionloss; friction cone and impedance ratio; solver options; the foot geoms'
+contact fields: only those that differ); PATH.json holds every row, PATH.png their figures as bars.
 """
 
 from __future__ import annotations
@@ -54,8 +59,9 @@ from typing import Any, Callable, Sequence
 import mujoco
 import numpy as np
 import yaml
+from omegaconf import OmegaConf
 
-from envs.config import ConfigError, NoiseConfig, RandomizationConfig, parse
+from envs.config import ConfigError, NoiseConfig, RandomizationConfig, compose_config, parse
 from envs.go1.robot import apply_config
 from envs.robot_state import DQ_J, OMEGA, Q_J, R_G, gravity_in_trunk, velocity_in_yaw_frame
 from envs.tasks.randomization import Pushes, sample_domain
@@ -228,7 +234,8 @@ def randomization_preset(name: str) -> RandomizationConfig:
     path = RANDOMIZATION_DIR / f"{name}.yaml"
     if not path.is_file():
         raise ConfigError(f"--randomization {name!r}: no preset {path}; allowed: {sorted(p.stem for p in RANDOMIZATION_DIR.glob('*.yaml'))}")
-    return parse(yaml.safe_load(path.read_text()), RandomizationConfig, "randomization")
+    node = compose_config([f"randomization={name}"]).randomization  # Hydra resolves the preset's defaults list
+    return parse(OmegaConf.to_container(node, resolve=True), RandomizationConfig, "randomization")
 
 
 def observation_noise(noise: NoiseConfig, spec: PolicySpec, seed: int) -> Callable[[np.ndarray], None] | None:
@@ -432,6 +439,79 @@ def throughput(ctx: RunContext, seconds: float, settings: int) -> dict[str, floa
     return {"seconds": round(seconds, 2), "trials_per_s": round(trials / seconds, 3), "robot_seconds_per_s": round(robot_s / seconds, 1)}
 
 
+# --- ablation: which difference between the models costs what ------------------------------------------
+
+#: the solver options of mjOption that the ablation's "solver" difference sets to the project model's
+SOLVER_OPTIONS = ("integrator", "solver", "iterations", "ls_iterations", "tolerance", "noslip_iterations")
+#: the contact fields of the foot geoms that the "foot_contact" difference sets to the project model's
+FOOT_FIELDS = ("geom_condim", "geom_solimp", "geom_solref", "geom_margin", "geom_gap", "geom_friction", "geom_priority")
+
+
+def model_differences(train: MujocoRobot, other: MujocoRobot) -> dict[str, Callable[[mujoco.MjModel], None]]:
+    """Each way ``other``'s model differs from the project's, as an edit that sets it to the project's value: the
+    leg joints' damping, armature and frictionloss (joint by joint, by name), the friction cone and its impedance
+    ratio, the solver options, the foot geoms' contact fields (foot by foot); only the differences there are.
+    What no edit reaches (bodies' inertias, the collision shapes) is what remains with every edit applied."""
+    tm, om = train.model, other.model
+    edits: dict[str, Callable[[mujoco.MjModel], None]] = {}
+
+    def dof_field(field: str) -> None:
+        value = getattr(tm, field)[train.qvel_j].copy()
+        if not np.allclose(getattr(om, field)[other.qvel_j], value):
+            edits[field.replace("dof_", "joint_")] = lambda m: getattr(m, field).__setitem__(other.qvel_j, value)
+
+    for field in ("dof_damping", "dof_armature", "dof_frictionloss"):
+        dof_field(field)
+    cone = (int(tm.opt.cone), float(tm.opt.impratio))
+    if cone != (int(om.opt.cone), float(om.opt.impratio)):
+        edits["friction_cone"] = lambda m: (setattr(m.opt, "cone", cone[0]), setattr(m.opt, "impratio", cone[1]))
+    solver = {k: getattr(tm.opt, k) for k in SOLVER_OPTIONS}
+    if any(getattr(om.opt, k) != v for k, v in solver.items()):
+        edits["solver"] = lambda m: [setattr(m.opt, k, v) for k, v in solver.items()]
+    tf, of = train._find_feet(), other._find_feet()
+    feet = {f: getattr(tm, f)[tf].copy() for f in FOOT_FIELDS}
+    if any(not np.array_equal(getattr(om, f)[of], v) for f, v in feet.items()):
+        edits["foot_contact"] = lambda m: [getattr(m, f).__setitem__(of, v) for f, v in feet.items()]
+    if len(edits) > 1:
+        every = list(edits.values())
+        edits["all_of_the_above"] = lambda m: [edit(m) for edit in every]
+    return edits
+
+
+def run_ablation(ctx: RunContext, muts: dict[str, ModelUnderTest]) -> list[dict[str, Any]]:
+    """The project's model, the other as it is, then the other with each difference set to the project's value
+    (one row each, and all of them at once): ``{"setting", "models": {name: figures}}`` per row."""
+    train, other = (prepared_robot(muts[k], ctx.spec, ctx.latency_ms) for k in ("train", "other"))
+    rows = [{"setting": "project model", "models": {"train": run_model(ctx, muts["train"], Setting("project model"))}},
+            {"setting": "other model", "models": {"other": run_model(ctx, muts["other"], Setting("other model"))}}]
+    for name, edit in model_differences(train, other).items():
+        mut = dataclasses.replace(muts["other"], configure=edit)
+        rows.append({"setting": f"other, {name} as ours", "models": {"other": run_model(ctx, mut, Setting(name))}})
+    return rows
+
+
+def plot_ablation(rows: list[dict[str, Any]], trials: int, path: Path) -> Path:
+    """Velocity RMSE, fall rate and skill success per ablation row (bars); written whole."""
+    from evals.figures import save_figure  # noqa: PLC0415 (first: it selects the Agg backend)
+
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    figures = [next(iter(r["models"].values())) for r in rows]
+    panels = [("velocity_rmse_mps", "velocity RMSE (m/s)"), ("joint_rmse_rad", "joint RMSE (rad)"), ("falls", "fall rate"),
+              ("kick_success", "kick success"), ("jump_success", "jump success")]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.6 * len(panels), 4.2), sharey=False)
+    y = np.arange(len(rows))
+    for ax, (key, label) in zip(axes, panels):
+        values = [(f[key] / trials if key.endswith("_success") else f[key]) if f.get(key) is not None else np.nan for f in figures]
+        ax.barh(y, values, color=["tab:green"] + ["tab:blue"] * (len(rows) - 1))
+        ax.set(title=label, yticks=y, yticklabels=[r["setting"] for r in rows] if ax is axes[0] else [])
+        ax.invert_yaxis()
+        ax.grid(axis="x", alpha=0.3)
+    fig.suptitle(f"what the other model's differences cost ({trials} trials per scenario)")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
 # --- output -------------------------------------------------------------------------------------------
 
 SUMMARY = ("falls", "velocity_rmse_mps", "joint_rmse_rad", "kick_success", "jump_success")
@@ -496,11 +576,13 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
     p.add_argument("--trials", type=int, default=100, help="trials per scenario and model (default 100)")
     p.add_argument("--seed", type=int, default=0, help="seed of the randomization draws, pushes and noise")
     p.add_argument("--latency-ms", type=float, default=0.0, help="the action reaches the motors this much later (ms)")
-    p.add_argument("--randomization", default="none", help="conf/randomization preset: none (default) or paper")
+    p.add_argument("--randomization", default="none", help="conf/randomization preset: none (default), paper or robust")
     p.add_argument("--locomotion", default=None,
                    help="';'-separated command scripts instead of conf/evaluate.yaml's locomotion scenarios")
     p.add_argument("--sweep", action="store_true", help="the robustness sweep (latency, motor strength, friction, push); needs --out")
-    p.add_argument("--out", type=Path, default=None, help="write the JSON here (the sweep: every row, and PATH.png)")
+    p.add_argument("--ablate", action="store_true",
+                   help="the other model with each of its differences from ours set to ours, one at a time; needs --out")
+    p.add_argument("--out", type=Path, default=None, help="write the JSON here (the sweep, the ablation: every row, and PATH.png)")
     p.add_argument("--threads", type=int, default=1, help="MuJoCo's stepping threads (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress lines on stderr")
     args = p.parse_args(list(argv))
@@ -508,8 +590,10 @@ def _parse(argv: Sequence[str]) -> argparse.Namespace:
         p.error(f"--trials and --threads must be >= 1, got {args.trials}, {args.threads}")
     if not (np.isfinite(args.latency_ms) and args.latency_ms >= 0):
         p.error(f"--latency-ms must be >= 0, got {args.latency_ms}")
-    if args.sweep and args.out is None:
-        p.error("--sweep writes its rows and plot next to --out PATH.json: give --out")
+    if (args.sweep or args.ablate) and args.out is None:
+        p.error("--sweep and --ablate write their rows and plot next to --out PATH.json: give --out")
+    if args.sweep and args.ablate:
+        p.error("--sweep and --ablate are two runs: give one")
     return args
 
 
@@ -545,6 +629,15 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
     header = {"suite": "sim2sim", "policy": str(ctx.spec.root), "trials": ctx.trials, "seed": ctx.seed,
               "randomization": args.randomization, "threads": ctx.threads, **thresholds(ctx.criteria),
               "scenarios": {c.name: c.script for c in ctx.cases}}
+    if args.ablate:
+        rows = [finite(header | row) for row in run_ablation(ctx, muts)]
+        for row in rows:
+            print(_line(row), file=sys.stderr)
+        result = finite(header | {"rows": rows} | {"seconds": round(time.perf_counter() - start, 2)} | clock.figures())
+        _write_json(args.out, result)
+        plot_ablation(rows, ctx.trials, args.out.with_suffix(".png"))
+        print(json.dumps(result))
+        return result
     if not args.sweep:
         result = finite(header | run_setting(ctx, muts, Setting()) | throughput(ctx, time.perf_counter() - start, 1) | clock.figures())
         if args.out is not None:
