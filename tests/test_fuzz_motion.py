@@ -210,6 +210,7 @@ CASES: list[Case] = [
     ("synth-inf", lambda t, m, lib, mp: _synth(lib, t, "stand:inf"), r"'stand:inf': seconds must be a finite number > 0, got inf"),
     ("synth-nan", lambda t, m, lib, mp: _synth(lib, t, "stand:nan"), r"'stand:nan': seconds must be a finite number > 0"),
     ("synth-negative", lambda t, m, lib, mp: _synth(lib, t, "stand:-1"), r"'stand:-1': seconds must be a finite number > 0, got -1"),
+    ("synth-huge", lambda t, m, lib, mp: _synth(lib, t, "stand:1e308"), r"holds its states for 1e\+308 s; allowed: at most max_seconds=600 s"),
     ("synth-no-frames", lambda t, m, lib, mp: _synth(lib, t, "stand:0.001"), r"lasts 0 frame\(s\) at 100 Hz; a reference needs at least 2"),
     ("synth-empty", lambda t, m, lib, mp: _synth(lib, t, " , "), r"command script: empty; e.g."),
     ("synth-unknown-state", lambda t, m, lib, mp: _synth(lib, t, "gallop:2"), r"unknown command 'gallop' .*allowed: states stand, .*slow.* and skills kick"),
@@ -222,6 +223,8 @@ CASES: list[Case] = [
     ("graph-not-utf8", lambda t, m, lib, mp: _synth(_library_with_graph(t, b'{"a": "\xff"}'), t, "stand:1"), r"graph.json: line 1: not UTF-8 text \(byte 0xff at offset 7\)"),
     ("graph-not-json", lambda t, m, lib, mp: _synth(_library_with_graph(t, b"{states"), t, "stand:1"), r"graph.json: not valid JSON"),
     ("graph-list", lambda t, m, lib, mp: _synth(_library_with_graph(t, b"[]"), t, "stand:1"), r"graph.json: holds a JSON list; expected an object"),
+    ("graph-flag-string", lambda t, m, lib, mp: _synth(_library_with_graph(t, b'{"states": {}, "transitions": {}, "skills": {}, "clips": {"a": {"file": "a.npz", "from_data": "false"}}}'), t, "stand:1"),
+     r"clip 'a' field 'from_data' is 'false'; allowed: true, false"),
     ("graph-clip-entry", lambda t, m, lib, mp: _synth(_library_with_graph(t, b'{"states": {}, "transitions": {}, "skills": {}, "clips": {"a": 1}}'), t, "stand:1"),
      r"clip 'a' has no field 'file'"),
 ]

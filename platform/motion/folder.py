@@ -95,6 +95,9 @@ def load_library(path: Path) -> MotionLibrary:
     for name, entry in graph["clips"].items():
         if not isinstance(entry, dict) or not isinstance(entry.get("file"), str):
             raise LibraryError(f"library {root / GRAPH_FILE}: clip '{name}' has no field 'file' (the clip's path in the folder)")
+        for flag in ("from_data", "loop"):
+            if flag in entry and not isinstance(entry[flag], bool):
+                raise LibraryError(f"library {root / GRAPH_FILE}: clip '{name}' field '{flag}' is {entry[flag]!r}; allowed: true, false")
         clip = clip_format.load(root / entry["file"])
         clips[name] = dataclasses.replace(clip, name=name, skill=entry.get("skill", clip.skill))
     for field in ("states", "transitions", "skills"):

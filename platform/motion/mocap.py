@@ -125,7 +125,7 @@ def check_keypoints(keypoints: Keypoints, max_abs_m: float, max_speed_mps: float
         t, k = (int(i) for i in np.argwhere(far)[0])
         raise MocapError(
             f"{where}: frame {t}, {label(k)}: coordinate {np.abs(pos[t, k]).max():.4g} m from the origin; "
-            f"allowed: within {max_abs_m:g} m ({int(far.sum())} such values)"
+            f"allowed: within {max_abs_m:g} m ({int(far.sum())} keypoint(s) beyond it in all)"
         )
     speed = np.linalg.norm(np.diff(pos, axis=0), axis=-1) * keypoints.fps  # (T - 1, 27) m/s
     fast = speed > max_speed_mps
@@ -133,7 +133,7 @@ def check_keypoints(keypoints: Keypoints, max_abs_m: float, max_speed_mps: float
         t, k = (int(i) for i in np.argwhere(fast)[0])
         raise MocapError(
             f"{where}: frame {t + 1}, {label(k)}: jumps {speed[t, k] / keypoints.fps:.4g} m from frame {t} "
-            f"({speed[t, k]:.4g} m/s); allowed: at most {max_speed_mps:g} m/s ({int(fast.sum())} such jumps)"
+            f"({speed[t, k]:.4g} m/s); allowed: at most {max_speed_mps:g} m/s ({int(fast.sum())} jump(s) in all)"
         )
 
 

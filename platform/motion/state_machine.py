@@ -452,6 +452,9 @@ def synthesize(library: MotionLibrary, script: str, seed: int = 0, max_seconds: 
     """
     sm = StateMachine(library, seed=seed)
     items = parse_script(script, list(library.states), list(library.skills))
+    held = sum(seconds for _, seconds in items if seconds is not None)
+    if held > max_seconds:
+        raise CommandError(f"command script: holds its states for {held:g} s; allowed: at most max_seconds={max_seconds:g} s")
     frames: list[np.ndarray] = []
     labels: dict[str, list[Any]] = {"clip": [], "label": [], "command": [], "source": []}
     limit = int(max_seconds * sm.fps)
