@@ -29,3 +29,6 @@ hydra:
     subdir: ${hydra.job.num}_${hydra.job.override_dirname}
   job:
     chdir: false
+  callbacks:
+    check_before_run:  # the training's checks before Hydra writes into the run folder (platform/train.py)
+      _target_: platform.train.CheckBeforeRun

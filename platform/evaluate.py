@@ -12,6 +12,9 @@
     python -m platform.evaluate curve RUN_DIR
         RUN_DIR/learning_curve.png from its metrics.jsonl (a run still training too): training and evaluation
         figures, per-skill curves, the trials from stand (platform/learning/curves.py)
+
+Bad input (an unknown key or option, a value out of range, a run folder that does not exist) prints one line and
+exits 1 (platform.cli; PLATFORM_TRACEBACK=1 shows the traceback).
 """
 
 from __future__ import annotations
@@ -29,12 +32,28 @@ CONF = REPO / "conf"
 
 
 def compose(overrides: Sequence[str] = ()) -> DictConfig:
-    """conf/evaluate.yaml with Hydra overrides (e.g. ``runs=[a,b]``, ``predictability.hidden=256``)."""
+    """conf/evaluate.yaml with Hydra overrides (e.g. ``runs=[a,b]``, ``predictability.hidden=256``), checked
+    (:func:`check_report_config`)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
 
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3", job_name="evaluate"):
-        return hydra_compose(config_name="evaluate", overrides=list(overrides))
+        cfg = hydra_compose(config_name="evaluate", overrides=list(overrides))
+    check_report_config(cfg)
+    return cfg
+
+
+def check_report_config(cfg: DictConfig) -> None:
+    """Mandatory values given, every number finite, the run folders there, the counts >= 1 (ConfigError naming the key)."""
+    from platform.learning.config import ConfigError, check_finite, check_mandatory
+
+    check_mandatory(cfg)
+    check_finite(cfg)
+    for i, run in enumerate(cfg.get("runs") or ()):
+        if not Path(str(run)).is_dir():
+            raise ConfigError(f"runs[{i}]={run}: no such run folder")
+    if not int(cfg.get("num_envs", 1)) >= 1:
+        raise ConfigError(f"num_envs={cfg.num_envs} must be >= 1 (parallel episodes per policy, scenario and seed)")
 
 
 def report(overrides: Sequence[str]) -> dict[str, Any]:
@@ -122,10 +141,19 @@ def curve(argv: Sequence[str]) -> Path:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from platform.cli import bad_input_as_one_line, config_errors
+    from platform.learning.checkpoint import CheckpointError
+
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in ("-h", "--help"):
         print(__doc__)
         return 0
+    with bad_input_as_one_line("python -m platform.evaluate", (ValueError, FileNotFoundError, CheckpointError, *config_errors())):
+        _dispatch(argv)
+    return 0
+
+
+def _dispatch(argv: list[str]) -> None:
     if argv and argv[0] == "predictability":
         predictability(argv[1:])
     elif argv and argv[0] == "predictability-search":
@@ -136,7 +164,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         curve(argv[1:])
     else:
         report(argv)
-    return 0
 
 
 if __name__ == "__main__":

@@ -217,9 +217,9 @@ def test_tail_average_is_the_mean_of_the_moving_average_from_swa_start_on(tmp_pa
     for n in names:
         torch.testing.assert_close(offline[n], swa[n])
     assert sorted(p.name for p in run_dir.glob("checkpoints/*.pt")) == [f"ckpt_00000{i}.pt" for i in (1, 2, 3, 4)]
-    with pytest.raises(CheckpointError, match="new folder"):
+    with pytest.raises(SystemExit, match="python -m platform.evaluate: error: .*new folder"):  # one line
         evaluate_main(["average", str(run_dir), "--from", "2", "--out", str(run_dir)])
-    with pytest.raises(CheckpointError, match="between iterations 7"):
+    with pytest.raises(SystemExit, match="between iterations 7"):
         evaluate_main(["average", str(run_dir), "--from", "7", "--out", str(tmp_path / "none")])
 
 

@@ -23,3 +23,4 @@ skills_every: 0  # > 0: every this many iterations, trainer.skills_trials kick a
 skills_trials: 32
 learning_curve: true  # when the run ends, <run_dir>/learning_curve.png (platform/learning/curves.py; python -m platform.evaluate curve RUN draws it any time)
 eval_weights: auto  # the weights eval_every's episodes and the videos run: auto (what load_run and the bench commands load: the tail average once it holds an update, else model_ema where kept, else the live weights) | live | ema | swa (before the tail average starts: as auto); logged per evaluation as eval/weights
+max_skipped_iterations: 5  # iterations in a row whose every PPO gradient step is skipped (a non-finite loss or gradient: a diverged run) before training stops with an error instead of spending its budget

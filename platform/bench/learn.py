@@ -11,7 +11,10 @@ robot falls or drifts; ``--protocol clip-end`` ends the episode at the clip's la
 (mean episode ~2.1 s: the figures of runs before 2026-12-15 06:50 UTC).
 Writes <run_dir>/learning_curve.png and <run_dir>/bench_learn.json; the last line printed is a
 JSON object with frames, fall_rate, velocity_rmse_mps, joint_rmse_rad, posture_rmse_rad,
-mean_reward. ``--eval-only RUN_DIR`` skips training and evaluates an existing run.
+mean_reward. ``--eval-only RUN_DIR`` skips training and evaluates an existing run; its overrides change what the
+evaluation may change (EVALUATION: the robot model and gains, randomization, episode ends, threads, e.g.
+``robot.mjcf=OTHER.xml``) and refuse the rest by name (the trained policy, its task and training stay the run's); a
+path that does not exist is an error naming it.
 """
 
 from __future__ import annotations
@@ -26,7 +29,9 @@ from hydra import compose, initialize_config_dir
 
 from envs.go1 import constants as go1
 from platform import keys
-from platform.learning.checkpoint import WEIGHTS, load_run, make_policy_env
+from platform.learning.checkpoint import WEIGHTS, LoadedRun, load_run, make_policy_env
+from platform.learning.config import check_whole_config
+from platform.learning.resume import apply_changes, override_keys
 from platform.learning.sampler import load_training_clips, skill_weighted_clips
 from platform.learning.curves import plot_curve
 from platform.learning.trainer import train
@@ -34,6 +39,8 @@ from platform.files import written_whole
 
 REPO = Path(__file__).resolve().parents[2]
 PROTOCOLS = ("continue", "clip-end")
+#: what an --eval-only override may change: the world the trained policy is evaluated in, not the policy
+EVALUATION = ("robot", "randomization", "task.termination", "env.threads", "env.torch_threads")
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
@@ -59,17 +66,36 @@ def _parse(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--protocol", default="continue", choices=PROTOCOLS,
                    help="continue: a transition runs on into its end state's loop for the whole episode (default); "
                         "clip-end: the episode ends at the clip's last frame")
-    p.add_argument("overrides", nargs="*", help="extra Hydra overrides for training")
+    p.add_argument("overrides", nargs="*", help="extra Hydra overrides for training; with --eval-only, changes of the run's "
+                                                "config for the evaluation (robot.*, randomization.*, task.termination.*, env.threads)")
     return p.parse_args(argv)
+
+
+def _compose(overrides: list[str]):  # noqa: ANN202 (DictConfig)
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        return compose("config", overrides=overrides)
 
 
 def _train(args: argparse.Namespace) -> Path:
     run_dir = args.run_dir or REPO / "runs" / "bench_learn" / time.strftime("%Y-%m-%d_%H-%M-%S")
     overrides = [f"+exp={args.exp}", f"trainer.max_minutes={args.minutes}", "trainer.total_frames=1000000000000",
                  f"seed={args.seed}", "logger=none", "trainer.eval_every=50", *args.overrides]
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
-        cfg = compose("config", overrides=overrides)
-    return train(cfg, run_dir=run_dir)
+    return train(_compose(overrides), run_dir=run_dir)
+
+
+def with_overrides(run: LoadedRun, overrides: list[str]) -> LoadedRun:
+    """The run with ``overrides`` (Hydra's syntax, as on the training command line) applied to its config where an
+    evaluation may change them (EVALUATION), checked (a path that does not exist is an error naming it); a
+    ConfigError names any other key."""
+    if not overrides:
+        return run
+    cfg = apply_changes(run.cfg, _compose(overrides), override_keys(overrides), EVALUATION, f"--eval-only {run.path.parents[1]}")
+    check_whole_config(cfg)
+    from envs.config import parse_env_settings
+
+    parse_env_settings(cfg)
+    run.cfg = cfg
+    return run
 
 
 METRICS = ("fall_rate", "velocity_rmse_mps", "joint_rmse_rad", "posture_rmse_rad", "mean_reward")
@@ -85,16 +111,17 @@ def _zero_action(td):  # noqa: ANN001, ANN202
 
 def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str | None = None,
              replay_baseline: bool = False, which: str = "last", weights: str = "auto",
-             protocol: str = "continue", library: Path | None = None) -> dict[str, float]:
+             protocol: str = "continue", library: Path | None = None, overrides: list[str] | None = None) -> dict[str, float]:
     """Tracking metrics of the run's checkpoint ``which`` (its ``weights``, see load_run): ``episodes`` RSI
     episodes on its training clips (only those of ``skill`` when given: the locomotion figures of a
     multi-skill run). With ``replay_baseline`` the same episodes (same seed) again with action 0, as ``replay_<metric>``:
     in residual action mode that is the reference replayed through the PD loop, the bar a policy
-    has to beat. ``protocol``: module docstring; ``library``: a motion library folder instead of the run's."""
+    has to beat. ``protocol``: module docstring; ``library``: a motion library folder instead of the run's;
+    ``overrides``: changes of the run's config (:func:`with_overrides`)."""
     from evals.metrics import tracking_metrics
     from evals.rollout import run_tracking
 
-    run = load_run(run_dir, which, weights)
+    run = with_overrides(load_run(run_dir, which, weights), list(overrides or ()))
     torch.set_num_threads(int(run.cfg.trainer.get("torch_threads", 1) or 1))  # see README: threads
     skill_weights = {skill: 1.0} if skill else run.cfg.trainer.skill_weights
     if library is not None:
@@ -128,7 +155,7 @@ def main(argv: list[str]) -> None:
     if args.eval_only is None and (args.which != "last" or args.weights != "auto"):
         raise SystemExit("--which and --weights choose what --eval-only evaluates; a training run is evaluated at its end")
     result = evaluate(Path(run_dir), args.episodes, args.seconds, args.seed, args.eval_skill, args.replay_baseline,
-                      args.which, args.weights, args.protocol, args.library)
+                      args.which, args.weights, args.protocol, args.library, args.overrides if args.eval_only else None)
     plot_curve(Path(run_dir))
     name = "bench_learn" + (f"_{args.eval_skill}" if args.eval_skill else "")
     name += {"last": "", "best": "_best"}.get(args.which, f"_it{args.which}") + (f"_{args.weights}" if args.weights != "auto" else "")

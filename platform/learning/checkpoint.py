@@ -13,6 +13,7 @@ CHECKPOINT_TYPES; a file carrying anything else is refused (RefusedCheckpoint), 
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import random
@@ -63,12 +64,23 @@ def list_checkpoints(run_dir: Path) -> list[Path]:
 
 
 def save_checkpoint(run_dir: Path, state: dict[str, Any], iteration: int, keep: int) -> Path:
-    """Writes state whole (platform.files.written_whole), then prunes to the newest ``keep`` files."""
+    """Writes state whole (platform.files.written_whole), then prunes to the newest ``keep`` files.
+
+    A full disk (ENOSPC, or a quota: EDQUOT) raises CheckpointError naming the file; the temp file is removed
+    and the older checkpoints are left as they were (pruning comes only after a whole write)."""
     d = checkpoint_dir(run_dir)
     d.mkdir(parents=True, exist_ok=True)
     path = d / f"ckpt_{iteration:06d}.pt"
-    with written_whole(path, ".pt.tmp") as tmp:
-        torch.save(state, tmp)
+    try:
+        # through a Python file object: a failed write raises OSError with its errno (torch's own writer does not)
+        with written_whole(path, ".pt.tmp") as tmp, open(tmp, "wb") as f:
+            torch.save(state, f)
+    except OSError as err:
+        if err.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        kept = [p.name for p in list_checkpoints(run_dir)]
+        raise CheckpointError(f"checkpoint {path}: no space left on the device ({errno.errorcode[err.errno]}); "
+                              f"nothing of it was kept, the older checkpoints are intact: {kept}") from None
     for old in list_checkpoints(run_dir)[:-keep]:
         old.unlink(missing_ok=True)
     return path

@@ -1,17 +1,23 @@
-"""Typed schemas of the learning config groups (model/, algo/, logger/, trainer/).
+"""Typed schemas of the learning config groups (model/, algo/, logger/, trainer/), and the checks of the whole config.
 
 Each Hydra node is merged into its dataclass schema, so an unknown key or a value of the wrong
-type is an error naming the key (OmegaConf's message), and impossible values are checked here
-with a message naming the key and what is allowed.
+type is an error naming the key (with the allowed keys, or the type), and impossible values are checked
+here with a message naming the key and what is allowed. :func:`check_whole_config` checks what no one
+group's schema sees: every number of the config is finite, every mandatory value is given, and the
+files and folders the config names exist.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
 from typing import Any
 
 from omegaconf import DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
+
+REPO = Path(__file__).resolve().parents[2]
 
 
 class ConfigError(ValueError):
@@ -104,6 +110,7 @@ class TrainerConfig:
     skills_trials: int = 32  # trials per skill at each skills_every
     learning_curve: bool = True  # draw <run_dir>/learning_curve.png when the run ends (platform/learning/curves.py)
     eval_weights: str = "auto"  # the weights the periodic evaluation and videos run: auto (what load_run loads: swa, else ema, else live) | live | ema | swa
+    max_skipped_iterations: int = 5  # iterations in a row whose every PPO gradient step is skipped (a non-finite loss or gradient) before training stops with TrainingDiverged
 
 
 SCHEMAS: dict[str, type] = {
@@ -128,8 +135,21 @@ _CHOICES: dict[tuple[str, str], tuple[str, ...]] = {
 
 _POSITIVE: dict[str, tuple[str, ...]] = {
     "model": ("hidden_size", "num_layers", "std_init", "std_final"),
-    "algo": ("epochs", "minibatches", "lr", "desired_kl", "max_grad_norm"),
-    "trainer": ("total_frames", "rollout_steps", "checkpoint_every", "keep_checkpoints", "eval_envs", "eval_steps", "skills_trials"),
+    "algo": ("epochs", "minibatches", "lr", "desired_kl", "max_grad_norm", "clip_epsilon", "critic_coeff", "lr_min"),
+    "logger": ("video_steps", "video_width", "video_height"),
+    "trainer": ("total_frames", "rollout_steps", "checkpoint_every", "keep_checkpoints", "eval_envs", "eval_steps", "skills_trials",
+                "max_skipped_iterations"),
+}
+
+_NOT_NEGATIVE: dict[str, tuple[str, ...]] = {  # 0 means off (a cadence), the machine's own setting (threads), or none
+    "algo": ("entropy_coeff",),
+    "logger": ("video_every",),
+    "trainer": ("eval_every", "torch_threads", "update_threads"),
+}
+
+#: (group, option) -> the keys that option leaves mandatory, and what each holds
+MANDATORY: dict[tuple[str, str], dict[str, str]] = {
+    ("motion", "mocap"): {"mocap_dir": "a folder of *_joint_pos.txt dog captures"},
 }
 
 
@@ -137,8 +157,12 @@ def _merge(group: str, node: Any) -> Any:
     schema = OmegaConf.structured(SCHEMAS[group])
     try:
         return OmegaConf.merge(schema, node if node is not None else {})
+    except ConfigKeyError as err:
+        allowed = ", ".join(f.name for f in fields(SCHEMAS[group]))
+        raise ConfigError(f"{group}.{err.full_key or err.key}: unknown key; allowed keys: {allowed}") from None
     except OmegaConfBaseException as err:
-        raise ConfigError(f"config group '{group}': {err}".split("\n    full_key")[0]) from err
+        key, first = getattr(err, "full_key", None) or "?", str(err).splitlines()[0]
+        raise ConfigError(f"{group}.{key}: {first}") from None
 
 
 def _check_values(group: str, typed: Any) -> None:
@@ -148,6 +172,11 @@ def _check_values(group: str, typed: Any) -> None:
     for key in _POSITIVE.get(group, ()):
         if not typed[key] > 0:
             raise ConfigError(f"{group}.{key}={typed[key]!r} must be > 0")
+    for key in _NOT_NEGATIVE.get(group, ()):
+        if not typed[key] >= 0:
+            raise ConfigError(f"{group}.{key}={typed[key]!r} must be >= 0 (0: off)")
+    if group == "algo":
+        _check_algo(typed)
     if group == "model" and (not isinstance(typed.encoder, int) or typed.encoder < 0):
         raise ConfigError(f"model.encoder={typed.encoder!r} must be an integer >= 0 (0: the LSTM reads the observation)")
     if group == "model" and typed.std_final > typed.std_init:
@@ -178,6 +207,19 @@ def _check_values(group: str, typed: Any) -> None:
         raise ConfigError(f"trainer.max_minutes={typed.max_minutes} must be > 0 (or null)")
 
 
+def _check_algo(typed: Any) -> None:
+    """PPO's and GAE's ranges: a discount in (0, 1], GAE's lambda in [0, 1], the lr bounds ordered."""
+    if not 0.0 < typed.gamma <= 1.0:
+        raise ConfigError(f"algo.gamma={typed.gamma} must be in (0, 1] (the discount per policy step)")
+    if not 0.0 <= typed.lmbda <= 1.0:
+        raise ConfigError(f"algo.lmbda={typed.lmbda} must be in [0, 1] (GAE's lambda)")
+    if not typed.lr_min <= typed.lr_max:
+        raise ConfigError(f"algo.lr_min={typed.lr_min} must be <= algo.lr_max={typed.lr_max}")
+    if typed.lr_schedule == "adaptive" and not typed.lr_min <= typed.lr <= typed.lr_max:
+        raise ConfigError(f"algo.lr={typed.lr} must be in [algo.lr_min, algo.lr_max] = [{typed.lr_min}, {typed.lr_max}] "
+                          "under algo.lr_schedule=adaptive")
+
+
 def typed_group(cfg: DictConfig, group: str) -> Any:
     """cfg[group] merged into its schema and value-checked; raises ConfigError naming the key."""
     typed = _merge(group, cfg.get(group))
@@ -185,8 +227,71 @@ def typed_group(cfg: DictConfig, group: str) -> Any:
     return typed
 
 
+def _numbers(node: Any, path: str = "") -> Any:
+    """(dotted key, value) of every number in a config container, nested dicts and lists included."""
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for key, value in items:
+        dotted = f"{path}.{key}" if path and isinstance(key, str) else f"{path}[{key}]" if path else str(key)
+        if isinstance(value, (dict, list)):
+            yield from _numbers(value, dotted)
+        elif isinstance(value, float):
+            yield dotted, value
+
+
+def check_finite(cfg: DictConfig) -> None:
+    """Every number of the config is finite: a NaN or an infinity (``task.reward.weights.r_v=nan``) is an error
+    naming its key (a NaN passes every range check, and one reward weight of NaN makes every reward NaN)."""
+    for key, value in _numbers(OmegaConf.to_container(cfg, resolve=True)):
+        if not math.isfinite(value):
+            raise ConfigError(f"{key}={value}: every numeric setting must be a finite number")
+
+
+def check_mandatory(cfg: DictConfig) -> None:
+    """Every mandatory value is given: the config's ``???`` and the keys a group option needs (MANDATORY:
+    ``motion=mocap`` needs ``motion.mocap_dir``)."""
+    missing = sorted(OmegaConf.missing_keys(cfg))
+    if missing:
+        raise ConfigError(f"{missing[0]} is mandatory and has no value (???): give it on the command line, {missing[0]}=...")
+    for (group, option), needed in MANDATORY.items():
+        node = cfg.get(group)
+        if node is None or node.get("name") != option:
+            continue
+        for key, what in needed.items():
+            if node.get(key) in (None, ""):
+                raise ConfigError(f"{group}={option} needs {group}.{key} ({what}); give it, e.g. {group}.{key}=DIR")
+
+
+def _exists(key: str, value: Any, kind: str, base: Path | None = None) -> None:
+    """``value`` (a path; relative to ``base`` where given, else to the working folder) names an existing
+    ``kind`` ("file" or "folder"), else a ConfigError naming ``key``."""
+    if value in (None, ""):
+        return
+    path = Path(str(value))
+    path = base / path if base is not None and not path.is_absolute() else path
+    if not (path.is_file() if kind == "file" else path.is_dir()):
+        raise ConfigError(f"{key}={value}: no such {kind} ({path})")
+
+
+def check_paths(cfg: DictConfig) -> None:
+    """The files and folders the config names exist: robot.mjcf, motion.mocap_dir (from the repository root, as
+    the library reads it) and motion.library."""
+    robot, motion = cfg.get("robot") or {}, cfg.get("motion") or {}
+    _exists("robot.mjcf", robot.get("mjcf"), "file")
+    _exists("motion.mocap_dir", motion.get("mocap_dir"), "folder", REPO)
+    _exists("motion.library", motion.get("library"), "folder")
+
+
+def check_whole_config(cfg: DictConfig) -> None:
+    """What no group's schema sees: mandatory values, finite numbers, the paths named (ConfigError naming the key)."""
+    check_mandatory(cfg)
+    check_finite(cfg)
+    check_paths(cfg)
+
+
 def validate_learning_config(cfg: DictConfig) -> dict[str, Any]:
-    """All learning groups typed and checked, plus the root keys the trainer reads."""
+    """The whole config checked (:func:`check_whole_config`), then all learning groups typed and checked, plus
+    the root keys the trainer reads."""
+    check_whole_config(cfg)
     typed = {group: typed_group(cfg, group) for group in SCHEMAS}
     seed = cfg.get("seed", 0)
     if not isinstance(seed, int) or seed < 0:

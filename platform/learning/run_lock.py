@@ -6,7 +6,7 @@ since boot (Linux: tells a live holder from a later process that got the same pi
 (a requeued job runs again under the same id, on any node). It is removed when the training ends, by an
 error too. A lock whose holder is gone (a kill -9, a crash, a reboot) is stale: the next training takes it
 over with a warning. A live holder, or one on another host that this host cannot check, refuses the
-folder with RunFolderInUse, before anything in it is read or written.
+folder with RunFolderInUse, before anything in it is written.
 """
 
 from __future__ import annotations

@@ -7,7 +7,6 @@ owns the loop, logs and checkpoints; the algorithm (ppo.PPO) exposes small steps
 from __future__ import annotations
 
 import copy
-import json
 import os
 import random
 import threading
@@ -28,7 +27,8 @@ from platform.learning import checkpoint as ckpt
 from platform.learning.provenance import record_start
 from platform.learning.config import ConfigError, validate_learning_config
 from platform.learning.evaluation import Evaluator
-from platform.learning.logging import MetricsLogger
+from platform.learning import resume as resuming
+from platform.learning.logging import MetricsLogger, read_metrics, truncate_metrics  # noqa: F401 (read_metrics: the trainer's readers)
 from platform.learning.policy import build_actor_critic, std_ceiling, use_bf16
 from platform.learning.ppo import PPO
 from platform.learning.rollout import EpisodeStats, Rollout
@@ -39,6 +39,11 @@ from platform.files import written_whole
 
 EnvFactory = Callable[..., EnvBase]  # (cfg, clips, clip_weights, *, num_envs, seed) -> env
 SEED_STRIDE = 1_000_003  # env seed after checkpoint k: seed + SEED_STRIDE * k
+
+
+class TrainingDiverged(RuntimeError):
+    """Every PPO gradient step of trainer.max_skipped_iterations iterations in a row was skipped (a non-finite
+    loss or gradient): the run stops instead of spending its budget; the message names the iterations."""
 
 
 def default_env_factory(cfg: DictConfig, clips: Sequence[Clip], clip_weights: Sequence[float] | None, *, num_envs: int | None = None, seed: int | None = None) -> EnvBase:
@@ -426,14 +431,31 @@ class Trainer:
         if p > 0.0:
             bar.total = max(frames, min(self.tr.total_frames, int(round(frames / p))))
 
+    def _check_skipped(self, metrics: dict[str, float]) -> None:
+        """Counts the iterations in a row whose every gradient step was skipped (``loss/skipped_share`` 1; an
+        iteration that learned nothing, the first of trainer.overlap, leaves the count); raises TrainingDiverged
+        at trainer.max_skipped_iterations."""
+        share = metrics.get("loss/skipped_share")
+        if share is None:
+            return
+        self._skipped = self._skipped + 1 if share >= 1.0 else 0
+        limit = self.tr.max_skipped_iterations
+        if self._skipped >= limit:
+            raise TrainingDiverged(
+                f"training stopped at iteration {self.iteration}: every PPO gradient step of iterations "
+                f"{self.iteration - limit + 1}..{self.iteration} was skipped (a non-finite loss or gradient; "
+                f"trainer.max_skipped_iterations={limit}); the checkpoints of {self.run_dir} hold the weights before it")
+
     def run(self, resume: bool = False) -> Path:
         """Trains until the budget; returns the run directory."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
         if resume:
             self.resume()
             truncate_metrics(self.run_dir, self.iteration)
-        (self.run_dir / "config.yaml").write_text(OmegaConf.to_yaml(self.cfg, resolve=True))
+        with written_whole(self.run_dir / "config.yaml", ".yaml.tmp") as tmp:  # the run as it goes on from here
+            tmp.write_text(OmegaConf.to_yaml(self.cfg, resolve=True))
         record_start(self.run_dir)  # run_info.json: the commit of this start
+        self._skipped = 0
         logger = MetricsLogger(self.run_dir, self.typed["logger"], self.cfg, resume=resume)
         self._restart_env()
         bar = tqdm(total=self.tr.total_frames, initial=self.frames, unit="frame", unit_scale=True,
@@ -447,6 +469,7 @@ class Trainer:
                 if self.evaluator is not None:
                     metrics.update(self.evaluator.maybe_run(self.iteration, logger))
                 logger.log(metrics)
+                self._check_skipped(metrics)  # (before a checkpoint: it would save what the skipped steps saw)
                 self._fit_bar_total(bar, metrics["frames"])
                 bar.update(metrics["frames"] - bar.n)
                 bar.set_postfix(fps=f"{metrics['frames_per_s']:.0f}", reward=f"{metrics['reward']:.3f}",
@@ -490,24 +513,6 @@ def _load_norm_state(ac: Any, state: dict[str, torch.Tensor]) -> None:
             module.load_state_dict({k.split(".", 1)[1]: v for k, v in state.items() if k.startswith(name + ".")})
 
 
-def _resume_config(cfg: DictConfig, resume_dir: Path) -> DictConfig:
-    """The resumed run's own config, with this command's trainer overrides (budget) on top."""
-    saved = resume_dir / "config.yaml"
-    if not saved.is_file():
-        raise ConfigError(f"resume={resume_dir}: no config.yaml there (is it a run directory of platform.train?)")
-    base = OmegaConf.load(saved)
-    try:
-        from hydra.core.hydra_config import HydraConfig
-
-        overrides = [o.lstrip("+") for o in HydraConfig.get().overrides.task
-                     if o.lstrip("+").startswith(("trainer.", "logger.", "env.threads"))]
-    except (ImportError, ValueError):
-        overrides = []
-    merged = OmegaConf.merge(base, OmegaConf.from_dotlist(overrides))
-    merged.resume = str(resume_dir)
-    return merged
-
-
 def hydra_run_dir() -> Path:
     """Hydra's run (or multirun job) directory; ./runs/manual outside Hydra."""
     try:
@@ -519,56 +524,44 @@ def hydra_run_dir() -> Path:
 
 
 def train(cfg: DictConfig, *, run_dir: Path | None = None, env_factory: EnvFactory | None = None,
-          clips: Sequence[Clip] | None = None) -> Path:
+          clips: Sequence[Clip] | None = None, overrides: Sequence[str] | None = None) -> Path:
     """Trains a policy as cfg says; resume=<run_dir> continues that run. Returns the run dir.
 
-    The run folder's lock (platform.learning.run_lock) is held from before the folder is read until the
-    training ends: a second training on a folder in use, a resume or an auto-resume of a live run too, is
-    refused with RunFolderInUse. env_factory and clips replace envs.factory.make_env and the motion library (tests).
+    The config that runs (for a resume: the stored one with the changes a resume may make, platform.learning.resume)
+    is validated before anything is built or written; a ConfigError (or envs.config.ConfigError) names the key.
+    The run folder's lock (platform.learning.run_lock) is then held until the training ends: a second training on
+    a folder in use, a resume or an auto-resume of a live run too, is refused with RunFolderInUse. ``overrides``:
+    the command line's overrides a ``resume=`` applies (default: the Hydra job's). env_factory and clips replace
+    envs.factory.make_env and the motion library (tests).
     """
-    if cfg.get("resume"):
-        resume_dir = Path(cfg.resume)
-        cfg = _resume_config(cfg, resume_dir)
-        with run_lock(resume_dir):
-            return Trainer(cfg, resume_dir, env_factory, clips).run(resume=True)
-    run_dir = Path(run_dir) if run_dir is not None else hydra_run_dir()
+    run_dir = Path(cfg.resume) if cfg.get("resume") else Path(run_dir) if run_dir is not None else hydra_run_dir()
+    overrides = resuming.command_overrides() if overrides is None else list(overrides)
+    plan_training(cfg, run_dir, overrides)  # every check before the lock is taken (its file is the first one written)
     with run_lock(run_dir):
-        return _train_in(cfg, run_dir, env_factory, clips)
+        cfg, resume = plan_training(cfg, run_dir, overrides, announce=True)  # the same, now that no other training can start
+        resuming.check_no_links(run_dir)
+        resuming.remove_temp_files(run_dir)
+        return Trainer(cfg, run_dir, env_factory, clips).run(resume=resume)
 
 
-def _train_in(cfg: DictConfig, run_dir: Path, env_factory: EnvFactory | None, clips: Sequence[Clip] | None) -> Path:
-    """A fresh run in ``run_dir``, or its auto-resume where it holds checkpoints (the caller holds its lock)."""
-    if ckpt.list_checkpoints(run_dir):
-        # the same job dir again: a SLURM requeue (submitit resubmits the same job) or a rerun
+def plan_training(cfg: DictConfig, run_dir: Path, overrides: Sequence[str], announce: bool = False) -> tuple[DictConfig, bool]:
+    """(the config a training in ``run_dir`` runs, whether it resumes), validated: a ``resume=``, the stored config
+    with the overrides' keys applied; a folder that holds checkpoints (a SLURM requeue, a rerun), its auto-resume
+    with every difference of ``cfg`` from the stored config applied or refused; else ``cfg``, a fresh run."""
+    if cfg.get("resume"):
+        stored = resuming.stored_config(run_dir, warn=announce)
+        cfg = resuming.resumed_config(run_dir, stored, cfg, resuming.override_keys(overrides))
+    elif ckpt.list_checkpoints(run_dir):
         if not cfg.trainer.get("auto_resume", True):
             raise ConfigError(f"{run_dir} already holds checkpoints and trainer.auto_resume=false: "
                               "pass resume=<run_dir> or another hydra.run.dir")
-        print(f"WARNING: {run_dir} already holds checkpoints: resuming it (trainer.auto_resume=false to refuse)", flush=True)
-        return Trainer(cfg, run_dir, env_factory, clips).run(resume=True)  # same job: its own config
-    return Trainer(cfg, run_dir, env_factory, clips).run()
-
-
-def _parsed_lines(path: Path) -> list[tuple[str, dict]]:
-    """(line, object) of every complete JSON line (a line cut by a kill is skipped)."""
-    out = []
-    for line in path.read_text().splitlines():
-        try:
-            out.append((line, json.loads(line)))
-        except json.JSONDecodeError:
-            continue
-    return out
-
-
-def truncate_metrics(run_dir: Path, iteration: int) -> None:
-    """Drops metrics.jsonl lines past ``iteration`` (logged after the checkpoint a resume loads)."""
-    path = Path(run_dir) / "metrics.jsonl"
-    if not path.is_file():
-        return
-    kept = [line for line, m in _parsed_lines(path) if m["iteration"] <= iteration]
-    with written_whole(path) as tmp:
-        tmp.write_text("".join(line + "\n" for line in kept))
-
-
-def read_metrics(run_dir: Path) -> list[dict[str, float]]:
-    """The run's metrics.jsonl as a list of dicts (one per iteration)."""
-    return [m for _, m in _parsed_lines(Path(run_dir) / "metrics.jsonl")]
+        stored = resuming.stored_config(run_dir, warn=announce)
+        changed = resuming.changed_keys(OmegaConf.to_container(stored, resolve=True), OmegaConf.to_container(cfg, resolve=True))
+        cfg = resuming.resumed_config(run_dir, stored, cfg, changed)
+        if announce:
+            print(f"WARNING: {run_dir} already holds checkpoints: resuming it (trainer.auto_resume=false to refuse)", flush=True)
+    else:
+        validate_config(cfg)
+        return cfg, False
+    validate_config(cfg)
+    return cfg, True
