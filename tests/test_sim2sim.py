@@ -206,3 +206,21 @@ def test_the_batch_stays_outside_the_training_stack() -> None:
             f"print(json.dumps([m for m in {TRAINING_STACK!r} if m in sys.modules]))")
     out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120, check=True)
     assert json.loads(out.stdout.strip().splitlines()[-1]) == []
+
+
+@pytest.mark.slow  # six variants x three scenarios: about a minute
+def test_ablation_writes_its_rows_plot_and_table(tiny_policy_dir: Path, menagerie: Path, tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture) -> None:
+    """--ablate: the project's model, Menagerie as it is, then Menagerie with each difference set to ours; the JSON,
+    the bar plot and the markdown table, one row per variant."""
+    out = tmp_path / "ablate.json"
+    main([str(tiny_policy_dir), "--model", str(menagerie), "--trials", "1", "--locomotion", "stand:0.2,fast:0.3",
+          "--ablate", "--out", str(out), "--no-progress"])
+    result = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    settings = [r["setting"] for r in result["rows"]]
+    assert settings[:2] == ["project model", "other model"] and "other, joint_damping as ours" in settings
+    assert settings[-1] == "other, all_of_the_above as ours"
+    assert [list(r["models"]) for r in result["rows"]] == [["train"]] + [["other"]] * (len(settings) - 1)
+    assert out.with_suffix(".png").stat().st_size > 10_000
+    table = out.with_suffix(".md").read_text().splitlines()
+    assert len(table) == 2 + len(settings) and table[3].startswith("| other model | other (menagerie_go1/scene.xml) |")

@@ -36,12 +36,12 @@ over the locomotion trials), ``velocity_rmse_mps``, ``joint_rmse_rad``, ``kick_s
 and its limit, scaled: the same as kp, kd and the torque limits x s), ground friction 0.4, 0.8, 1.2 (set as
 above, on every trial), and the training's pushes (conf/randomization/paper.yaml ``push``: up to 30 N and 5 N m,
 every 2-6 s); one JSON line per setting, then PATH.json (every row) and PATH.png (success and falls per setting,
-one line per model). ``--out`` alone writes the single run's JSON there.
+one line per model), PATH.md (the rows as a markdown table). ``--out`` alone writes the single run's JSON there.
 
 ``--ablate --out PATH.json``: which difference between the models costs what. The other model runs as it is, then
 with each of its differences from the project's model set to the project's value, one at a time, then all at once
 (leg joints' damping, armature, frictionloss; friction cone and impedance ratio; solver options; the foot geoms'
-contact fields: only those that differ); PATH.json holds every row, PATH.png their figures as bars.
+contact fields: only those that differ); PATH.json holds every row, PATH.png their figures as bars, PATH.md the table.
 """
 
 from __future__ import annotations
@@ -540,6 +540,29 @@ def plot_sweep(rows: list[dict[str, Any]], trials: int, path: Path) -> Path:
     return save_figure(fig, path)
 
 
+def markdown_table(rows: list[dict[str, Any]], trials: int) -> str:
+    """The rows (the sweep's or the ablation's) as a markdown table: one line per setting and model."""
+    lines = ["| setting | model | locomotion falls | velocity RMSE (m/s) | joint RMSE (rad) | kick | jump |",
+             "|---|---|---|---|---|---|---|"]
+    for row in rows:
+        for name, m in row["models"].items():
+            def num(key: str, fmt: str) -> str:
+                return "-" if m.get(key) is None else format(m[key], fmt)
+            lines.append(f"| {row['setting']} | {name} ({Path(m['model']).parent.name}/{Path(m['model']).name}) | "
+                         f"{num('falls', '.3f')} | {num('velocity_rmse_mps', '.3f')} | {num('joint_rmse_rad', '.3f')} | "
+                         f"{num('kick_success', 'd')}/{trials} | {num('jump_success', 'd')}/{trials} |")
+    return "\n".join(lines) + "\n"
+
+
+def _write_rows(path: Path, result: dict[str, Any], rows: list[dict[str, Any]], trials: int,
+                plot: Callable[[list[dict[str, Any]], int, Path], Path]) -> None:
+    """PATH.json (every row), PATH.png (the plot) and PATH.md (the table), each written whole."""
+    _write_json(path, result)
+    plot(rows, trials, path.with_suffix(".png"))
+    with written_whole(path.with_suffix(".md"), ".md.tmp") as tmp:
+        tmp.write_text(markdown_table(rows, trials))
+
+
 def finite(value: Any) -> Any:
     """``value`` with every NaN or infinite float as None (strict JSON: a figure without a value, e.g. the fall
     time of trials that did not fall)."""
@@ -634,8 +657,7 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
         for row in rows:
             print(_line(row), file=sys.stderr)
         result = finite(header | {"rows": rows} | {"seconds": round(time.perf_counter() - start, 2)} | clock.figures())
-        _write_json(args.out, result)
-        plot_ablation(rows, ctx.trials, args.out.with_suffix(".png"))
+        _write_rows(args.out, result, rows, ctx.trials, plot_ablation)
         print(json.dumps(result))
         return result
     if not args.sweep:
@@ -651,6 +673,5 @@ def _run(args: argparse.Namespace) -> dict[str, Any]:
         print(_line(rows[-1]), file=sys.stderr)
         print(json.dumps(rows[-1]), flush=True)
     result = finite(header | {"rows": rows} | throughput(ctx, time.perf_counter() - start, len(SWEEP)) | clock.figures())
-    _write_json(args.out, result)
-    plot_sweep(rows, ctx.trials, args.out.with_suffix(".png"))
+    _write_rows(args.out, result, rows, ctx.trials, plot_sweep)
     return result
