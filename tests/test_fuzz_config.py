@@ -131,6 +131,23 @@ def test_the_real_command_prints_one_line_and_exits_non_zero(tmp_path: Path) -> 
     assert "trainer.foo: unknown key" in out.stderr
 
 
+def test_evaluate_and_bench_say_bad_input_in_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from platform.bench.__main__ import main as bench
+    from platform.evaluate import main as evaluate
+
+    monkeypatch.delenv("PLATFORM_TRACEBACK", raising=False)
+    cases = [(lambda: evaluate(["num_envs=nan"]), f"python -m platform.evaluate: error: num_envs=nan: {FINITE}"),
+             (lambda: evaluate(["runs=[/no/such/run]"]), "runs[0]=/no/such/run: no such run folder"),
+             (lambda: evaluate(["nmu_envs=3"]), "nmu_envs: unknown key; allowed keys: predictability, runs"),
+             (lambda: bench(["train", "--iterations", "1", "algo.gamma=2"]),
+              r"python -m platform.bench train: error: algo.gamma=2.0 must be in (0, 1]"),
+             (lambda: bench(["train", "trainer.foo=1"]), "trainer.foo: unknown key; allowed keys: total_frames")]
+    for call, error in cases:
+        with pytest.raises(SystemExit) as exit_:
+            call()
+        assert error in str(exit_.value.code) and "\n" not in str(exit_.value.code)
+
+
 # --- resume: applied where sound, refused by name, never dropped -----------------------------------------------
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory: pytest.TempPathFactory) -> Path:

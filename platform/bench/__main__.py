@@ -12,6 +12,7 @@ from platform.cli import bad_input_as_one_line, config_errors  # noqa: E402
 from platform.learning.checkpoint import CheckpointError  # noqa: E402
 from platform.learning.logging import RunFileError  # noqa: E402
 from platform.learning.run_lock import RunFolderInUse  # noqa: E402
+from platform.learning.trainer import TrainingDiverged  # noqa: E402
 
 SUITES = {
     "env": "platform.bench.env",  # batched env vs raw mujoco.rollout stepping
@@ -29,7 +30,8 @@ def main(argv: list[str] | None = None) -> None:
     argv = sys.argv[1:] if argv is None else argv
     if not argv or argv[0] not in SUITES:
         sys.exit(f"usage: python -m platform.bench {{{','.join(SUITES)}}} [options]  (got {argv[:1] or 'nothing'})")
-    bad_input = (ValueError, FileNotFoundError, CheckpointError, RunFileError, RunFolderInUse, *config_errors())
+    bad_input = (ValueError, FileNotFoundError, CheckpointError, RunFileError, RunFolderInUse, TrainingDiverged,
+                 *config_errors())
     with bad_input_as_one_line(f"python -m platform.bench {argv[0]}", bad_input):
         importlib.import_module(SUITES[argv[0]]).main(argv[1:])
 

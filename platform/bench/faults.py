@@ -52,7 +52,7 @@ def kill_when(proc: subprocess.Popen, run_dir: Path, mode: str, rng: random.Rand
     while proc.poll() is None and not (metrics.is_file() and metrics.stat().st_size > 0) and time.time() < deadline:
         time.sleep(0.01)
     if mode == "random":
-        time.sleep(rng.uniform(0.0, 1.5))
+        time.sleep(rng.uniform(0.0, 1.0))  # the tiny run's remaining iterations take about 1-2 s
     else:  # a write after the first k checkpoints
         k = rng.randint(1, ITERATIONS - 2)
         while proc.poll() is None and len(list_checkpoints(run_dir)) < k and time.time() < deadline:
