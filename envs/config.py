@@ -9,6 +9,7 @@ mutated: parsing builds new dataclass instances.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Optional, TypeVar
@@ -73,6 +74,12 @@ class TerminationConfig:
     max_base_drift: Optional[dict[str, float]] = None  # noqa: UP045 (OmegaConf reads Optional, not X | None)
 
     def check(self) -> None:
+        if not self.min_height >= 0.0:
+            raise ConfigError(f"task.termination.min_height must be >= 0 (m; 0: no height fall), got {self.min_height}")
+        if not 0.0 < self.max_tilt <= math.pi:
+            raise ConfigError(f"task.termination.max_tilt must be in (0, pi] (rad), got {self.max_tilt}")
+        for key in ("max_height_error", "max_posture_error", "max_joint_error"):  # 0 or less: every step is drift
+            _positive(f"task.termination.{key}", getattr(self, key))
         for skill, limit in (self.max_base_drift or {}).items():
             if not limit > 0:
                 raise ConfigError(f"task.termination.max_base_drift.{skill} must be > 0 (m), got {limit}")
