@@ -107,6 +107,7 @@ def campaign(tries: int, seed: int, root: Path) -> dict[str, Any]:
         "tries": tries,
         "killed": sum(r["killed"] for r in results),
         "killed_during_checkpoint_write": sum(r["killed"] and r["during_checkpoint_write"] for r in results),
+        "resumed_from_a_checkpoint": sum(r["resumed_with"] == "resume=" for r in results),  # the rest: killed before one
         **{check: sum(bool(r.get(check)) for r in results) for check in checks},
         "passed": sum(all(r.get(c) for c in checks) for r in results),
         "failures": [r for r in results if not all(r.get(c) for c in checks)],

@@ -24,6 +24,7 @@ import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from platform.learning import checkpoint as ckpt
 from platform.learning.config import ConfigError
 from platform.learning.logging import RunFileError
 
@@ -46,19 +47,17 @@ def stored_config(run_dir: Path, warn: bool = True) -> DictConfig:
     """RUN_DIR/config.yaml; where it is missing, empty or unreadable, the config saved in the newest readable
     checkpoint (the same config, as of its last start), with a warning. A ConfigError names the folder where
     neither is there."""
-    from platform.learning import checkpoint as ckpt
-
     path = Path(run_dir) / "config.yaml"
     problem = "is missing"
     if path.is_file():
         try:
             stored = OmegaConf.load(path)
         except (OSError, ValueError, yaml.YAMLError, OmegaConfBaseException) as err:
-            stored, problem = None, f"is unreadable ({type(err).__name__})"
+            problem = f"is unreadable ({type(err).__name__})"
         else:
             if isinstance(stored, DictConfig) and len(stored) > 0:
                 return stored
-            problem = "is empty"
+            problem = "is empty (or holds no mapping)"
     if not ckpt.list_checkpoints(run_dir):
         raise ConfigError(f"resume={run_dir}: {path} {problem} and the folder holds no checkpoint "
                           "(is it a run folder of platform.train?)")
