@@ -22,7 +22,7 @@ fig9_horizons: [2, 16]  # "short" and "long" (the nearest horizons evaluated)
 wandb: false  # log the tables and images to W&B (offline unless logged in)
 wandb_project: go1-motor-skills
 progress: true
-skills:  # skill success criteria (training issue 4; evals/skills.py): `python -m platform.bench skills`, the report's skill table
+skills:  # skill success criteria (evals/skills.py): `python -m platform.bench skills`, the report's skill table
   kick_pitch_deg: 35.0  # the trunk's nose-up pitch must reach this (deg) ...
   kick_foot_height_m: 0.45  # ... and the kicking foot's lowest point this height (m), with no fall
   jump_forward_m: 0.40  # forward trunk displacement from take-off stand to landing stand (m), with no fall

@@ -6,7 +6,7 @@ defaults:
 
 task:
   action_mode: residual
-  action_scale: 0.05  # rad per unit: measured best of 0.25 / 0.1 / 0.05 for locomotion (README)
+  action_scale: 0.05  # rad per unit action: the best of 0.25 / 0.1 / 0.05 for locomotion (platform/learning/README.md, Decisions)
 env:
   num_envs: 128
   threads: 1

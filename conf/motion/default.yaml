@@ -1,7 +1,7 @@
 # Motion sources of the embedded default (no data): procedural gaits, the high-kick sketch and
 # the optimized forward jump. `motion=mocap motion.mocap_dir=PATH` swaps in captured locomotion.
 name: default
-fps: 100  # clip rate (DESIGN.md)
+fps: 100  # Hz, clip rate: one frame per policy step (0.01 s)
 mocap_dir: null
 # where `ensure_default_library` builds and caches the library (a hash of these inputs names it)
 cache_dir: .cache/motion

@@ -4,7 +4,7 @@
 retarget:
   axes: unity_left_handed  # capture axes (platform/motion/mocap.py AXES)
   capture_fps: 60.0
-  fps: 100.0  # output clip rate (DESIGN.md)
+  fps: 100.0  # Hz, output clip rate: one frame per policy step (0.01 s)
   # capture joint ids per Go1 leg, in leg order FR, FL, RR, RL (6/10/16/19 lie on the dog's right)
   shoulder_ids: [6, 11, 16, 20]
   toe_ids: [10, 15, 19, 23]
