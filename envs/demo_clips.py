@@ -1,4 +1,4 @@
-"""Small procedurally made reference clips (DESIGN.md clip format), for tests and the bench.
+"""Small procedurally made reference clips (platform.motion.clip format), for tests and the bench.
 
 Until the motion library exists these give the environment something real to track:
 

@@ -1,6 +1,6 @@
 """Compiled (numba) kernels of the env's per-step math: one call over the B envs instead of tens of numpy calls.
 
-At B = 256 each numpy call costs 1-3 us whatever it computes (envs/README.md, performance pass 3), so
+At B = 256 each numpy call costs 1-3 us whatever it computes (measured with `time.thread_time` over 150 calls, hot caches), so
 the task's ~150 calls a step cost ~2 ms of main-thread CPU. Each kernel here is one loop over the
 envs (``@njit(cache=True, nogil=True)``, compiled once per machine into ``envs/__pycache__``).
 
@@ -35,7 +35,7 @@ NUM_JOINTS = 12
 NUM_TERMS = 5  # r_v, r_h, r_b, r_tau, r_j (envs/tasks/rewards.py TERMS order)
 NUM_PARAMS = 22
 
-# observe_kernel_parallel: from this many rows. Measured on a 2-core AMD EPYC (workqueue layer, hot, 2026-12-22):
+# observe_kernel_parallel: from this many rows. Measured on a 2-core AMD EPYC (workqueue layer, hot caches):
 # the serial kernel took 131 / 261 / 826 us for 256 / 512 / 1024 rows, the parallel one on 2 threads 265 / 464 /
 # 940 us (its launch costs more than half the rows save), so below this the full batch stays serial too
 PARALLEL_MIN_ROWS = 2048

@@ -14,7 +14,8 @@ object's life: ``qpos`` (B, nq), ``qvel`` (B, nv), ``sensordata`` (B, nsensordat
 after ``mj_step`` (touch, accelerometer, actuator force: that substep's; gyro, framequat: one
 substep behind). ``persistent=True`` keeps one ``MjData`` per environment instead, whose
 position/velocity sensors then describe the new state (``mjSTAGE_VEL``); the env steps 10-15 % slower
-on it (envs/README.md, pass 15). Free-joint conventions: ``qpos[:, root_qpos]`` = trunk
+on it (measured: one process, the two engines alternated in 1 s blocks, 10.34 against 8.82 ms per
+step of 256 envs). Free-joint conventions: ``qpos[:, root_qpos]`` = trunk
 position (world, m) and quaternion (w x y z); ``qvel[:, root_qvel]`` = trunk linear velocity
 (world frame, m/s) and angular velocity (trunk frame, rad/s).
 """
@@ -41,9 +42,9 @@ _AABB_HALF = slice(3, 6)  # geom_aabb rows: centre (3), half sizes (3)
 #: Measured on 3 envs (us; quiet machine / machine busy with other processes): one pool call
 #: set_const 49 / 153, forward 41 / 150; three calls set_const 92 / 95, forward 63 / 61. The
 #: pool wins by 0.05 ms when quiet and loses by 0.15 ms under load: env by env is the safe choice.
-#: (That was the persistent batch. On the default batch, 2026-12-22, idle, inside the bench's env: 210 us a step
-#: for the reset calls on the pool against 246 env by env, the step itself within the noise: envs/README.md,
-#: pass 16. Kept env by env for the loaded case.)
+#: On the default batch on an idle machine, inside the bench's env, the reset calls take 210 us a step on the
+#: pool against 246 env by env, and the whole step shows no difference beyond the noise; env by env stays for
+#: the loaded case.
 _SMALL_CALL = 4
 
 

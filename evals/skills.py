@@ -1,4 +1,4 @@
-"""Skill success as the training issue defines it: the high kick and the forward jump, per trial.
+"""Skill success (thresholds in conf/evaluate.yaml `skills`): the high kick and the forward jump, per trial.
 
 One trial = one episode of one environment, from stand through the skill's scenario
 (``stand:1,kick,stand:1`` / ``stand:1,jump,stand:1``, conf/scenario/{kick,jump}.yaml), the

@@ -1,4 +1,4 @@
-"""Every TensorDict key of the project, in one place (DESIGN.md: no string keys scattered).
+"""Every TensorDict key of the project, in one place (no string keys scattered through the code).
 
 Components take the keys they read and write as a dataclass field default, so a user can
 re-route them (TorchRL's ``_AcceptedKeys`` + ``set_keys`` pattern).

@@ -519,7 +519,7 @@ def test_the_update_reuses_the_inputs_the_behaviour_copy_normalized(tmp_path: Pa
 
 
 def test_an_update_whose_gradients_are_not_finite_is_skipped_not_applied(tmp_path: Path) -> None:
-    # a minibatch whose loss overflows (run X: an objective of 6e22, later a NaN gradient) must not write NaN into the
+    # a minibatch whose loss overflows (an objective of 6e22, later a NaN gradient, as a 2 x 2 update can give) must not write NaN into the
     # policy: its step is skipped and counted, and a sound batch still trains
     trainer, batch = _trainer_and_batch(tmp_path, "algo.epochs=1")
     params = lambda: [p.detach().clone() for p in trainer.ac.modules().parameters()]  # noqa: E731

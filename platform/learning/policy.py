@@ -7,7 +7,7 @@ critic: OBSERVATION (+ PRIVILEGED) -> the same normalizer [-> Linear(model.encod
 ``model.encoder = E > 0`` puts a linear projection of the input to E numbers before each LSTM (its own
 for actor and critic, no activation): the LSTM's input-to-gate matrix, 4H x D, becomes the product of
 an E x D and a 4H x E matrix, a rank-E input matrix. With D = 638 and E = 64 the training pass of one
-network costs about 0.55 of the plain LSTM's (platform/learning/README.md, "Input projection").
+network costs about 0.55 of the plain LSTM's (platform/learning/README.md, "Decisions").
 
 The std: ``std = clamp(exp(log_std), std_final, ceiling(progress))`` where ``log_std`` is a
 trainable parameter starting at log(std_init) and ``ceiling`` falls from std_init (progress 0)
@@ -153,7 +153,7 @@ class ActorCritic:
 
         The modules' path also writes the intermediates (normalized input, LSTM features, loc, scale),
         which nothing after the step reads; it cost about 4.5 ms of TensorDict plumbing per step of 256
-        envs against about 4 ms of arithmetic (platform/learning/README.md, "Lean rollout step").
+        envs against about 4 ms of arithmetic (platform/learning/README.md, "How it works").
         Where the networks are not ones :class:`_LeanParts` knows, or the input lacks the recurrent
         state, the modules run."""
         parts = _LeanParts.of(self) if self.lean else None

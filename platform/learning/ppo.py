@@ -147,8 +147,8 @@ class PPO:
         """Clip the gradients and step, unless their norm is not finite: then the step is skipped and
         counted (``skipped_share``). Clipping an inf norm multiplies inf by 0, so stepping would write NaN
         into every parameter, and the policy, its moving average and every later checkpoint would be lost
-        (run X: single minibatches' objectives overflowed, and at 84 minutes a NaN gradient ended the run;
-        platform/learning/README.md)."""
+        (measured: with a 2 x 2 update on exp/multi_skill single minibatches' objectives overflowed to 6e22, and
+        a NaN gradient at 84 minutes ended the run)."""
         grad_norm = torch.nn.utils.clip_grad_norm_(self.ac.modules().parameters(), self.cfg.max_grad_norm)
         finite = bool(torch.isfinite(grad_norm))
         if finite:

@@ -1,4 +1,4 @@
-"""The clip format (DESIGN.md) and the one function that derives everything else from it.
+"""The clip format and the one function that derives everything else from it.
 
 A clip stores only: name, source (mocap, sketch, trajopt, synthetic), fps, loop flag,
 base position (T, 3) in metres (world, z up), base quaternion (T, 4, w x y z) and joint

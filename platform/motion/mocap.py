@@ -3,7 +3,7 @@
 A ``*_joint_pos.txt`` file holds one frame per line at 60 fps: 27 skeleton joints x (x, y, z)
 world positions in metres, comma-separated, in the capture tool's axes (Unity: left-handed,
 y up, z the initial direction of travel). :func:`load_keypoints` parses it and converts the
-points to the project's right-handed frame (DESIGN.md: z up, x forward, y left).
+points to the project's right-handed frame (z up, x forward, y left).
 
 The conversion for the Unity axes (x right, y up, z forward) is
 ``(x, y, z)_project = (z_u, -x_u, y_u)``: a reflection (determinant -1), which is what turns a

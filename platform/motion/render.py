@@ -3,7 +3,7 @@
 The pose of every frame (base position, base quaternion, joint positions) is written into the
 project's MJCF (envs/go1/go1.xml) and the model's forward pass places the bodies: no
 time stepping. ``MUJOCO_GL=egl`` renders headless on these machines. Joints are resolved by name
-once (DESIGN.md joint order), never by integer literals.
+once (the clip's joint order FR FL RR RL x hip thigh calf), never by integer literals.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ MJCF = Path(__file__).resolve().parents[2] / "envs" / "go1" / "go1.xml"
 
 
 def _qpos_indices(model) -> tuple[int, np.ndarray]:  # noqa: ANN001 (mujoco.MjModel)
-    """Address of the free joint's qpos and of each joint in DESIGN.md order (12,)."""
+    """Address of the free joint's qpos and of each joint in the clip's joint order (12,)."""
     import mujoco
 
     free = [j for j in range(model.njnt) if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
@@ -82,7 +82,7 @@ def render_poses(
     progress: bool = True,
 ) -> Path:
     """Write an MP4 (whole: temp file, then rename) of T poses sampled at ``rate_hz``: trunk position (T, 3)
-    in m, world frame, trunk quaternion (T, 4) w x y z, joint positions (T, 12) in DESIGN.md order, rad;
+    in m, world frame, trunk quaternion (T, 4) w x y z, joint positions (T, 12) in the clip's joint order, rad;
     the frames subsampled to about ``fps``. A clip's frames, or a recorded episode's states. ``beside``: T more
     poses, the same three arrays, drawn to the right of each frame (e.g. the reference a policy tracked)."""
     import imageio.v2 as imageio

@@ -1,4 +1,4 @@
-"""Run S (algo.epochs=2 algo.minibatches=2) against run Q (the defaults): kick and jump success from stand
+"""The 2 x 2 update (algo.epochs=2 algo.minibatches=2, runs/ms2h_S) against the 3 x 4 default (runs/ms2h_Q): kick and jump success from stand
 (100 trials, seed 0, randomization paper) at checkpoints, against training wall time.
 
 python evals/results/skills_2h_S/plot_s_vs_q.py   (reads runs/ms2h_S, runs/ms2h_Q and the JSON files here)

@@ -1,4 +1,4 @@
-"""Run X (the 2 x 2 update) against run W (3 x 4), same recipe and seed: the in-training trials from stand.
+"""The 2 x 2 update (runs/ms2h_X) against the 3 x 4 update (runs/ms2h_W), same recipe and seed: the in-training trials from stand.
 
 Reads the two committed in_training_trials.txt files (32 trials per skill every 500 iterations, written from each
 run's metrics.jsonl) and writes x_vs_w.png beside this script. `python evals/results/skills_2h_X/plot_x_vs_w.py`

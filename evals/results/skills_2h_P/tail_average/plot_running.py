@@ -1,4 +1,4 @@
-"""Run P's kick and jump success: each checkpoint's moving average (bench_skills_curve.json) against the tail
+"""A 2-hour multi-skill run's (runs/ms2h_P) kick and jump success: each checkpoint's moving average (bench_skills_curve.json) against the tail
 average from iteration 4750 up to that checkpoint (running_seed0.json). Writes running_seed0.png beside it.
 
     python evals/results/skills_2h_P/tail_average/plot_running.py
