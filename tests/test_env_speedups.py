@@ -1,4 +1,4 @@
-"""The env's fast paths give what the plain formulas and TorchRL give (performance pass of envs/README.md)."""
+"""The env's fast paths give what the plain formulas and TorchRL give (envs/README.md, "How it works")."""
 
 from __future__ import annotations
 
