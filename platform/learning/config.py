@@ -10,6 +10,7 @@ files and folders the config names exist.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -227,7 +228,7 @@ def typed_group(cfg: DictConfig, group: str) -> Any:
     return typed
 
 
-def _numbers(node: Any, path: str = "") -> Any:
+def _numbers(node: Any, path: str = "") -> Iterator[tuple[str, float]]:
     """(dotted key, value) of every number in a config container, nested dicts and lists included."""
     items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
     for key, value in items:
