@@ -182,3 +182,34 @@ def test_export_refuses_bad_input_in_one_line(tiny_policy_dir: Path, tmp_path: P
     with pytest.raises(ExportError, match="not a policy folder"):
         export_policy(load_spec(tiny_policy_dir).training["run_dir"], foreign)
     assert (foreign / "notes.txt").read_text() == "mine"
+
+
+def test_a_policy_folder_carrying_a_pickled_call_is_refused_and_the_call_never_runs(policy_copy: Path, tiny_policy_dir: Path,
+                                                                                    tmp_path: Path) -> None:
+    """policy.onnx (protobuf), policy.json (JSON) and the library's clips (npz read without pickles) cannot run code:
+    a pickled call put in their place is refused by name, and the harmless marker it would create never appears."""
+    import pickle  # noqa: PLC0415
+
+    from platform.motion.folder import load_library  # noqa: PLC0415
+    from tests.conftest import CallOnLoad  # noqa: PLC0415
+
+    marker = tmp_path / "ran"
+    payload = pickle.dumps(CallOnLoad(marker))
+    shutil.copytree(tiny_policy_dir / policy_format.LIBRARY_DIR, policy_copy / policy_format.LIBRARY_DIR)
+    clip = sorted((policy_copy / policy_format.LIBRARY_DIR).rglob("*.npz"))[0]
+    onnx_file, json_file = policy_copy / "policy.onnx", policy_copy / "policy.json"
+    saved = {p: p.read_bytes() for p in (onnx_file, json_file, clip)}
+    onnx_file.write_bytes(payload)
+    with pytest.raises(PolicyFileError, match="not a loadable ONNX model"):
+        OnnxPolicy(policy_copy)
+    onnx_file.write_bytes(saved[onnx_file])
+    json_file.write_bytes(payload)
+    with pytest.raises(PolicyFileError, match="policy.json"):
+        load_spec(policy_copy)
+    json_file.write_bytes(saved[json_file])
+    np.savez(clip.with_suffix(".tmp.npz"), loop=np.array([CallOnLoad(marker)], dtype=object))
+    clip.with_suffix(".tmp.npz").replace(clip)
+    with pytest.raises(ValueError, match=clip.name) as refused:
+        load_library(policy_copy / "library")  # what the controller reads its clips with
+    assert "pickle" in str(refused.value).lower() or "object" in str(refused.value).lower(), refused.value
+    assert not marker.exists()
