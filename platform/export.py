@@ -11,7 +11,9 @@ The check: a rollout of ``--steps`` steps of the torch actor (deterministic) in 
 then the same observations through onnxruntime (:class:`platform.deploy.policy.OnnxPolicy`, its state
 zeroed where an episode began). The export fails unless every action agrees within ``TOLERANCE`` and the
 rollout saw an episode reset. The last stdout line is one JSON object:
-``{"onnx", "bytes", "params", "max_abs_diff", "steps", "resets"}``.
+``{"onnx", "bytes", "params", "max_abs_diff", "steps", "resets"}``. A run trained with logger=wandb (its
+wandb_run_id.txt) gets DIR as an artifact of type "policy" in its W&B run, offline too
+(:func:`platform.learning.logging.log_policy_artifact`); a run without one is exported the same, without W&B.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ from platform.deploy.policy import INPUTS, META_FINGERPRINT, META_FORMAT, META_V
 from platform.deploy.spec import NUM_JOINTS, PolicySpec  # noqa: E402
 from platform.files import umask  # noqa: E402
 from platform.learning.checkpoint import REPO, CheckpointError, LoadedRun, load_run, make_policy_env  # noqa: E402
+from platform.learning.logging import log_policy_artifact  # noqa: E402
 from platform.learning.provenance import git_state, training_commit  # noqa: E402
 from platform.learning.sampler import load_training_clips, skill_weighted_clips  # noqa: E402
 from platform.motion import clip as clip_format  # noqa: E402
@@ -391,6 +394,10 @@ def export_policy(run_dir: str | Path, out: str | Path, *, which: str = "last", 
         if not summary["max_abs_diff"] <= TOLERANCE:
             raise CheckFailed(f"ONNX and torch actions differ by {summary['max_abs_diff']:.3g} > {TOLERANCE} over {steps} steps "
                               f"x {num_envs} envs; {out} not written: {json.dumps(summary)}")
+    # the training's W&B run (wandb_run_id.txt), where it has one, gets the folder as an artifact of type "policy"
+    name = log_policy_artifact(run_dir, out, run.cfg, {**summary, "iteration": run.iteration, "weights": run.weights})
+    if name is not None:
+        print(f"W&B: {out} logged as the artifact {name} of the run's W&B run", flush=True)
     return summary
 
 

@@ -4,7 +4,8 @@ Every trainer.eval_every iterations: trainer.eval_envs episodes of trainer.eval_
 steps from reference state initialization, the policy's mean action, measured with
 evals.rollout.run_tracking + evals.metrics.tracking_metrics (logged as eval/<metric>).
 Every logger.video_every iterations: env 0 of the eval env rendered (MUJOCO_GL=egl) for
-logger.video_steps steps into <run_dir>/videos/iter_<iteration>.mp4, logged to W&B.
+logger.video_steps steps into <run_dir>/videos/iter_<iteration>.mp4, logged to W&B; real time: every k-th
+policy step rendered (:func:`video_stride`, k = 1 at the Go1 env's 100 Hz) and written at the policy rate / k.
 Every trainer.skills_every iterations: trainer.skills_trials trials of each skill the run trains (kick,
 jump) from stand, as ``python -m platform.bench skills --trials N --seed S`` runs them (S = the run's
 seed + EVAL_SEED_OFFSET, randomization ``paper``, the thresholds of conf/evaluate.yaml ``skills``), logged as
@@ -22,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -37,6 +39,7 @@ if TYPE_CHECKING:
     from platform.learning.trainer import Trainer
 
 EVAL_SEED_OFFSET = 7_777_777
+MAX_VIDEO_FPS = 100.0  #: frames per second a training video is written at, at most (a faster policy: every k-th step)
 CONF = Path(__file__).resolve().parents[2] / "conf"
 log = logging.getLogger(__name__)
 
@@ -50,8 +53,19 @@ def render_frame(env: EnvBase, width: int, height: int) -> np.ndarray:
     return physics.render(env_index=0, width=width, height=height)
 
 
-def write_video(frames: list[np.ndarray], path: Path, fps: int = 50) -> Path:
-    """Writes frames whole to path (platform.files.written_whole)."""
+def policy_rate_hz(env: EnvBase) -> float:
+    """Policy steps per second of ``env``: 1 / its batched physics' ``dt_policy`` (100 for the Go1 env)."""
+    base = env.base_env if hasattr(env, "base_env") else env
+    return 1.0 / float(base.physics.dt_policy)
+
+
+def video_stride(policy_hz: float, max_fps: float = MAX_VIDEO_FPS) -> int:
+    """Policy steps per video frame: the fewest that keep the frame rate ``policy_hz / stride`` <= ``max_fps``."""
+    return max(1, math.ceil(policy_hz / max_fps - 1e-9))
+
+
+def write_video(frames: list[np.ndarray], path: Path, fps: float) -> Path:
+    """Writes ``frames`` (each (H, W, 3) uint8), shown ``fps`` per second, whole to path (platform.files.written_whole)."""
     import imageio.v2 as imageio
 
     with written_whole(path, ".mp4") as tmp:
@@ -178,15 +192,20 @@ class Evaluator:
         return {f"eval/{k}": float(v) for k, v in tracking_metrics(log).items()}
 
     def video(self, iteration: int) -> Path:
+        """logger.video_steps policy steps of eval env 0, a frame every :func:`video_stride` steps, written at the
+        rate they are rendered (the policy rate / stride): the video plays in real time."""
         env, actor = self._env(), self.actor()
+        policy_hz = policy_rate_hz(env)
+        stride = video_stride(policy_hz)
         frames = []
         with torch.inference_mode(), set_interaction_type(InteractionType.DETERMINISTIC, thread_local=True):
             td = env.reset()
-            for _ in range(self.lg.video_steps):
+            for step in range(self.lg.video_steps):
                 actor(td)
                 _, td = env.step_and_maybe_reset(td)
-                frames.append(render_frame(env, self.lg.video_width, self.lg.video_height))
-        return write_video(frames, self.trainer.run_dir / "videos" / f"iter_{iteration:06d}.mp4")
+                if step % stride == 0:
+                    frames.append(render_frame(env, self.lg.video_width, self.lg.video_height))
+        return write_video(frames, self.trainer.run_dir / "videos" / f"iter_{iteration:06d}.mp4", fps=policy_hz / stride)
 
     def maybe_run(self, iteration: int, logger: Any) -> dict[str, float | str]:
         out: dict[str, float | str] = {}
@@ -200,10 +219,10 @@ class Evaluator:
                 metrics, videos = self.skills(videos=self.lg.skill_videos)
                 out.update(metrics)
                 for skill, path in videos.items():
-                    logger.log_video(path, iteration, key=f"video/{skill}")
+                    logger.log_video(path, key=f"video/{skill}")
             path = self._rendered(lambda: self.video(iteration)) if video else None
             if path is not None:
-                logger.log_video(path, iteration)
+                logger.log_video(path)
         if evaluate or video or skills:
             out["eval/weights"] = self.weights
         return out

@@ -6,9 +6,28 @@ a line after which others follow that is no JSON object is an error naming the f
 metrics.csv from it, so both go on from that iteration with nothing twice. Both files are opened with
 O_NOFOLLOW: never written through a symbolic link.
 
-W&B: the resolved config, every metric each iteration, evaluation videos (mp4 written by
-imageio, logged with wandb.Video). Mode: logger.mode if set, else WANDB_MODE if set, else
-"online" when an API key is configured (``wandb login``), else "offline" (``wandb sync`` later).
+W&B (logger=wandb, :class:`WandbRun`): the resolved config; each metrics line as one history step (W&B's
+step is the iteration; ``frames``, env frames so far, is every metric's x axis and ``wall_s``, training seconds,
+another, both declared with define_metric); a video as its path relative to the run folder (a string ending
+.mp4) in the line of its iteration, on W&B a wandb.Video; tags: the experiment and the command line's overrides
+(:func:`run_tags`); when a training ends, a summary of its final figures (:func:`final_summary`, keys final/...)
+and its last checkpoint as an artifact of type "model"; ``python -m platform.export`` adds the policy folder as an
+artifact of type "policy" to the run <run_dir>/wandb_run_id.txt names (:func:`log_policy_artifact`).
+
+A resume (``resume=``, an auto-resume) starts a new W&B run and logs into it every line metrics.jsonl keeps, its
+videos too, then goes on: the run's W&B history is metrics.jsonl, iteration for iteration, online and offline.
+The same run id would not be: W&B ignores a step that does not increase, so it would keep the iterations the
+resume lost and drop the ones done again. W&B's rewind (``wandb.init(resume_from="ID?_step=K")``) cuts a run's
+history on the server only: offline, wandb-core "assumes the run exists and doesn't pull its past data"
+(runbranch.RewindBranch.UpdateForRewind: it only numbers the next step K + 1), the earlier segment's log keeps
+every step, and the cut waits for ``wandb sync`` and the server's rewind (a preview feature), so an offline run
+cannot be checked. The new run's notes name the run it replaces; wandb_run_id.txt names the newest.
+
+Mode: logger.mode if set, else W&B's own mode setting if one is set (WANDB_MODE, ``wandb offline`` /
+``wandb online``), else "online" when W&B finds credentials (``wandb login``, WANDB_API_KEY; asked with
+``wandb.login(prompt=False, verify=False)``, which neither prompts nor goes online), else "offline"
+(``wandb sync`` later): a machine without W&B set up never prompts. Offline, an artifact's files wait in
+W&B's staging folder (WANDB_DATA_DIR) until ``wandb sync``.
 Inside a Hydra multirun the group is the sweep directory's name, so a sweep's runs sit together.
 """
 
@@ -19,12 +38,13 @@ import errno
 import json
 import os
 import secrets
+from collections.abc import Sequence
 from pathlib import Path
 from typing import IO, Any
 
 from omegaconf import DictConfig, OmegaConf
 
-from platform.learning.config import LoggerConfig
+from platform.learning.config import LoggerConfig, typed_group
 from platform.files import written_whole
 
 
@@ -97,17 +117,72 @@ def truncate_metrics(run_dir: Path, iteration: int) -> list[dict[str, Any]]:
     return [row for _, row in kept]
 
 
+WANDB_RUN_ID = "wandb_run_id.txt"  #: the run folder's file naming its newest W&B run
+VIDEO_SUFFIX = ".mp4"  #: a metrics value that is a video: its path relative to the run folder
+TAG_CHARS = 64  #: W&B's longest tag, in characters
+SUMMARY_FAMILIES = ("eval", "skills")  #: the periodic figures a summary takes the last round of
+
+
 def wandb_mode(cfg: LoggerConfig) -> str:
-    """offline | online | disabled, per the rule in the module docstring."""
+    """offline | online | disabled (or W&B's aliases of them), per the rule in the module docstring."""
     if cfg.mode:
         return cfg.mode
-    if os.environ.get("WANDB_MODE"):
-        return os.environ["WANDB_MODE"]
-    if os.environ.get("WANDB_API_KEY"):
-        return "online"
-    netrc = Path.home() / ".netrc"
-    logged_in = netrc.is_file() and "api.wandb.ai" in netrc.read_text(errors="ignore")
-    return "online" if logged_in else "offline"
+    import wandb
+    from wandb.sdk import wandb_setup
+
+    settings = wandb_setup.singleton().settings  # W&B's settings: environment, settings files
+    if "mode" in settings.model_fields_set:
+        return settings.mode
+    return "online" if wandb.login(prompt=False, verify=False) else "offline"
+
+
+def run_tags(overrides: Sequence[str]) -> list[str]:
+    """W&B tags of a training: the experiment's name (``+exp=NAME``: NAME) and every other command-line override as
+    given (``env.num_envs=256``), Hydra's own (``hydra.*``, ``hydra/...``) left out; each cut to TAG_CHARS, each
+    once, in order."""
+    tags = []
+    for override in overrides:
+        key, _, value = override.lstrip("+~").partition("=")
+        if key == "exp":
+            tags.append(value)
+        elif key.split(".")[0].split("/")[0] != "hydra":
+            tags.append(override)
+    return list(dict.fromkeys(tag[:TAG_CHARS] for tag in tags if tag))
+
+
+def training_overrides(run_dir: Path) -> list[str]:
+    """The command-line overrides that made the run folder (Hydra's record of its first job,
+    <run_dir>/.hydra/overrides.yaml) and this Hydra job's: a resume keeps the experiment it goes on with."""
+    stored = Path(run_dir) / ".hydra" / "overrides.yaml"
+    first = [str(o) for o in OmegaConf.load(stored)] if stored.is_file() else []
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        now = [str(o) for o in HydraConfig.get().overrides.task]
+    except (ImportError, ValueError):
+        now = []
+    return [*first, *now]
+
+
+def final_summary(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The figures a finished training is compared by, from its metrics lines: final/iteration, final/frames,
+    final/wall_s and final/reward of the last line; of each family of periodic figures (SUMMARY_FAMILIES: eval/
+    tracking, skills/ trials from stand) every figure of the last line that holds one, as final/<key>, and that
+    line's iteration as final/<family>_iteration. Videos are left out (the history holds them)."""
+    if not rows:
+        return {}
+    out = {f"final/{k}": rows[-1][k] for k in ("iteration", "frames", "wall_s", "reward") if k in rows[-1]}
+    for family in SUMMARY_FAMILIES:
+        of_family = [{k: v for k, v in row.items() if k.startswith(f"{family}/") and not _is_video(v)} for row in rows]
+        measured = [i for i, figures in enumerate(of_family) if any(not isinstance(v, str) for v in figures.values())]
+        if measured:
+            out.update({f"final/{k}": v for k, v in of_family[measured[-1]].items()})
+            out[f"final/{family}_iteration"] = rows[measured[-1]]["iteration"]
+    return out
+
+
+def _is_video(value: Any) -> bool:
+    return isinstance(value, str) and value.endswith(VIDEO_SUFFIX)
 
 
 def sweep_group(run_dir: Path) -> str | None:
@@ -121,6 +196,98 @@ def sweep_group(run_dir: Path) -> str | None:
     if str(hc.mode) != "RunMode.MULTIRUN":
         return None
     return Path(hc.sweep.dir).name
+
+
+class WandbRun:
+    """The W&B run of a training (module docstring): started fresh, or, on a resume, as a new run that first logs
+    the metrics lines kept so far."""
+
+    def __init__(self, run_dir: Path, cfg: LoggerConfig, resolved: DictConfig, resume: bool) -> None:
+        import wandb
+
+        self.run_dir = run_dir
+        id_file = run_dir / WANDB_RUN_ID
+        replaced = id_file.read_text().strip() if resume and id_file.is_file() else None
+        kept = read_metrics(run_dir) if resume else []
+        run_id = secrets.token_hex(4)
+        with written_whole(id_file) as tmp:
+            tmp.write_text(run_id)
+        self.run = wandb.init(
+            project=cfg.project, entity=cfg.entity, group=cfg.group or sweep_group(run_dir), name=run_dir.name,
+            dir=str(run_dir), id=run_id, mode=wandb_mode(cfg), config=OmegaConf.to_container(resolved, resolve=True),
+            tags=run_tags(training_overrides(run_dir)), notes=_resume_note(replaced, kept),
+        )
+        self.run.define_metric("frames", summary="max")  # env frames so far: every metric's x axis
+        self.run.define_metric("wall_s", summary="max")  # training seconds so far: the other x axis
+        self.run.define_metric("*", step_metric="frames")
+        for row in kept:
+            self.log(row)
+
+    def log(self, row: dict[str, Any]) -> None:
+        """One metrics line as the history step ``row["iteration"]``; a video path as a wandb.Video (a video file
+        no longer there is left out)."""
+        import wandb
+
+        out = {}
+        for key, value in row.items():
+            if not _is_video(value):
+                out[key] = value
+            elif (self.run_dir / value).is_file():
+                out[key] = wandb.Video(str(self.run_dir / value), format="mp4", caption=Path(value).stem)
+        self.run.log(out, step=int(row["iteration"]))
+
+    def finish_training(self, checkpoint: Path) -> None:
+        """The summary of the training's final figures (:func:`final_summary` of metrics.jsonl) and ``checkpoint``,
+        its last, as the artifact model-<W&B run id> of type "model", aliased iteration-<iteration>."""
+        import wandb
+
+        rows = read_metrics(self.run_dir)
+        self.run.summary.update(final_summary(rows))
+        last = rows[-1] if rows else {}
+        artifact = wandb.Artifact(f"model-{self.run.id}", type="model",
+                                  metadata={k: last[k] for k in ("iteration", "frames") if k in last})
+        artifact.add_file(str(checkpoint))
+        self.run.log_artifact(artifact, aliases=["latest", f"iteration-{last.get('iteration', 0)}"])
+
+    def close(self) -> None:
+        self.run.finish()
+
+
+def _resume_note(replaced: str | None, kept: Sequence[dict[str, Any]]) -> str | None:
+    """The notes of a resumed training's W&B run: the run it replaces and the iterations it logs again."""
+    if not kept and replaced is None:
+        return None
+    parts = ["resumed training"] + ([f"replaces W&B run {replaced}"] if replaced else [])
+    parts += [f"iterations 1-{kept[-1]['iteration']} logged again from metrics.jsonl"] if kept else []
+    return "; ".join(parts)
+
+
+def log_policy_artifact(run_dir: Path, folder: Path, cfg: DictConfig, metadata: dict[str, Any]) -> str | None:
+    """Logs ``folder`` (an exported policy) as the artifact policy-<W&B run id> of type "policy" to the W&B run
+    ``run_dir``'s wandb_run_id.txt names, in the run folder's wandb/ (offline: ``wandb sync`` uploads it with the
+    run). Returns the artifact's name; None, logging nothing, where the run has no W&B run (its logger is not
+    wandb, or no run id file) or W&B is disabled, and, with a warning, where W&B refuses (no network online)."""
+    id_file = Path(run_dir) / WANDB_RUN_ID
+    logger = typed_group(cfg, "logger")
+    if logger.backend != "wandb" or not id_file.is_file():
+        return None
+    mode = wandb_mode(logger)
+    if mode == "disabled":
+        return None
+    import wandb
+
+    run_id = id_file.read_text().strip()
+    name = f"policy-{run_id}"
+    try:
+        with wandb.init(project=logger.project, entity=logger.entity, dir=str(run_dir), id=run_id, resume="allow",
+                        mode=mode, job_type="export") as run:
+            artifact = wandb.Artifact(name, type="policy", metadata=metadata)
+            artifact.add_dir(str(folder))
+            run.log_artifact(artifact)
+    except wandb.errors.Error as err:  # the policy folder is written and checked: W&B's failure costs only the artifact
+        print(f"WARNING: W&B: {folder} was not logged to W&B run {run_id}: {type(err).__name__}: {err}", flush=True)
+        return None
+    return name
 
 
 class MetricsLogger:
@@ -137,35 +304,19 @@ class MetricsLogger:
             rows = read_metrics(run_dir)
             if rows:
                 write_csv(self._csv_path, rows)
-        self._wandb = None
-        if cfg.backend == "wandb":
-            self._wandb = self._start_wandb(resolved, resume)
+        self._videos: dict[str, str] = {}  # key -> video path relative to the run folder, for the next line
+        self._wandb = WandbRun(run_dir, cfg, resolved, resume) if cfg.backend == "wandb" else None
 
-    def _start_wandb(self, resolved: DictConfig, resume: bool) -> Any:
-        import wandb
-
-        run_id_file = self.run_dir / "wandb_run_id.txt"
-        run_id = run_id_file.read_text().strip() if resume and run_id_file.is_file() else secrets.token_hex(4)
-        run_id_file.write_text(run_id)
-        return wandb.init(
-            project=self.cfg.project,
-            entity=self.cfg.entity,
-            group=self.cfg.group or sweep_group(self.run_dir),
-            name=self.run_dir.name,
-            dir=str(self.run_dir),
-            id=run_id,
-            resume="allow",
-            mode=wandb_mode(self.cfg),
-            config=OmegaConf.to_container(resolved, resolve=True),
-        )
-
-    def log(self, metrics: dict[str, float]) -> None:
-        self._file.write(json.dumps(metrics) + "\n")
+    def log(self, metrics: dict[str, Any]) -> None:
+        """One metrics line (with the videos given since the last one) into metrics.jsonl and the backend."""
+        row = {**metrics, **self._videos}
+        self._videos = {}
+        self._file.write(json.dumps(row) + "\n")
         self._file.flush()
         if self._wandb is not None:
-            self._wandb.log(metrics, step=int(metrics["iteration"]))
+            self._wandb.log(row)
         if self.cfg.backend == "csv":
-            self._write_csv(metrics)
+            self._write_csv(row)
 
     def _write_csv(self, metrics: dict[str, float]) -> None:
         """Appends a row; a key the header lacks (eval/..., the first losses) rewrites the file whole
@@ -187,13 +338,19 @@ class MetricsLogger:
                 writer.writeheader()
             writer.writerow(metrics)
 
-    def log_video(self, path: Path, iteration: int, key: str = "eval/video") -> None:
-        if self._wandb is not None:
-            import wandb
+    def log_video(self, path: Path, key: str = "eval/video") -> None:
+        """The video ``path`` (an mp4 in the run folder) goes with the next metrics line under ``key``."""
+        try:
+            self._videos[key] = str(Path(path).resolve().relative_to(self.run_dir.resolve()))
+        except ValueError:  # a video outside the run folder: its absolute path
+            self._videos[key] = str(Path(path).resolve())
 
-            self._wandb.log({key: wandb.Video(str(path), format="mp4", caption=path.stem)}, step=iteration)
+    def finish_training(self, checkpoint: Path) -> None:
+        """A training's end: the W&B run's summary and its last checkpoint (:meth:`WandbRun.finish_training`)."""
+        if self._wandb is not None:
+            self._wandb.finish_training(checkpoint)
 
     def close(self) -> None:
         self._file.close()
         if self._wandb is not None:
-            self._wandb.finish()
+            self._wandb.close()

@@ -478,6 +478,7 @@ class Trainer:
                     self._apply_schedules()  # the saved std ceiling is that of the progress reached
                     ckpt.save_checkpoint(self.run_dir, self.state_dict(), self.iteration, self.tr.keep_checkpoints)
                     self._restart_env()
+            logger.finish_training(ckpt.list_checkpoints(self.run_dir)[-1])  # W&B: the summary, the last checkpoint
         finally:
             bar.close()
             logger.close()

@@ -1,11 +1,10 @@
 # The submitit engine on this machine (the SLURM path without a cluster; used by the tests).
-_target_: hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher
-submitit_folder: ${hydra.sweep.dir}/.submitit/%j
-timeout_min: 60
+# Extends the plugin's own schema (submitit_local) and states what differs; a file named submitit_local.yaml
+# would shadow it (Hydra's deprecated automatic schema matching), hence the name.
+defaults:
+  - submitit_local
+  - _self_
+
 cpus_per_task: 1
 gpus_per_node: 0
-tasks_per_node: 1
 mem_gb: 4
-nodes: 1
-name: ${hydra.job.name}
-stderr_to_stdout: false
