@@ -238,7 +238,7 @@ def skill_markdown(rows: Sequence[dict[str, Any]], criteria: dict[str, float]) -
     """The skill success table (Markdown lines); empty without kick/jump rows."""
     if not rows:
         return []
-    lines = ["## Skill success (training issue 4)", "",
+    lines = ["## Skill success (kick and jump from stand)", "",
              f"Success: no fall and, kick: pitch >= {criteria['kick_pitch_deg_min']} deg and kicking foot >= "
              f"{criteria['kick_foot_height_m_min']} m; jump: forward >= {criteria['jump_forward_m_min']} m. "
              f"A skill passes with >= {criteria['required_rate']:.0%} of its trials. Measures: median (10th percentile) "
