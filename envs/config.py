@@ -239,6 +239,23 @@ def _allowed_keys(schema: type, path: str) -> str:
     return ", ".join(f.name for f in dataclasses.fields(node))
 
 
+def _failing_key(schema: type, node: DictConfig | dict | None) -> str:
+    """The dotted key of ``node`` that does not merge into ``schema`` (a merge error that names none, e.g. a
+    number where a group of keys belongs), found key by key; "?" where no single key fails."""
+    for f in dataclasses.fields(schema):
+        if node is None or f.name not in node:
+            continue
+        try:
+            OmegaConf.merge(OmegaConf.structured(schema), {f.name: node[f.name]})
+        except (ValidationError, OmegaConfBaseException):
+            sub = node[f.name]
+            if dataclasses.is_dataclass(f.default_factory) and isinstance(sub, (dict, DictConfig)):  # type: ignore[arg-type]
+                inner = _failing_key(f.default_factory, sub)  # type: ignore[arg-type]
+                return f.name if inner == "?" else f"{f.name}.{inner}"
+            return f.name
+    return "?"
+
+
 def parse(node: DictConfig | dict | None, schema: type[T], group: str) -> T:
     """Merge a Hydra node into ``schema`` (a dataclass) and return a checked instance.
 
@@ -253,7 +270,7 @@ def parse(node: DictConfig | dict | None, schema: type[T], group: str) -> T:
         allowed = _allowed_keys(schema, str(key))
         raise ConfigError(f"{group}.{key}: unknown key; allowed keys: {allowed}") from None
     except (ValidationError, OmegaConfBaseException) as exc:
-        key = getattr(exc, "full_key", None) or "?"
+        key = getattr(exc, "full_key", None) or _failing_key(schema, node)
         raise ConfigError(f"{group}.{key}: {str(exc).splitlines()[0]}") from None
     value = _freeze_lists(value)
     if hasattr(value, "check"):

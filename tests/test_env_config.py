@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -74,3 +75,10 @@ def test_the_defaults_parse_to_the_paper_constants() -> None:
     assert (w.r_v, w.r_h, w.r_b, w.r_tau, w.r_j) == (0.2, 0.1, 0.1, 0.2, 0.4)
     assert settings.randomization.friction == (0.4, 1.2) and settings.randomization.mass_std == 0.05
     assert (settings.reference.horizon, settings.reference.pad_to) == (32, 32)
+
+
+@pytest.mark.parametrize("override, key", [("task.reward.weights=5", "task.reward.weights"), ("task.termination=3", "task.termination")])
+def test_a_value_where_a_group_of_keys_belongs_is_named_by_its_key(override: str, key: str) -> None:
+    cfg = compose_config([override])
+    with pytest.raises(ConfigError, match=rf"^{re.escape(key)}: "):
+        parse(cfg.task, TaskConfig, "task")
