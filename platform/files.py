@@ -9,6 +9,7 @@ permissions a plain ``open()`` would have given it (0o666 less the umask), not t
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 from collections.abc import Iterator
@@ -45,3 +46,18 @@ def written_whole(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Pat
         os.replace(tmp, path)
     finally:
         Path(tmp).unlink(missing_ok=True)
+
+
+class DiskFull(RuntimeError):
+    """A write that found its device full (ENOSPC) or its quota spent (EDQUOT); the message names the file."""
+
+
+@contextlib.contextmanager
+def disk_full_named(path: str | os.PathLike) -> Iterator[None]:
+    """Within the block, a write failing for lack of space raises DiskFull naming ``path``; other errors pass."""
+    try:
+        yield
+    except OSError as err:
+        if err.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise
+        raise DiskFull(f"{path}: no space left on the device ({errno.errorcode[err.errno]})") from None

@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
 from envs.config import ConfigError as EnvConfigError  # noqa: E402
 from platform.cli import bad_input_as_one_line, hydra_entry  # noqa: E402
+from platform.files import DiskFull  # noqa: E402
 from platform.learning.checkpoint import CheckpointError  # noqa: E402
 from platform.learning.config import ConfigError  # noqa: E402
 from platform.learning.logging import RunFileError  # noqa: E402
@@ -29,7 +30,7 @@ from platform.motion.folder import LibraryError  # noqa: E402
 
 PROG = "python -m platform.train"
 CONF = Path(__file__).resolve().parents[1] / "conf"  # absolute: the same config however this module is run
-ERRORS = (ConfigError, EnvConfigError, CheckpointError, RunFileError, RunFolderInUse, TrainingDiverged, LibraryError)
+ERRORS = (ConfigError, EnvConfigError, CheckpointError, RunFileError, RunFolderInUse, TrainingDiverged, LibraryError, DiskFull)
 
 
 class CheckBeforeRun(Callback):

@@ -335,3 +335,26 @@ def test_sigkill_during_a_checkpoint_write_then_resume_keeps_metrics_contiguous(
     assert faults.check_folder(run, faults.ITERATIONS) == {
         "jsonl_contiguous": True, "csv_contiguous": True, "last_checkpoint": True, "no_temp_files": True}
     assert json.loads((run / "metrics.jsonl").read_text().splitlines()[-1])["frames"] == 32 * faults.ITERATIONS
+
+
+def test_disk_full_while_writing_metrics_names_the_file(tmp_path: Path) -> None:
+    """A full device under metrics.jsonl is one named error (DiskFull, which platform.train prints as one line)."""
+    from omegaconf import OmegaConf  # noqa: PLC0415
+
+    from platform.files import DiskFull  # noqa: PLC0415
+    from platform.learning.config import LoggerConfig  # noqa: PLC0415
+    from platform.learning.logging import MetricsLogger  # noqa: PLC0415
+
+    logger = MetricsLogger(tmp_path, LoggerConfig(backend="none"), OmegaConf.create({}), resume=False)
+
+    class FullDevice:
+        def write(self, text: str) -> int:
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        def flush(self) -> None: ...
+
+        def close(self) -> None: ...
+
+    logger._file = FullDevice()
+    with pytest.raises(DiskFull, match=r"metrics\.jsonl: no space left on the device \(ENOSPC\)"):
+        logger.log({"iteration": 1, "frames": 10})

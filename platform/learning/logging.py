@@ -45,7 +45,7 @@ from typing import IO, Any
 from omegaconf import DictConfig, OmegaConf
 
 from platform.learning.config import LoggerConfig, typed_group
-from platform.files import written_whole
+from platform.files import disk_full_named, written_whole
 
 
 class RunFileError(RuntimeError):
@@ -311,12 +311,14 @@ class MetricsLogger:
         """One metrics line (with the videos given since the last one) into metrics.jsonl and the backend."""
         row = {**metrics, **self._videos}
         self._videos = {}
-        self._file.write(json.dumps(row) + "\n")
-        self._file.flush()
+        with disk_full_named(self.path):
+            self._file.write(json.dumps(row) + "\n")
+            self._file.flush()
         if self._wandb is not None:
             self._wandb.log(row)
         if self.cfg.backend == "csv":
-            self._write_csv(row)
+            with disk_full_named(self._csv_path):
+                self._write_csv(row)
 
     def _write_csv(self, metrics: dict[str, float]) -> None:
         """Appends a row; a key the header lacks (eval/..., the first losses) rewrites the file whole

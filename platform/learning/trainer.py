@@ -35,7 +35,7 @@ from platform.learning.rollout import EpisodeStats, Rollout
 from platform.learning.run_lock import run_lock
 from platform.learning.sampler import FailureWeights, load_training_clips, skill_weighted_clips
 from platform.motion.clip import Clip
-from platform.files import written_whole
+from platform.files import disk_full_named, written_whole
 
 EnvFactory = Callable[..., EnvBase]  # (cfg, clips, clip_weights, *, num_envs, seed) -> env
 SEED_STRIDE = 1_000_003  # env seed after checkpoint k: seed + SEED_STRIDE * k
@@ -452,7 +452,8 @@ class Trainer:
         if resume:
             self.resume()
             truncate_metrics(self.run_dir, self.iteration)
-        with written_whole(self.run_dir / "config.yaml", ".yaml.tmp") as tmp:  # the run as it goes on from here
+        config_path = self.run_dir / "config.yaml"  # the run as it goes on from here
+        with disk_full_named(config_path), written_whole(config_path, ".yaml.tmp") as tmp:
             tmp.write_text(OmegaConf.to_yaml(self.cfg, resolve=True))
         record_start(self.run_dir)  # run_info.json: the commit of this start
         self._skipped = 0
