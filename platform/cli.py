@@ -9,11 +9,12 @@ the error through with its traceback.
 
 from __future__ import annotations
 
+import argparse
 import contextlib
 import os
 import sys
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import Any, NoReturn
 
 HINT = "(PLATFORM_TRACEBACK=1 shows the traceback)"
 
@@ -87,3 +88,11 @@ def hydra_entry(prog: str, main: Callable[[], Any], errors: tuple[type[BaseExcep
             os.environ.pop("HYDRA_FULL_ERROR", None)
         else:
             os.environ["HYDRA_FULL_ERROR"] = before
+
+
+class OneLineArgumentParser(argparse.ArgumentParser):
+    """argparse's parser whose usage errors (a missing argument, an unknown option, a bad value) are one line,
+    ``<prog>: error: <message>; see --help``, exit status 2, as every other bad input of the command lines."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}; see --help\n")

@@ -19,7 +19,6 @@ exits 1 (platform.cli; PLATFORM_TRACEBACK=1 shows the traceback).
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
@@ -70,7 +69,7 @@ def report(overrides: Sequence[str]) -> dict[str, Any]:
 
 def predictability(argv: Sequence[str]) -> dict[str, Any]:
     """Per-step prediction errors of one reference, written to a CSV; prints a JSON last line."""
-    parser = argparse.ArgumentParser(prog="python -m platform.evaluate predictability")
+    parser = OneLineArgumentParser(prog="python -m platform.evaluate predictability")
     parser.add_argument("reference", type=Path, help="a clip .npz (e.g. from `python -m platform.motion synth`)")
     parser.add_argument("--library", type=Path, default=None, help="motion library the model is fitted to (default: the default library)")
     parser.add_argument("--out", type=Path, default=None, help="folder for the errors CSV and the plot (default: next to REF)")
@@ -90,7 +89,7 @@ def predictability(argv: Sequence[str]) -> dict[str, Any]:
 
 def predictability_search(argv: Sequence[str]) -> list[dict[str, Any]]:
     """Fit the search grid of the predictability MLP (cached per point); prints a JSON last line."""
-    parser = argparse.ArgumentParser(prog="python -m platform.evaluate predictability-search")
+    parser = OneLineArgumentParser(prog="python -m platform.evaluate predictability-search")
     parser.add_argument("--library", type=Path, default=None, help="motion library (default: the default library)")
     parser.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. predictability.max_epochs=50")
     args = parser.parse_intermixed_args(list(argv))
@@ -105,7 +104,7 @@ def predictability_search(argv: Sequence[str]) -> list[dict[str, Any]]:
 
 def average(argv: Sequence[str]) -> dict[str, Any]:
     """The tail average of a run's stored checkpoints, as a new run folder; prints a JSON last line."""
-    parser = argparse.ArgumentParser(prog="python -m platform.evaluate average")
+    parser = OneLineArgumentParser(prog="python -m platform.evaluate average")
     parser.add_argument("run", type=Path, help="a training run folder whose checkpoints were kept (trainer.keep_checkpoints)")
     parser.add_argument("--from", dest="first", type=int, required=True, help="first iteration averaged")
     parser.add_argument("--to", dest="last", type=int, default=None, help="last iteration averaged (default: the newest)")
@@ -128,7 +127,7 @@ def average(argv: Sequence[str]) -> dict[str, Any]:
 
 def curve(argv: Sequence[str]) -> Path:
     """Draw a run's learning curve; prints its path."""
-    parser = argparse.ArgumentParser(prog="python -m platform.evaluate curve")
+    parser = OneLineArgumentParser(prog="python -m platform.evaluate curve")
     parser.add_argument("run", type=Path, help="a training run folder (holds metrics.jsonl)")
     args = parser.parse_args(list(argv))
     if not (args.run / "metrics.jsonl").is_file():
@@ -141,7 +140,7 @@ def curve(argv: Sequence[str]) -> Path:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from platform.cli import bad_input_as_one_line, config_errors
+    from platform.cli import OneLineArgumentParser, bad_input_as_one_line, config_errors
     from platform.learning.checkpoint import CheckpointError
 
     argv = list(sys.argv[1:] if argv is None else argv)

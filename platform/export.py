@@ -18,7 +18,6 @@ wandb_run_id.txt) gets DIR as an artifact of type "policy" in its W&B run, offli
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import copy
 import dataclasses
@@ -64,6 +63,7 @@ from platform.motion import clip as clip_format  # noqa: E402
 from platform.motion import folder as library_folder  # noqa: E402
 from platform.motion import library as motion_library  # noqa: E402
 from platform.motion.clip import H_HAT, QJ_HAT, RG_HAT, V_HAT, X_REF_DIM  # noqa: E402
+from platform.cli import OneLineArgumentParser
 
 TOLERANCE = 1e-5  # max |action_torch - action_onnx| over the check's steps and envs
 OPSET = 18
@@ -418,7 +418,7 @@ BAD_INPUT = (ValueError, CheckpointError, FileNotFoundError)
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m platform.export", description=__doc__.splitlines()[0])
+    parser = OneLineArgumentParser(prog="python -m platform.export", description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a training run (its checkpoints/)")
     parser.add_argument("--out", type=Path, required=True, help="the policy folder to write (replaced if it is one)")
     parser.add_argument("--which", default="last", help="'last', 'best' or an iteration number (default: last)")

@@ -54,6 +54,7 @@ from platform.deploy.spec import SPEC_FILE, PolicyFileError, PolicySpec, load_sp
 from platform.files import written_whole  # noqa: E402
 from platform.motion.clip import Clip  # noqa: E402
 from platform.motion.state_machine import CommandError, parse_script  # noqa: E402
+from platform.cli import OneLineArgumentParser
 
 #: the default script: conf/scenario/play.yaml's, which ``python -m platform.evaluate scenarios=[play]`` runs too
 PLAY_SCENARIO = Path(__file__).resolve().parents[1] / "conf" / "scenario" / "play.yaml"
@@ -453,7 +454,7 @@ class _Video:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m platform.play", description=__doc__.split("\n\n")[0],
+    p = OneLineArgumentParser(prog="python -m platform.play", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("policy", type=Path, help="an exported policy folder (policy.json + policy.onnx) or a training run folder")
     live = p.add_mutually_exclusive_group()

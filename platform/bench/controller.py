@@ -16,7 +16,6 @@ The budget of a tick is 10 ms (100 Hz). Prints one JSON line last: ``{"policy_p5
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import time
@@ -29,6 +28,7 @@ from platform.bench.host import HostClock
 from platform.deploy.controller import Controller
 from platform.deploy.spec import load_spec
 from platform.play import DEFAULT_SCRIPT, Script, make_robot
+from platform.cli import OneLineArgumentParser
 
 
 def bench_controller(policy_dir: Path, steps: int, warmup: int, script: str = DEFAULT_SCRIPT) -> dict[str, Any]:
@@ -68,7 +68,7 @@ def bench_controller(policy_dir: Path, steps: int, warmup: int, script: str = DE
 
 
 def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(prog="python -m platform.bench controller", description=__doc__.split("\n\n")[0])
+    parser = OneLineArgumentParser(prog="python -m platform.bench controller", description=__doc__.split("\n\n")[0])
     parser.add_argument("policy", type=Path, help="an exported policy folder (python -m platform.export)")
     parser.add_argument("--steps", type=int, default=5000, help="timed ticks (default 5000: 50 s of control)")
     parser.add_argument("--warmup", type=int, default=200, help="untimed ticks first (default 200)")

@@ -24,6 +24,7 @@ from mujoco import rollout
 from tqdm import tqdm
 
 from platform.bench.host import HostClock, usable_cpus
+from platform.cli import OneLineArgumentParser
 
 CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 WARMUP_STEPS = 20
@@ -31,7 +32,7 @@ ACTION_BANK = 64  # random actions drawn before timing and cycled through
 
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(prog="python -m platform.bench env", description=__doc__.splitlines()[0])
+    parser = OneLineArgumentParser(prog="python -m platform.bench env", description=__doc__.splitlines()[0])
     parser.add_argument("--num-envs", type=int, default=256, help="B, environments stepped together")
     parser.add_argument("--threads", type=int, default=2, help="T, MuJoCo stepping threads")
     parser.add_argument("--seconds", type=float, default=20.0, help="total timed seconds, both sides together")

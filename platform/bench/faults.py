@@ -11,7 +11,6 @@ hold iterations 1..N once each, in order, with the same frames, the last checkpo
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 import os
@@ -26,6 +25,7 @@ from typing import Any
 
 from platform.learning.checkpoint import CKPT_RE, list_checkpoints
 from platform.learning.logging import read_metrics
+from platform.cli import OneLineArgumentParser
 
 REPO = Path(__file__).resolve().parents[2]
 ITERATIONS = 6  # iterations of each tiny training (32 frames each)
@@ -116,7 +116,7 @@ def campaign(tries: int, seed: int, root: Path) -> dict[str, Any]:
 
 
 def main(argv: list[str]) -> None:
-    p = argparse.ArgumentParser(prog="python -m platform.bench faults", description=__doc__)
+    p = OneLineArgumentParser(prog="python -m platform.bench faults", description=__doc__)
     p.add_argument("--tries", type=int, default=10, help="trainings killed and resumed (modes alternate)")
     p.add_argument("--seed", type=int, default=0, help="seed of the random kill moments")
     p.add_argument("--keep", type=Path, default=None, help="a folder to keep the run folders in (default: a temp folder)")

@@ -36,6 +36,7 @@ from platform.learning.sampler import load_training_clips, skill_weighted_clips
 from platform.learning.curves import plot_curve
 from platform.learning.trainer import train
 from platform.files import written_whole
+from platform.cli import OneLineArgumentParser
 
 REPO = Path(__file__).resolve().parents[2]
 PROTOCOLS = ("continue", "clip-end")
@@ -44,7 +45,7 @@ EVALUATION = ("robot", "randomization", "task.termination", "env.threads", "env.
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m platform.bench learn", description=__doc__)
+    p = OneLineArgumentParser(prog="python -m platform.bench learn", description=__doc__)
     p.add_argument("--exp", default="locomotion", help="conf/exp preset (default: locomotion)")
     p.add_argument("--minutes", type=float, default=30.0, help="training wall-time budget")
     p.add_argument("--episodes", type=int, default=100, help="evaluation episodes (one env each)")

@@ -22,6 +22,7 @@ import time
 from collections.abc import Callable
 
 import torch
+from platform.cli import OneLineArgumentParser
 
 HIDDEN, INPUT, STEPS = 64, 64, 24
 
@@ -107,7 +108,7 @@ def _measure(repeats: int) -> dict[str, float]:
 
 
 def main(argv: list[str]) -> None:
-    p = argparse.ArgumentParser(prog="python -m platform.bench lstm", description=__doc__,
+    p = OneLineArgumentParser(prog="python -m platform.bench lstm", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--repeats", type=int, default=15, help="timed rounds of every variant (default 15)")
     args = p.parse_args(argv)

@@ -79,6 +79,7 @@ from platform.motion.clip import Clip
 from platform.motion.folder import load_library
 from platform.motion.state_machine import CommandError
 from platform.play import PlayError, Script, fall_criteria, fallen, resolve_policy, training_robot_config
+from platform.cli import OneLineArgumentParser
 
 REPO = Path(__file__).resolve().parents[2]
 EVALUATE_YAML = REPO / "conf" / "evaluate.yaml"
@@ -592,7 +593,7 @@ def _line(result: dict[str, Any]) -> str:
 
 
 def _parse(argv: Sequence[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m platform.bench sim2sim", description=__doc__,
+    p = OneLineArgumentParser(prog="python -m platform.bench sim2sim", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("policy", type=Path, help="an exported policy folder (or a training run folder: exported first)")
     p.add_argument("--model", type=Path, required=True, help="the other Go1 MJCF (e.g. ../shared/reference/menagerie_go1/scene.xml)")

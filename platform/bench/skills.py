@@ -58,10 +58,11 @@ from evals.skills import (
     thresholds,
 )
 from platform.files import written_whole
+from platform.cli import OneLineArgumentParser
 
 
 def _parse(argv: Sequence[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m platform.bench skills", description=__doc__,
+    p = OneLineArgumentParser(prog="python -m platform.bench skills", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--run", type=Path, required=True, help="a training run folder (holds checkpoints/)")
     p.add_argument("--trials", type=int, default=100, help="episodes per skill (default 100)")

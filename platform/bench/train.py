@@ -26,12 +26,13 @@ from hydra import compose, initialize_config_dir
 from platform import keys
 from platform.bench.host import HostClock, usable_cpus
 from platform.learning.trainer import Trainer
+from platform.cli import OneLineArgumentParser
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="python -m platform.bench train", description=__doc__)
+    p = OneLineArgumentParser(prog="python -m platform.bench train", description=__doc__)
     p.add_argument("--exp", default="locomotion", help="conf/exp preset (default: locomotion)")
     p.add_argument("--num-envs", type=int, default=None, help="B (default: the config's env.num_envs)")
     p.add_argument("--threads", type=int, default=None, help="MuJoCo threads (default: env.threads)")

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from envs.go1 import constants as go1
-from platform.cli import bad_input_as_one_line
+from platform.cli import OneLineArgumentParser, bad_input_as_one_line
 from platform.motion.clip import Clip, ClipError, derive, load, save
 from platform.motion.mocap import MocapError
 from platform.motion.plots import contact_runs, write_all
@@ -156,7 +156,7 @@ def _positive(kind: type[float] | type[int]) -> Any:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m platform.motion", description=__doc__.splitlines()[0])
+    p = OneLineArgumentParser(prog="python -m platform.motion", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("retarget", help="dog keypoints (.txt) -> Go1 clip (.npz)")
     r.add_argument("keypoints", type=Path)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from omegaconf import OmegaConf
 
-from platform.cli import bad_input_as_one_line
+from platform.cli import OneLineArgumentParser, bad_input_as_one_line
 from platform.motion import library
 from platform.motion.inputs import read_yaml_mapping
 
@@ -42,7 +42,7 @@ def _synth(args: argparse.Namespace) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m platform.motion")
+    parser = OneLineArgumentParser(prog="python -m platform.motion")
     sub = parser.add_subparsers(dest="command", required=True)
     build = sub.add_parser("build", help="build the motion library (synthetic gaits + kick + jump; --mocap-dir adds capture)")
     build.add_argument("--out", required=True, help="library folder to write (replaced whole)")
