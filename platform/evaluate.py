@@ -26,6 +26,8 @@ from typing import Any, Sequence
 
 from omegaconf import DictConfig
 
+from platform.cli import OneLineArgumentParser
+
 REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
 
@@ -140,7 +142,7 @@ def curve(argv: Sequence[str]) -> Path:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from platform.cli import OneLineArgumentParser, bad_input_as_one_line, config_errors
+    from platform.cli import bad_input_as_one_line, config_errors
     from platform.learning.checkpoint import CheckpointError
 
     argv = list(sys.argv[1:] if argv is None else argv)
