@@ -32,8 +32,8 @@ from omegaconf import DictConfig
 from envs.config import parse_env_settings
 from envs.go1.constants import NUM_JOINTS
 from envs.go1.robot import RobotConfig, RobotIndex, load_model
-from envs.tasks.imitation import ROBOT_STATE_DIM
 from envs.transforms import add_observation_noise, assemble_observation
+from platform.layouts import observation as observation_layout
 from platform.motion.clip import X_REF_DIM, Clip
 
 SUBSTEPS = 4
@@ -166,7 +166,7 @@ class ImitationTaskAdapter(base.Task):
         """Shapes and dtypes from the task (no size typed twice), window padded, plus ``observation``."""
         out = {name: specs.Array(shape, dtype, name=name) for name, (shape, dtype) in self.task.observation_shapes().items()}
         out["reference_window"] = specs.Array((self.pad_to, X_REF_DIM), np.float32, name="reference_window")
-        out["observation"] = specs.Array((ROBOT_STATE_DIM + X_REF_DIM * self.pad_to,), np.float32, name="observation")
+        out["observation"] = specs.Array((observation_layout(self.pad_to).dim,), np.float32, name="observation")
         return out
 
     def get_observation(self, physics: dm_mujoco.Physics) -> dict[str, np.ndarray]:

@@ -9,31 +9,54 @@ envs/transforms.py); tests/test_env_kernels.py compares every output on a rollou
 the same float64 formulas term by term (equal to ~1e-15), exactly equal flags and indices. Random
 draws stay outside (numpy's Generator and torch's), passed in, so seeding and determinism are as before.
 
-Layouts (the task's; see envs/tasks/compiled.py):
-- ``cols`` (int64, 54): base_z (1), quat (4), q_j (12), lin_vel (3), omega (3), dq_j (12), tau (12), touch (5:
-  four feet, then the trunk), base x, y (2) as column indices into qpos, qpos, qpos, qvel, qvel, qvel, sensordata,
-  sensordata, qpos.
-- ``params`` (float64, 22): the reward's 10 constants and 5 weights, then the termination thresholds
-  (min_height, cos(max_tilt), trunk_contact 0/1, max_height_error, max_posture_error^2, 12 max_joint_error^2)
-  and the episode length in steps (see :func:`pack_params`).
+Layouts: every offset the kernels read comes from platform/layouts.py (the robot state, x_ref, the privileged
+state, ``cols`` = STATE_COLUMNS, ``params`` = KERNEL_PARAMS, the reward terms' order), bound here as module
+constants that numba compiles in. The compiled cache is dropped when the layouts change (:func:`_check_cache`).
 """
 
 from __future__ import annotations
 
 import os
 import threading
+from pathlib import Path
 
 import numba
 import numpy as np
 from numba import njit, prange
 
 from envs.config import TaskConfig
+from platform.files import written_whole
+from platform.layouts import KERNEL_PARAMS, PRIVILEGED, REWARD_TERMS, ROBOT_STATE, STATE_COLUMNS, WINDOW, X_REF, observation
+from platform.layouts import fingerprint as layouts_fingerprint
 
-ROBOT_STATE_DIM = 30
-X_REF_DIM = 19
-NUM_JOINTS = 12
-NUM_TERMS = 5  # r_v, r_h, r_b, r_tau, r_j (envs/tasks/rewards.py TERMS order)
-NUM_PARAMS = 22
+ROBOT_STATE_DIM = ROBOT_STATE.dim
+X_REF_DIM = X_REF.dim
+NUM_JOINTS = ROBOT_STATE.field("q_j").size
+NUM_TERMS = len(REWARD_TERMS)
+NUM_PARAMS = KERNEL_PARAMS.dim
+NUM_COLS = STATE_COLUMNS.dim
+
+# offsets, compiled in as constants: the robot state's fields, x_ref's, the privileged state's
+_S_QJ, _S_DQ, _S_OM, _S_RG = (ROBOT_STATE.offset(n) for n in ("q_j", "dq_j", "omega", "r_g"))
+_X_V, _X_RG, _X_H, _X_QJ = (X_REF.offset(n) for n in ("v_hat", "rg_hat", "h_hat", "qj_hat"))
+_P_LIN, _P_H, _P_MU, _P_MASS, _P_FOOT = (
+    PRIVILEGED.offset(n) for n in ("lin_vel_trunk", "height", "friction", "trunk_mass_scale", "foot_contact"))
+# where the observation's robot state and window start (their offsets do not depend on pad_to)
+_O_STATE, _O_WIN = observation(1).offset(ROBOT_STATE.fields[0].name), observation(1).offset(WINDOW)
+assert observation(2).offset(WINDOW) == _O_WIN, "the kernels need the window after the robot state"
+# the columns of ``cols``
+_Z, _QUAT, _QJ, _LV, _OM, _DQ, _TAU, _TOUCH, _XY = (
+    STATE_COLUMNS.offset(n) for n in ("base_z", "quat", "q_j", "lin_vel", "omega", "dq_j", "tau", "touch", "base_xy"))
+# the rows of ``terms``, in REWARD_TERMS order
+_T_V, _T_H, _T_B, _T_TAU, _T_J = (REWARD_TERMS.index(n) for n in ("r_v", "r_h", "r_b", "r_tau", "r_j"))
+# the entries of ``params``
+(_K_VS, _K_HS, _K_PS, _K_TC, _K_TRC, _K_MIX, _K_JPS, _K_JVS, _K_JPW, _K_JVW, _K_W,
+ _K_MIN_H, _K_TILT, _K_TRUNK, _K_MAX_H, _K_MAX_B, _K_MAX_Q, _K_STEPS) = (
+    KERNEL_PARAMS.offset(n) for n in (
+        "velocity_scale", "height_scale", "posture_scale", "torque_coef", "torque_rate_coef", "torque_mix",
+        "joint_pos_scale", "joint_vel_scale", "joint_pos_weight", "joint_vel_weight", "reward_weights", "min_height", "cos_max_tilt", "trunk_contact", "max_height_error",
+        "max_posture_error_sq", "max_joint_error_sq", "episode_steps"))  # fmt: skip
+
 
 # observe_kernel_parallel: from this many rows. Measured on a 2-core AMD EPYC (workqueue layer, hot caches):
 # the serial kernel took 131 / 261 / 826 us for 256 / 512 / 1024 rows, the parallel one on 2 threads 265 / 464 /
@@ -77,24 +100,23 @@ def use_threads(threads: int) -> None:
     _THREADS_SET.threads = threads
 
 
-# column layout of ``cols``
-_Z, _QUAT, _QJ, _LV, _OM, _DQ, _TAU, _TOUCH, _XY = 0, 1, 5, 17, 20, 23, 35, 47, 52
-NUM_COLS = 54
-
-
 def pack_params(task: TaskConfig, episode_steps: int) -> np.ndarray:
-    """The reward and termination constants as one float64 (22,) array (layout in the module docstring)."""
+    """The reward and termination constants as one float64 (KERNEL_PARAMS.dim,) array, filled by field name."""
     r, w, t = task.reward, task.reward.weights, task.termination
-    return np.array(
-        [
-            r.velocity_scale, r.height_scale, r.posture_scale, r.torque_coef, r.torque_rate_coef,
-            r.torque_mix, r.joint_pos_scale, r.joint_vel_scale, r.joint_pos_weight, r.joint_vel_weight,
-            w.r_v, w.r_h, w.r_b, w.r_tau, w.r_j,
-            t.min_height, np.cos(t.max_tilt), 1.0 if t.trunk_contact else 0.0, t.max_height_error,
-            t.max_posture_error**2, NUM_JOINTS * t.max_joint_error**2, float(episode_steps),
-        ],
-        dtype=np.float64,
-    )  # fmt: skip
+    values = {
+        "velocity_scale": r.velocity_scale, "height_scale": r.height_scale, "posture_scale": r.posture_scale,
+        "torque_coef": r.torque_coef, "torque_rate_coef": r.torque_rate_coef, "torque_mix": r.torque_mix,
+        "joint_pos_scale": r.joint_pos_scale, "joint_vel_scale": r.joint_vel_scale,
+        "joint_pos_weight": r.joint_pos_weight, "joint_vel_weight": r.joint_vel_weight,
+        "reward_weights": [getattr(w, term) for term in REWARD_TERMS],
+        "min_height": t.min_height, "cos_max_tilt": np.cos(t.max_tilt), "trunk_contact": 1.0 if t.trunk_contact else 0.0,
+        "max_height_error": t.max_height_error, "max_posture_error_sq": t.max_posture_error**2,
+        "max_joint_error_sq": NUM_JOINTS * t.max_joint_error**2, "episode_steps": float(episode_steps),
+    }  # fmt: skip
+    params = np.full(KERNEL_PARAMS.dim, np.nan)
+    for name, value in values.items():
+        params[KERNEL_PARAMS[name]] = value
+    return params
 
 
 @njit(cache=True, nogil=True)
@@ -125,7 +147,7 @@ def q_des_kernel(
             c = clip_index[i]
             g = offsets[c] + local_time(c, clip_time[i] + 1, lengths, loop)
         for j in range(NUM_JOINTS):
-            ref = np.float64(x_ref[g, 7 + j]) if residual else base[j]
+            ref = np.float64(x_ref[g, _X_QJ + j]) if residual else base[j]
             v = ref + scale * action[i, j]
             if v < lower[j]:
                 v = lower[j]
@@ -191,8 +213,8 @@ def _observe_rows(
     """
     width = observation.shape[1]
     n_win = horizon * X_REF_DIM
-    vs, hs, ps, tc, trc = params[0], params[1], params[2], params[3], params[4]
-    mix, jps, jvs, jpw, jvw = params[5], params[6], params[7], params[8], params[9]
+    vs, hs, ps, tc, trc = params[_K_VS], params[_K_HS], params[_K_PS], params[_K_TC], params[_K_TRC]
+    mix, jps, jvs, jpw, jvw = params[_K_MIX], params[_K_JPS], params[_K_JVS], params[_K_JPW], params[_K_JVW]
     for i in range(lo, hi):
         r = rows[i]
         w, x, y, z = qpos[r, cols[_QUAT]], qpos[r, cols[_QUAT + 1]], qpos[r, cols[_QUAT + 2]], qpos[r, cols[_QUAT + 3]]
@@ -213,16 +235,17 @@ def _observe_rows(
         g0, g1, g2 = -r20, -r21, -r22  # r_g
         height = qpos[r, cols[_Z]]
         for j in range(NUM_JOINTS):
-            tmp[j] = qpos[r, cols[_QJ + j]]
-            tmp[NUM_JOINTS + j] = qvel[r, cols[_DQ + j]]
+            tmp[_S_QJ + j] = qpos[r, cols[_QJ + j]]
+            tmp[_S_DQ + j] = qvel[r, cols[_DQ + j]]
             tau[j] = sensors[r, cols[_TAU + j]]
             dtau[j] = 0.0 if (fresh[r] or not use_prev_tau) else tau[j] - tau_prev[r, j]
             if update_tau:
                 tau_prev[r, j] = tau[j]
-        tmp[24], tmp[25], tmp[26], tmp[27], tmp[28], tmp[29] = ox, oy, oz, g0, g1, g2
+        tmp[_S_OM], tmp[_S_OM + 1], tmp[_S_OM + 2] = ox, oy, oz
+        tmp[_S_RG], tmp[_S_RG + 1], tmp[_S_RG + 2] = g0, g1, g2
         for j in range(ROBOT_STATE_DIM):
             robot_state[i, j] = tmp[j]
-            observation[i, j] = tmp[j]
+            observation[i, _O_STATE + j] = tmp[j]
         # the reference: window, frame, target
         ci = clip_index[r]
         local = local_time(ci, clip_time[r], lengths, loop)
@@ -230,22 +253,22 @@ def _observe_rows(
         start = starts[ci] + local
         for f in range(horizon):
             for j in range(X_REF_DIM):
-                observation[i, ROBOT_STATE_DIM + f * X_REF_DIM + j] = ext[start + f, j]
-        for j in range(ROBOT_STATE_DIM + n_win, width):
+                observation[i, _O_WIN + f * X_REF_DIM + j] = ext[start + f, j]
+        for j in range(_O_WIN + n_win, _O_WIN + width - ROBOT_STATE_DIM):
             observation[i, j] = 0.0
         for j in range(X_REF_DIM):
             reference[i, j] = x_ref[g, j]
         for j in range(4):
             foot_contact[i, j] = sensors[r, cols[_TOUCH + j]] > 0.0
         trunk_touch = sensors[r, cols[_TOUCH + 4]] > 0.0
-        privileged[i, 0] = r00 * vx + r10 * vy + r20 * vz
-        privileged[i, 1] = r01 * vx + r11 * vy + r21 * vz
-        privileged[i, 2] = r02 * vx + r12 * vy + r22 * vz
-        privileged[i, 3] = height
-        privileged[i, 4] = friction[r]
-        privileged[i, 5] = mass_scale[r]
+        privileged[i, _P_LIN] = r00 * vx + r10 * vy + r20 * vz
+        privileged[i, _P_LIN + 1] = r01 * vx + r11 * vy + r21 * vz
+        privileged[i, _P_LIN + 2] = r02 * vx + r12 * vy + r22 * vz
+        privileged[i, _P_H] = height
+        privileged[i, _P_MU] = friction[r]
+        privileged[i, _P_MASS] = mass_scale[r]
         for j in range(4):
-            privileged[i, 6 + j] = 1.0 if foot_contact[i, j] else 0.0
+            privileged[i, _P_FOOT + j] = 1.0 if foot_contact[i, j] else 0.0
         base_velocity[i, 0], base_velocity[i, 1], base_velocity[i, 2] = v0, v1, v2
         out_clip_index[i] = ci
         out_clip_time[i] = clip_time[r]
@@ -255,25 +278,27 @@ def _observe_rows(
         if not with_reward:
             continue
         # eq. (2)-(6) against x_ref[g] (float64) and dq_j_hat = joint_vel[g]
-        e_v = (v0 - x_ref[g, 0]) ** 2 + (v1 - x_ref[g, 1]) ** 2 + (v2 - x_ref[g, 2]) ** 2
-        e_b = (g0 - x_ref[g, 3]) ** 2 + (g1 - x_ref[g, 4]) ** 2 + (g2 - x_ref[g, 5]) ** 2
-        e_h = height - np.float64(x_ref[g, 6])
+        e_v = (v0 - x_ref[g, _X_V]) ** 2 + (v1 - x_ref[g, _X_V + 1]) ** 2 + (v2 - x_ref[g, _X_V + 2]) ** 2
+        e_b = (g0 - x_ref[g, _X_RG]) ** 2 + (g1 - x_ref[g, _X_RG + 1]) ** 2 + (g2 - x_ref[g, _X_RG + 2]) ** 2
+        e_h = height - np.float64(x_ref[g, _X_H])
         e_tau, e_dtau, e_q, e_dq = 0.0, 0.0, 0.0, 0.0
         for j in range(NUM_JOINTS):
             e_tau += (tc * tau[j]) ** 2
             e_dtau += (trc * dtau[j]) ** 2
-            e_q += (tmp[j] - x_ref[g, 7 + j]) ** 2
-            e_dq += (tmp[NUM_JOINTS + j] - joint_vel[g, j]) ** 2
+            e_q += (tmp[_S_QJ + j] - x_ref[g, _X_QJ + j]) ** 2
+            e_dq += (tmp[_S_DQ + j] - joint_vel[g, j]) ** 2
         keep = not diverged[r]
         t0 = np.exp(-vs * e_v) if keep else 0.0
         t1 = np.exp(-hs * e_h**2) if keep else 0.0
         t2 = np.exp(-ps * e_b) if keep else 0.0
         t3 = mix * np.exp(-e_tau) + (1.0 - mix) * np.exp(-e_dtau) if keep else 0.0
         t4 = jpw * np.exp(-jps * e_q) + jvw * np.exp(-jvs * e_dq) if keep else 0.0
-        terms[0, i], terms[1, i], terms[2, i], terms[3, i], terms[4, i] = t0, t1, t2, t3, t4
-        total[i] = 0.0 + params[10] * t0 + params[11] * t1 + params[12] * t2 + params[13] * t3 + params[14] * t4
-        fall = (height < params[15]) or (-g2 < params[16]) or (params[17] > 0.0 and trunk_touch)
-        drift = (abs(e_h) > params[18]) or (e_b > params[19]) or (e_q > params[20])
+        terms[_T_V, i], terms[_T_H, i], terms[_T_B, i], terms[_T_TAU, i], terms[_T_J, i] = t0, t1, t2, t3, t4
+        total[i] = 0.0
+        for j in range(NUM_TERMS):  # eq. (1) in REWARD_TERMS order, the order numpy's sum takes
+            total[i] += params[_K_W + j] * terms[j, i]
+        fall = (height < params[_K_MIN_H]) or (-g2 < params[_K_TILT]) or (params[_K_TRUNK] > 0.0 and trunk_touch)
+        drift = (abs(e_h) > params[_K_MAX_H]) or (e_b > params[_K_MAX_B]) or (e_q > params[_K_MAX_Q])
         limit = drift_limit[ci]
         if limit < np.inf:  # the trunk's horizontal drift from the reference, both from the episode's origin
             ax = qpos[r, cols[_XY]] - (base_pos[g, 0] - origin_xy[r, 0])
@@ -281,7 +306,7 @@ def _observe_rows(
             drift = drift or (ax * ax + ay * ay > limit * limit)
         terminated[i] = fall or drift or diverged[r]
         clip_end = (not loop[ci]) and clip_time[r] >= lengths[ci] - 1
-        truncated[i] = step_count[r] >= params[21] or clip_end
+        truncated[i] = step_count[r] >= params[_K_STEPS] or clip_end
         done[i] = terminated[i] or truncated[i]
         out32[0, i] = total[i]  # float64 -> float32, rounded to nearest as numpy's astype
         for j in range(NUM_TERMS):
@@ -331,14 +356,15 @@ def noise_kernel(out: np.ndarray, draw: np.ndarray, scale: np.ndarray, posture: 
     rotation vector draw[27:30] * posture (Rodrigues, float64) and renormalized.
     """
     for i in range(out.shape[0]):
-        for j in range(27):
-            out[i, j] += draw[i, j] * scale[j]
+        for j in range(ROBOT_STATE_DIM):
+            if j < _S_RG or j >= _S_RG + 3:
+                out[i, j] += draw[i, j] * scale[j]
         if not posture:
             continue
-        k0 = np.float64(draw[i, 27] * scale[27])
-        k1 = np.float64(draw[i, 28] * scale[28])
-        k2 = np.float64(draw[i, 29] * scale[29])
-        v0, v1, v2 = np.float64(out[i, 27]), np.float64(out[i, 28]), np.float64(out[i, 29])
+        k0 = np.float64(draw[i, _S_RG] * scale[_S_RG])
+        k1 = np.float64(draw[i, _S_RG + 1] * scale[_S_RG + 1])
+        k2 = np.float64(draw[i, _S_RG + 2] * scale[_S_RG + 2])
+        v0, v1, v2 = np.float64(out[i, _S_RG]), np.float64(out[i, _S_RG + 1]), np.float64(out[i, _S_RG + 2])
         angle = np.sqrt(k0 * k0 + k1 * k1 + k2 * k2)
         a = max(angle, 1e-12)
         k0, k1, k2 = k0 / a, k1 / a, k2 / a
@@ -348,7 +374,7 @@ def noise_kernel(out: np.ndarray, draw: np.ndarray, scale: np.ndarray, posture: 
         r1 = v1 * cos + (k2 * v0 - k0 * v2) * sin + k1 * dot
         r2 = v2 * cos + (k0 * v1 - k1 * v0) * sin + k2 * dot
         n = max(np.sqrt(r0 * r0 + r1 * r1 + r2 * r2), 1e-12)
-        out[i, 27], out[i, 28], out[i, 29] = r0 / n, r1 / n, r2 / n
+        out[i, _S_RG], out[i, _S_RG + 1], out[i, _S_RG + 2] = r0 / n, r1 / n, r2 / n
 
 
 @njit(cache=True, nogil=True)
@@ -513,3 +539,29 @@ def sorted_in_range(ids: np.ndarray, n: int) -> bool:
         if ids[i] < 0 or ids[i] >= n or (i > 0 and ids[i] <= ids[i - 1]):
             return False
     return True
+
+
+def _check_cache() -> None:
+    """Empty the compiled cache of this module's kernels when the layouts changed since it was written: numba keys
+    its cache on this file and each function's bytecode, not on the module constants above that it compiles in.
+    The layouts' fingerprint is kept beside the cache files (numba's own cache folder for this file)."""
+    dispatchers = [v for v in globals().values() if isinstance(v, numba.core.dispatcher.Dispatcher) and v._cache is not None]
+    if not dispatchers:
+        return
+    stamp = Path(dispatchers[0]._cache.cache_path) / "kernels.layouts"
+    want = layouts_fingerprint()
+    try:
+        if stamp.read_text() == want:
+            return
+    except OSError:
+        pass
+    try:
+        for d in dispatchers:
+            d._cache.flush()  # an empty index: the next call compiles and saves anew
+        with written_whole(stamp) as tmp:
+            tmp.write_text(want)
+    except OSError:
+        pass  # a read-only cache folder: numba then does not cache here either
+
+
+_check_cache()

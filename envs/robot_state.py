@@ -8,14 +8,13 @@ One definition, read by the task that writes it (envs/tasks/imitation.py), the m
 
 import numpy as np
 
-ROBOT_STATE_DIM = 30
-#: slices into the 30 numbers
-Q_J = slice(0, 12)  # joint positions (rad), joint order FR FL RR RL x hip thigh calf
-DQ_J = slice(12, 24)  # joint velocities (rad/s)
-OMEGA = slice(24, 27)  # trunk angular velocity, trunk frame (rad/s)
-R_G = slice(27, 30)  # unit gravity direction in the trunk frame
+from platform.layouts import ROBOT_STATE
+
+ROBOT_STATE_DIM = ROBOT_STATE.dim
+#: slices into the robot state (platform/layouts.py ROBOT_STATE)
+Q_J, DQ_J, OMEGA, R_G = (ROBOT_STATE[name] for name in ("q_j", "dq_j", "omega", "r_g"))
 #: name -> slice, in order (the exported policy's observation layout)
-ROBOT_STATE_LAYOUT: dict[str, slice] = {"q_j": Q_J, "dq_j": DQ_J, "omega": OMEGA, "r_g": R_G}
+ROBOT_STATE_LAYOUT: dict[str, slice] = ROBOT_STATE.slices()
 
 
 # --- batched rotation helpers (w x y z), (B, 4) -------------------------------------------------

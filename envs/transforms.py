@@ -25,6 +25,8 @@ from envs.config import NoiseConfig
 from envs.kernels import noise_kernel
 from envs.tasks.imitation import DQ_J, OMEGA, Q_J, R_G, ROBOT_STATE_DIM
 from platform import keys
+from platform.layouts import ROBOT_STATE, WINDOW
+from platform.layouts import observation as observation_layout
 from platform.motion.clip import X_REF_DIM
 
 
@@ -52,16 +54,18 @@ def assemble_observation(
     its two torch calls where the caller drops it).
     """
     b, n, _ = window.shape
+    layout = observation_layout(pad_to)
+    state, win = layout[ROBOT_STATE.fields[0].name].start, layout[WINDOW]
     marked = window.__dict__.pop(_ASSEMBLED, None)
-    if marked is not None and marked[0] is robot_state and marked[1].shape[1] == ROBOT_STATE_DIM + X_REF_DIM * pad_to:
+    if marked is not None and marked[0] is robot_state and marked[1].shape[1] == layout.dim:
         observation = marked[1]
-        return (observation[:, ROBOT_STATE_DIM:].view(b, pad_to, X_REF_DIM) if with_window else None), observation
-    observation = np.empty((b, ROBOT_STATE_DIM + X_REF_DIM * pad_to), dtype=np.float32)
-    observation[:, :ROBOT_STATE_DIM] = robot_state.numpy()
-    observation[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * n] = window.numpy().reshape(b, n * X_REF_DIM)
-    observation[:, ROBOT_STATE_DIM + X_REF_DIM * n :] = 0.0  # the padded frames (none at horizon = pad_to)
+        return (observation[:, win].view(b, pad_to, X_REF_DIM) if with_window else None), observation
+    observation = np.empty((b, layout.dim), dtype=np.float32)
+    observation[:, state : state + ROBOT_STATE_DIM] = robot_state.numpy()
+    observation[:, win.start : win.start + X_REF_DIM * n] = window.numpy().reshape(b, n * X_REF_DIM)
+    observation[:, win.start + X_REF_DIM * n : win.stop] = 0.0  # the padded frames (none at horizon = pad_to)
     observation = torch.from_numpy(observation)
-    return (observation[:, ROBOT_STATE_DIM:].view(b, pad_to, X_REF_DIM) if with_window else None), observation
+    return (observation[:, win].view(b, pad_to, X_REF_DIM) if with_window else None), observation
 
 
 _CROSS_A = np.array([1, 2, 0])  # (a x b)_i = a_{i+1} b_{i+2} - a_{i+2} b_{i+1}
@@ -118,7 +122,8 @@ def add_observation_noise(
         noise_kernel(out, draw, _noise_scale(noise), noise.posture > 0)
         return torch.from_numpy(out)
     draw *= _noise_scale(noise)
-    out[:, : R_G.start] += draw[:, : R_G.start]
+    for field in (Q_J, DQ_J, OMEGA):  # additive noise; r_g is rotated below
+        out[:, field] += draw[:, field]
     if noise.posture > 0:
         r_g = _rotate(out[:, R_G].astype(np.float64), draw[:, R_G].astype(np.float64))
         out[:, R_G] = r_g / np.maximum(np.sqrt(np.einsum("bi,bi->b", r_g, r_g)), 1e-12)[:, None]
@@ -145,7 +150,7 @@ class ReferenceWindow(Transform):
 
     @property
     def obs_dim(self) -> int:
-        return ROBOT_STATE_DIM + X_REF_DIM * self.pad_to
+        return observation_layout(self.pad_to).dim
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         window = next_tensordict.get(keys.REFERENCE_WINDOW)

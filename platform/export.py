@@ -49,7 +49,6 @@ from envs.config import parse_env_settings  # noqa: E402
 from envs.go1 import constants as go1  # noqa: E402
 from envs.go1.robot import RobotConfig, load_model  # noqa: E402
 from envs.reference import KNOWN_SKILLS, POLICY_FPS  # noqa: E402
-from envs.robot_state import ROBOT_STATE_DIM, ROBOT_STATE_LAYOUT  # noqa: E402
 from platform import keys  # noqa: E402
 from platform.deploy import spec as policy_format  # noqa: E402
 from platform.deploy.policy import INPUTS, META_FINGERPRINT, META_FORMAT, META_VERSION, OUTPUTS, OnnxPolicy  # noqa: E402
@@ -62,7 +61,7 @@ from platform.learning.sampler import load_training_clips, skill_weighted_clips 
 from platform.motion import clip as clip_format  # noqa: E402
 from platform.motion import folder as library_folder  # noqa: E402
 from platform.motion import library as motion_library  # noqa: E402
-from platform.motion.clip import H_HAT, QJ_HAT, RG_HAT, V_HAT, X_REF_DIM  # noqa: E402
+from platform.layouts import X_REF, observation  # noqa: E402
 from platform.cli import OneLineArgumentParser
 
 TOLERANCE = 1e-5  # max |action_torch - action_onnx| over the check's steps and envs
@@ -193,10 +192,6 @@ def _quiet(logger: str) -> Iterator[None]:
 # --- policy.json -----------------------------------------------------------------------------------
 
 
-def _span(s: slice) -> tuple[int, int]:
-    return s.start, s.stop - s.start
-
-
 def _joints(value: float | np.ndarray) -> np.ndarray:
     """A per-joint (12,) float64 array of a scalar (a config's gain) or an array in joint order."""
     return np.broadcast_to(np.asarray(value, dtype=np.float64), (NUM_JOINTS,)).copy()
@@ -210,7 +205,7 @@ def policy_spec(run: LoadedRun, graph: ActorGraph, root: Path, lib: library_fold
     robot = RobotConfig.from_cfg(run.cfg.get("robot"))
     lstm = graph.lstm
     pad_to = settings.reference.pad_to
-    layout = {**{name: _span(s) for name, s in ROBOT_STATE_LAYOUT.items()}, "reference_window": (ROBOT_STATE_DIM, X_REF_DIM * pad_to)}
+    layout = observation(pad_to).spans()
     obs_dim = int(run.ac.obs_norm.mean.numel())
     if sum(size for _, size in layout.values()) != obs_dim:
         raise ExportError(f"{run.path}: the network reads {obs_dim} numbers, the env's layout {layout} gives "
@@ -229,7 +224,7 @@ def policy_spec(run: LoadedRun, graph: ActorGraph, root: Path, lib: library_fold
         action_scale=float(settings.task.action_scale),
         obs_dim=obs_dim,
         layout=layout,
-        frame_layout={"v_hat": _span(V_HAT), "rg_hat": _span(RG_HAT), "h_hat": _span(H_HAT), "qj_hat": _span(QJ_HAT)},
+        frame_layout=X_REF.spans(),
         horizon=settings.reference.horizon,
         pad_to=pad_to,
         control_hz=float(POLICY_FPS),

@@ -53,7 +53,7 @@ from platform.deploy.robot import MujocoRobot, RobotError  # noqa: E402
 from platform.deploy.spec import SPEC_FILE, PolicyFileError, PolicySpec, load_spec  # noqa: E402
 from platform.files import written_whole  # noqa: E402
 from platform.motion.clip import Clip  # noqa: E402
-from platform.motion.state_machine import CommandError, parse_script  # noqa: E402
+from platform.motion.state_machine import JOINTS, POS, QUAT, CommandError, parse_script  # noqa: E402
 from platform.cli import OneLineArgumentParser
 
 #: the default script: conf/scenario/play.yaml's, which ``python -m platform.evaluate scenarios=[play]`` runs too
@@ -275,7 +275,7 @@ def skill_figures(rec: Recorder) -> dict[str, dict[str, float]]:
         if skill == "kick":
             alive[0, start:end] = True
             frames = np.asarray(rec.frame[start:end])
-            ref = Clip("kick", "synthetic", 100.0, False, frames[:, :3], frames[:, 3:7], frames[:, 7:19], "kick")
+            ref = Clip("kick", "synthetic", 100.0, False, frames[:, POS], frames[:, QUAT], frames[:, JOINTS], "kick")
             foot = kicking_foot(ref)
             pitch = pitch_up_rad(np.asarray(rec.robot_state)[None, :, 27:30])
             got = kick_measures(pitch, np.asarray(rec.foot_height)[None], alive, foot)

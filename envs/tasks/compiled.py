@@ -7,7 +7,7 @@ random draws) with ``before_step`` (q_des, the push schedule), the measurement, 
 (fresh every step). The numpy class stays the reference: tests/test_env_kernels.py compares the two.
 
 The observation buffer: the kernel writes the robot state and the reference window straight into a
-(k, 30 + 19 * pad_to) float32 array, the layout of keys.OBSERVATION, and ``reference_window`` is a view
+(k, observation(pad_to).dim) float32 array, the layout of keys.OBSERVATION (platform/layouts.py), and ``reference_window`` is a view
 of its window columns; :meth:`assembled_observation` gives that buffer back, so that ReferenceWindow
 (envs/transforms.py) need not copy the window again.
 """
@@ -19,21 +19,20 @@ import numpy as np
 from envs import kernels
 from envs.go1 import constants as go1
 from envs.reference import start_draws
-from envs.tasks.imitation import PRIVILEGED_DIM, ROBOT_STATE_DIM, Imitation
+from envs.tasks.imitation import Imitation
 from envs.tasks.randomization import SCALE_BAND, joint_damping_scales
 from envs.tasks.rewards import TERMS
-from platform.motion.clip import X_REF_DIM
+from platform.layouts import PRIVILEGED, ROBOT_STATE, STATE_COLUMNS, WINDOW, X_REF, observation
 
 
 def _columns(index, touch: np.ndarray) -> np.ndarray:  # noqa: ANN001 (RobotIndex)
-    """The kernels' ``cols`` (kernels.NUM_COLS,) int64 (layout in envs/kernels.py)."""
-    parts = [
-        [index.root_qpos[2]], index.root_qpos[3:], index.joint_qpos, index.root_qvel[:3], index.root_qvel[3:],
-        index.joint_qvel, index.torque, touch, index.root_qpos[:2],
-    ]  # fmt: skip
-    cols = np.concatenate([np.asarray(p, dtype=np.int64).reshape(-1) for p in parts])
-    assert cols.shape == (kernels.NUM_COLS,), cols.shape
-    return cols
+    """The kernels' ``cols`` (STATE_COLUMNS.dim,) int64: each quantity's columns in qpos / qvel / sensordata."""
+    parts = {
+        "base_z": [index.root_qpos[2]], "quat": index.root_qpos[3:], "q_j": index.joint_qpos,
+        "lin_vel": index.root_qvel[:3], "omega": index.root_qvel[3:], "dq_j": index.joint_qvel, "tau": index.torque,
+        "touch": touch, "base_xy": index.root_qpos[:2],
+    }  # fmt: skip
+    return STATE_COLUMNS.pack({k: np.asarray(v, dtype=np.int64).reshape(1, -1) for k, v in parts.items()}, np.int64)[0]
 
 
 class CompiledImitation(Imitation):
@@ -146,9 +145,9 @@ class CompiledImitation(Imitation):
         k, s, bank = rows.shape[0], self._state, self.bank
         f32 = np.float32
         obs = {
-            "robot_state": np.empty((k, ROBOT_STATE_DIM), f32),
-            "privileged": np.empty((k, PRIVILEGED_DIM), f32),
-            "reference": np.empty((k, X_REF_DIM), f32),
+            "robot_state": np.empty((k, ROBOT_STATE.dim), f32),
+            "privileged": np.empty((k, PRIVILEGED.dim), f32),
+            "reference": np.empty((k, X_REF.dim), f32),
             "base_velocity": np.empty((k, 3), f32),
             "foot_contact": np.empty((k, 4), np.bool_),
             "clip_index": np.empty(k, np.int64),
@@ -157,7 +156,8 @@ class CompiledImitation(Imitation):
             "step_count": np.empty((k, 1), np.int64),
             "diverged": np.empty((k, 1), np.bool_),
         }
-        buffer = np.empty((k, ROBOT_STATE_DIM + X_REF_DIM * self.pad_to), f32)
+        layout = observation(self.pad_to)
+        buffer = np.empty((k, layout.dim), f32)
         terms, total = np.empty((kernels.NUM_TERMS, k)), np.empty(k)
         # the env's (k, 1) outputs: total + terms as float32, and terminated / truncated / done
         out32, flags = np.empty((1 + kernels.NUM_TERMS, k, 1), f32), np.empty((3, k, 1), np.bool_)
@@ -177,15 +177,16 @@ class CompiledImitation(Imitation):
             obs["clip_index"], obs["clip_time"], obs["skill_index"], obs["step_count"], obs["diverged"],
             terms, total, terminated, truncated, flags[2, :, 0], out32[:, :, 0],
         )  # fmt: skip
-        window = buffer[:, ROBOT_STATE_DIM : ROBOT_STATE_DIM + X_REF_DIM * self.horizon].reshape(k, self.horizon, X_REF_DIM)
+        at = layout.offset(WINDOW)
+        window = buffer[:, at : at + X_REF.dim * self.horizon].reshape(k, self.horizon, X_REF.dim)
         obs = {"robot_state": obs.pop("robot_state"), "reference_window": window, **obs}  # observation_shapes' order
         self._assembled = [*self._assembled[-1:], (window, buffer)]
         return obs, total, dict(zip(TERMS, terms)), terminated, truncated, (out32, flags)
 
     def assembled_observation(self, window: np.ndarray) -> np.ndarray | None:
-        """The (k, 30 + 19 * pad_to) float32 buffer of one of the last two observations whose
-        ``reference_window`` is ``window`` (the same object): columns 0-29 hold that observation's
-        robot state, then the window, then zeros (keys.OBSERVATION's layout); None otherwise. Given
+        """The (k, observation(pad_to).dim) float32 buffer of one of the last two observations whose
+        ``reference_window`` is ``window`` (the same object): that observation's robot state and window, zeros
+        after the window's N frames (keys.OBSERVATION's layout); None otherwise. Given
         once: a second call for the same window gets None (each buffer is one output's, noised in place)."""
         for i, (view, buffer) in enumerate(self._assembled):
             if view is window:

@@ -42,17 +42,10 @@ from envs.reference import POLICY_FPS, ClipBank, normalize_weights
 from envs.tasks import register
 from envs.tasks.randomization import Pushes, sample_domain
 from envs.tasks.rewards import TERMS, ReferenceTarget, RobotMeasurement, compute_reward
+from platform.layouts import PRIVILEGED, ROBOT_STATE
 from platform.motion.clip import H_HAT, QJ_HAT, RG_HAT, X_REF_DIM
 
-#: Privileged state layout (keys.PRIVILEGED): slices into the 10 numbers.
-PRIVILEGED_LAYOUT: dict[str, slice] = {
-    "lin_vel_trunk": slice(0, 3),  # m/s, trunk frame
-    "height": slice(3, 4),  # m
-    "friction": slice(4, 5),  # floor sliding friction of this episode
-    "trunk_mass_scale": slice(5, 6),  # sampled mass scale of the trunk body
-    "foot_contact": slice(6, 10),  # 0/1, FR FL RR RL
-}
-PRIVILEGED_DIM = 10
+PRIVILEGED_DIM = PRIVILEGED.dim  # the privileged state (keys.PRIVILEGED): platform/layouts.py PRIVILEGED
 
 
 def _quat_to_matrix_coefficients() -> np.ndarray:
@@ -394,13 +387,11 @@ class Imitation:
             friction, mass_scale, diverged = st.friction[rows], st.trunk_mass_scale[rows], self._diverged[rows]
             local = bank.local_time(clip_index, clip_time)
             g = bank.offsets[clip_index] + local
-        f32 = {"axis": 1, "dtype": np.float32, "casting": "same_kind"}
         return {
-            "robot_state": np.concatenate([m.q_j, m.dq_j, m.omega, m.r_g], **f32),
+            "robot_state": ROBOT_STATE.pack({"q_j": m.q_j, "dq_j": m.dq_j, "omega": m.omega, "r_g": m.r_g}),
             "reference_window": bank.window_at(clip_index, local, self.horizon),
-            "privileged": np.concatenate(
-                [m.lin_vel_trunk, m.height[:, None], friction[:, None], mass_scale[:, None], m.foot_contact], **f32
-            ),
+            "privileged": PRIVILEGED.pack({"lin_vel_trunk": m.lin_vel_trunk, "height": m.height, "friction": friction,
+                                           "trunk_mass_scale": mass_scale, "foot_contact": m.foot_contact}),
             "reference": bank.x_ref[g],
             "base_velocity": m.v.astype(np.float32),
             "foot_contact": m.foot_contact,

@@ -15,6 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from envs.config import RewardConfig
+from platform.layouts import REWARD_TERMS
 from platform.motion.clip import H_HAT, QJ_HAT, RG_HAT, V_HAT
 
 
@@ -87,7 +88,8 @@ def r_j(m: RobotMeasurement, ref: ReferenceTarget, c: RewardConfig) -> np.ndarra
 
 RewardTerm = Callable[[RobotMeasurement, ReferenceTarget, RewardConfig], np.ndarray]
 #: The reward terms of eq. (1), by name (reported under keys.REWARD_TERMS).
-TERMS: dict[str, RewardTerm] = {"r_v": r_v, "r_h": r_h, "r_b": r_b, "r_tau": r_tau, "r_j": r_j}
+#: Their order is platform/layouts.py REWARD_TERMS, which the weights, the logs and the kernels read.
+TERMS: dict[str, RewardTerm] = {name: {"r_v": r_v, "r_h": r_h, "r_b": r_b, "r_tau": r_tau, "r_j": r_j}[name] for name in REWARD_TERMS}
 
 
 def compute_reward(

@@ -63,7 +63,7 @@ from omegaconf import OmegaConf
 
 from envs.config import ConfigError, NoiseConfig, RandomizationConfig, compose_config, parse
 from envs.go1.robot import apply_config
-from envs.robot_state import DQ_J, OMEGA, Q_J, R_G, gravity_in_trunk, velocity_in_yaw_frame
+from envs.robot_state import gravity_in_trunk, velocity_in_yaw_frame
 from envs.tasks.randomization import Pushes, sample_domain
 from evals.metrics import tracking_metrics
 from evals.scenarios import Scenario, load_scenario, synthesize_reference
@@ -75,6 +75,7 @@ from platform.deploy.policy import OnnxPolicy
 from platform.deploy.robot import MujocoRobot, RobotError
 from platform.deploy.spec import PolicyFileError, PolicySpec, load_spec
 from platform.files import written_whole
+from platform.layouts import ROBOT_STATE
 from platform.motion.clip import Clip
 from platform.motion.folder import load_library
 from platform.motion.state_machine import CommandError
@@ -248,8 +249,7 @@ def observation_noise(noise: NoiseConfig, spec: PolicySpec, seed: int) -> Callab
 
     from envs.transforms import add_observation_noise  # noqa: PLC0415
 
-    layout = {"q_j": Q_J, "dq_j": DQ_J, "omega": OMEGA, "r_g": R_G}
-    if any(spec.field(name) != where for name, where in layout.items()):
+    if any(spec.field(name) != where for name, where in ROBOT_STATE.slices().items()):
         raise PolicyFileError(f"{spec.root / 'policy.json'}: robot-state layout {spec.layout} is not the training env's: cannot add its noise")
     generator = torch.Generator().manual_seed(int(seed))
 

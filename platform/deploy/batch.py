@@ -38,7 +38,7 @@ from platform.deploy.controller import Controller, joint_targets, place_at_refer
 from platform.deploy.policy import OnnxPolicy
 from platform.deploy.robot import MujocoRobot, RobotError, RobotState, pd_law
 from platform.deploy.spec import PolicySpec
-from platform.motion.state_machine import STAND, CommandError
+from platform.motion.state_machine import JOINTS, STAND, CommandError
 
 #: names of the contact sensors :func:`load_robot` adds (one per foot, FR FL RR RL, then the trunk's)
 SENSOR_PREFIX = "batch_contact_"
@@ -160,7 +160,7 @@ class BatchedMujocoRobots:
         self._batch.state[:] = rows if len(self.rows) == self.num else rows[0]
         self._xfrc[:] = 0.0
         self._batch.forward()  # contacts and positions of the placed state, for a reading before the first tick
-        self.hold(np.broadcast_to(frame[7:19], self._q_des.shape), spec.kp, spec.kd)
+        self.hold(np.broadcast_to(frame[JOINTS], self._q_des.shape), spec.kp, spec.kd)
         self._steps, self.time_s = 0, 0.0
         return np.broadcast_to(lifts, (self.num,)).copy()
 

@@ -32,16 +32,17 @@ from envs.robot_state import gravity_in_trunk
 from platform.deploy.policy import OnnxPolicy
 from platform.deploy.robot import MujocoRobot, Robot, RobotState
 from platform.deploy.spec import PolicyFileError, PolicySpec
-from platform.motion.clip import H_HAT, QJ_HAT, RG_HAT, V_HAT, X_REF_DIM, Clip, derive
+from platform.layouts import ROBOT_STATE, WINDOW, X_REF
+from platform.motion.clip import QJ_HAT, X_REF_DIM, Clip, derive
 from platform.motion.folder import load_library
 from platform.motion.rotations import gravity_in_body
-from platform.motion.state_machine import STAND, CommandError, StateMachine
+from platform.motion.state_machine import JOINTS, POS, QUAT, STAND, CommandError, StateMachine
 
-#: x_ref's fields by name (platform/motion/clip.py), as policy.json's frame_layout names them
-FRAME_FIELDS: dict[str, slice] = {"v_hat": V_HAT, "rg_hat": RG_HAT, "h_hat": H_HAT, "qj_hat": QJ_HAT}
-#: the robot-state fields the observer fills (envs/robot_state.py's names)
-STATE_FIELDS = ("q_j", "dq_j", "omega", "r_g")
-WINDOW_FIELD = "reference_window"
+#: x_ref's fields by name, as policy.json's frame_layout names them (platform/layouts.py X_REF)
+FRAME_FIELDS: dict[str, slice] = X_REF.slices()
+#: the robot-state fields the observer fills (platform/layouts.py ROBOT_STATE)
+STATE_FIELDS = tuple(ROBOT_STATE)
+WINDOW_FIELD = WINDOW
 
 
 def _slice(offset_size: tuple[int, int]) -> slice:
@@ -67,7 +68,7 @@ class Observer:
         self.window = spec.field(WINDOW_FIELD)
         if self.window.stop - self.window.start != X_REF_DIM * spec.pad_to:
             raise PolicyFileError(f"{spec.root / 'policy.json'}: field {WINDOW_FIELD} has "
-                                  f"{self.window.stop - self.window.start} numbers, pad_to x 19 = {X_REF_DIM * spec.pad_to}")
+                                  f"{self.window.stop - self.window.start} numbers, pad_to x {X_REF_DIM} = {X_REF_DIM * spec.pad_to}")
         self.horizon = spec.horizon
 
     def __call__(self, state: RobotState, window: np.ndarray) -> np.ndarray:
@@ -224,8 +225,8 @@ class Controller:
 def reference_velocities(frames: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(world linear m/s, trunk-frame angular rad/s, joint rad/s) of the first of ``frames`` (k >= 2, 19),
     by the clip format's own finite differences (:func:`platform.motion.clip.derive`)."""
-    quat = frames[:, 3:7] / np.linalg.norm(frames[:, 3:7], axis=1, keepdims=True)
-    features = derive(Clip("reference", "synthetic", fps, False, frames[:, :3], quat, frames[:, 7:19]))
+    quat = frames[:, QUAT] / np.linalg.norm(frames[:, QUAT], axis=1, keepdims=True)
+    features = derive(Clip("reference", "synthetic", fps, False, frames[:, POS], quat, frames[:, JOINTS]))
     return features.base_lin_vel[0], features.base_ang_vel[0], features.joint_vel[0]
 
 
@@ -234,6 +235,6 @@ def place_at_reference(robot: MujocoRobot, frame: np.ndarray, ahead: np.ndarray,
     frames), clear of the ground, its motors holding the frame's joints with the policy's gains until
     the first command. Returns the height added to clear penetration (m)."""
     lin, ang, dq = reference_velocities(np.concatenate([frame[None], ahead]), spec.control_hz)
-    lift = robot.set_state(frame[:3], frame[3:7], frame[7:19], lin, ang, dq)
-    robot.hold(frame[7:19], spec.kp, spec.kd)
+    lift = robot.set_state(frame[POS], frame[QUAT], frame[JOINTS], lin, ang, dq)
+    robot.hold(frame[JOINTS], spec.kp, spec.kd)
     return lift

@@ -10,7 +10,7 @@ controller reads them from here and never types them again. :func:`layout_finger
 fields that decide what the network's input and output mean; the exporter writes it into the ONNX
 file's metadata too, so a policy.json and an ONNX file from different exports do not load together.
 
-This module imports the standard library and numpy only (a controller imports it without torch).
+This module imports the standard library, numpy and the project's layouts only (a controller imports it without torch).
 """
 
 from __future__ import annotations
@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from platform.files import written_whole
+from platform.layouts import ROBOT_STATE, WINDOW, X_REF
 
 SPEC_FILE = "policy.json"
 ONNX_FILE = "policy.onnx"
@@ -33,10 +34,10 @@ FORMAT = "go1-motor-skills-policy"
 VERSION = 1
 NUM_JOINTS = 12
 ACTION_MODES = ("residual", "absolute")
-#: observation fields, in the order the training env assembles them
-OBS_FIELDS = ("q_j", "dq_j", "omega", "r_g", "reference_window")
-#: one reference frame's fields (x_ref, platform/motion/clip.py)
-FRAME_FIELDS = ("v_hat", "rg_hat", "h_hat", "qj_hat")
+#: the observation's fields (platform/layouts.py observation; their offsets come from each policy.json)
+OBS_FIELDS = (*ROBOT_STATE, WINDOW)
+#: one reference frame's fields (platform/layouts.py X_REF)
+FRAME_FIELDS = tuple(X_REF)
 _JOINT_ARRAYS = ("default_pose", "kp", "kd", "torque_limits", "joint_lower", "joint_upper")
 
 

@@ -26,15 +26,13 @@ from platform.motion.rotations import (
     quat_to_matrix,
 )
 from platform.files import written_whole
+from platform.layouts import X_REF
 from platform.motion.inputs import read_bytes
 
 SOURCES = ("mocap", "sketch", "trajopt", "synthetic")
-X_REF_DIM = 19
-#: x_ref layout: slices into the 19 numbers.
-V_HAT = slice(0, 3)  # forward, lateral velocity (yaw frame, m/s), yaw rate (rad/s)
-RG_HAT = slice(3, 6)  # unit gravity direction in the trunk frame
-H_HAT = slice(6, 7)  # trunk height (m)
-QJ_HAT = slice(7, 19)  # joint positions (rad)
+X_REF_DIM = X_REF.dim
+#: x_ref's fields as slices (platform/layouts.py X_REF)
+V_HAT, RG_HAT, H_HAT, QJ_HAT = (X_REF[name] for name in ("v_hat", "rg_hat", "h_hat", "qj_hat"))
 #: A foot whose sphere bottom is lower than this (m) counts as in contact in a reference.
 CONTACT_HEIGHT = 0.01
 JOINT_LIMIT_TOLERANCE = 1e-3  # rad

@@ -37,13 +37,17 @@ from typing import Any
 
 import numpy as np
 
+from platform.layouts import MOTION_FRAME
 from platform.motion import clip as clip_format
 from platform.motion.clip import Clip, derive, reference_frames
 from platform.motion.folder import MotionLibrary
 from platform.motion.gaits import smoothstep
 from platform.motion.rotations import quat_from_euler, quat_multiply, quat_to_euler, yaw_of
 
-FRAME_DIM = 19  # base_pos 3 + base_quat 4 + joint_pos 12
+FRAME_DIM = MOTION_FRAME.dim  # one pose frame: platform/layouts.py MOTION_FRAME
+#: the fields of a pose frame (base_pos, base_quat, joint_pos) as slices
+POS, QUAT, JOINTS = (MOTION_FRAME[name] for name in ("base_pos", "base_quat", "joint_pos"))
+Z = POS.start + 2  # the trunk height's index in a frame
 STAND = "stand"
 _EXIT_TOL = 1e-6
 
@@ -81,7 +85,7 @@ class _ClipInfo:
 
 
 def _clip_info(clip: Clip, kind: str, label: str, target: str) -> _ClipInfo:
-    frames = np.concatenate([clip.base_pos, clip.base_quat, clip.joint_pos], axis=1)
+    frames = MOTION_FRAME.pack({"base_pos": clip.base_pos, "base_quat": clip.base_quat, "joint_pos": clip.joint_pos}, np.float64)
     planar = np.concatenate([clip.base_pos[:, :2], np.unwrap(yaw_of(clip.base_quat))[:, None]], axis=1)
     steps = [_compose(_inverse(planar[-2]), planar[-1])]
     if clip.loop:  # average with the first step: exact for steady loops, second-order otherwise
@@ -98,18 +102,19 @@ def _place(frames: np.ndarray, placement: np.ndarray) -> np.ndarray:
     """Clip frames (n, 19) moved by the planar motion ``placement`` (x, y, yaw)."""
     out = frames.copy()
     c, s = np.cos(placement[2]), np.sin(placement[2])
-    out[:, 0] = placement[0] + c * frames[:, 0] - s * frames[:, 1]
-    out[:, 1] = placement[1] + s * frames[:, 0] + c * frames[:, 1]
+    x, y = frames[:, POS.start], frames[:, POS.start + 1]
+    out[:, POS.start] = placement[0] + c * x - s * y
+    out[:, POS.start + 1] = placement[1] + s * x + c * y
     qz = np.array([[np.cos(placement[2] / 2), 0.0, 0.0, np.sin(placement[2] / 2)]])
-    out[:, 3:7] = quat_multiply(qz, frames[:, 3:7])  # (1, 4) broadcast over the frames
+    out[:, QUAT] = quat_multiply(qz, frames[:, QUAT])  # (1, 4) broadcast over the frames
     return out
 
 
 def _loop_entry(info: _ClipInfo, prev: _ClipInfo, at: np.ndarray) -> tuple[int, np.ndarray]:
     """Entry frame of loop ``info`` after clip ``prev`` (best continuation of its last two
     frames' joints and joint steps) and the placement putting that frame at planar pose ``at``."""
-    q, dq = prev.frames[-1, 7:], prev.frames[-1, 7:] - prev.frames[-2, 7:]
-    loop_q = info.frames[:, 7:]
+    q, dq = prev.frames[-1, JOINTS], prev.frames[-1, JOINTS] - prev.frames[-2, JOINTS]
+    loop_q = info.frames[:, JOINTS]
     before = np.roll(loop_q, 1, axis=0)  # frame j - 1 (wrapping)
     cost = np.abs(before - q).sum(1) + np.abs(before - np.roll(loop_q, 2, axis=0) - dq).sum(1)
     j = int(np.argmin(cost))
@@ -140,10 +145,10 @@ def continued_clip(clip: Clip, loop: Clip, frames: int) -> Clip:
         if j + take == n:  # the wrap: the frame after the last sits one end step on
             placement = _compose(_compose(_compose(placement, info.planar[-1]), info.end_step), _inverse(info.planar[0]))
             j = 0
-    tail = np.concatenate(parts, axis=0) if parts else np.zeros((0, 19))
+    tail = np.concatenate(parts, axis=0) if parts else np.zeros((0, FRAME_DIM))
     return Clip(clip.name, clip.source, clip.fps, False,
-                np.concatenate([clip.base_pos, tail[:, :3]]), np.concatenate([clip.base_quat, tail[:, 3:7]]),
-                np.concatenate([clip.joint_pos, tail[:, 7:]]), clip.skill, start_frames=clip.start_span)
+                np.concatenate([clip.base_pos, tail[:, POS]]), np.concatenate([clip.base_quat, tail[:, QUAT]]),
+                np.concatenate([clip.joint_pos, tail[:, JOINTS]]), clip.skill, start_frames=clip.start_span)
 
 
 def continued_transitions(clips: list[Clip], frames: int) -> list[Clip]:
@@ -173,17 +178,17 @@ class _Cursor:
 
 def _features(frame: np.ndarray) -> np.ndarray:
     """What a join blends (15,): joint positions (12), trunk height, roll, pitch (rad); x, y, yaw are placed."""
-    roll_pitch = quat_to_euler(frame[3:7])[:2]
-    return np.concatenate([frame[7:19], frame[2:3], roll_pitch])
+    roll_pitch = quat_to_euler(frame[QUAT])[:2]
+    return np.concatenate([frame[JOINTS], frame[Z : Z + 1], roll_pitch])
 
 
 def _apply_offset(frame: np.ndarray, offset: np.ndarray) -> np.ndarray:
     """A frame (19,) with a feature offset (15,) added (joints, height, roll, pitch; yaw kept)."""
     out = frame.copy()
-    out[7:19] += offset[:12]
-    out[2] += offset[12]
-    roll, pitch, yaw = quat_to_euler(frame[3:7])
-    out[3:7] = quat_from_euler(roll + offset[13], pitch + offset[14], yaw)
+    out[JOINTS] += offset[:12]
+    out[Z] += offset[12]
+    roll, pitch, yaw = quat_to_euler(frame[QUAT])
+    out[QUAT] = quat_from_euler(roll + offset[13], pitch + offset[14], yaw)
     return out
 
 
@@ -363,12 +368,12 @@ class StateMachine:
         self._fill(n + 1)
         if self._last is None:  # before the first step frame t+1 starts the sequence: one-sided differences
             frames = self.frames_ahead(n + 1)
-            return reference_frames(frames[:, 0:3], frames[:, 3:7], frames[:, 7:19], self.fps)[0][:n]
+            return reference_frames(frames[:, POS], frames[:, QUAT], frames[:, JOINTS], self.fps)[0][:n]
         have = len(self._x_ahead)
         if have < n:
             ahead = [f for f, _, _ in itertools.islice(self._ahead, max(have - 1, 0), n + 1)]
             block = np.stack(([self._last[0]] if have == 0 else []) + ahead)
-            rows = reference_frames(block[:, 0:3], block[:, 3:7], block[:, 7:19], self.fps)[0][1:-1]
+            rows = reference_frames(block[:, POS], block[:, QUAT], block[:, JOINTS], self.fps)[0][1:-1]
             self._x_ahead = np.concatenate([self._x_ahead, rows])
         return self._x_ahead[:n].copy()
 
@@ -393,8 +398,8 @@ class StateMachine:
 
 
 def _frames_clip(frames: np.ndarray, fps: float, name: str = "synth", source: str = "synthetic") -> Clip:
-    quat = frames[:, 3:7] / np.linalg.norm(frames[:, 3:7], axis=1, keepdims=True)
-    return Clip(name, source, fps, False, frames[:, 0:3], quat, frames[:, 7:19])
+    quat = frames[:, QUAT] / np.linalg.norm(frames[:, QUAT], axis=1, keepdims=True)
+    return Clip(name, source, fps, False, frames[:, POS], quat, frames[:, JOINTS])
 
 
 # --- scripts and synthesis ----------------------------------------------------------------------------
