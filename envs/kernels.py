@@ -353,7 +353,7 @@ def noise_kernel(out: np.ndarray, draw: np.ndarray, scale: np.ndarray, posture: 
     """Table 2's observation noise in place on out (k, >= 30) float32, from standard normals draw (k, 30) float32.
 
     envs/transforms.py add_observation_noise: q_j, dq_j, omega += draw * std (float32); r_g rotated by the
-    rotation vector draw[27:30] * posture (Rodrigues, float64) and renormalized.
+    rotation vector draw[r_g] * posture (Rodrigues, float64) and renormalized.
     """
     for i in range(out.shape[0]):
         for j in range(ROBOT_STATE_DIM):

@@ -44,7 +44,7 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 from envs.go1.robot import RobotConfig, load_model  # noqa: E402
-from envs.robot_state import gravity_in_trunk, velocity_in_yaw_frame  # noqa: E402
+from envs.robot_state import R_G, gravity_in_trunk, velocity_in_yaw_frame  # noqa: E402
 from evals.metrics import tracking_metrics  # noqa: E402
 from evals.skills import jump_forward, kick_measures, kicking_foot  # noqa: E402
 from evals.tracking import TrackingLog, pitch_up_rad  # noqa: E402
@@ -277,7 +277,7 @@ def skill_figures(rec: Recorder) -> dict[str, dict[str, float]]:
             frames = np.asarray(rec.frame[start:end])
             ref = Clip("kick", "synthetic", 100.0, False, frames[:, POS], frames[:, QUAT], frames[:, JOINTS], "kick")
             foot = kicking_foot(ref)
-            pitch = pitch_up_rad(np.asarray(rec.robot_state)[None, :, 27:30])
+            pitch = pitch_up_rad(np.asarray(rec.robot_state)[None, :, R_G])
             got = kick_measures(pitch, np.asarray(rec.foot_height)[None], alive, foot)
             figures = {"pitch_deg": float(got["pitch_deg"][0]), "foot_m": float(got["foot_height_m"][0])}
         elif skill == "jump":

@@ -28,7 +28,7 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from platform.motion.clip import Clip, ClipFeatures, derive
+from platform.motion.clip import H_HAT, RG_HAT, V_HAT, Clip, ClipFeatures, derive
 from platform.motion.retarget import SectionConfig
 from platform.motion.rotations import quat_to_euler
 
@@ -156,8 +156,9 @@ def _phase_features(clip: Clip, features: ClipFeatures) -> np.ndarray:
         [
             clip.joint_pos,
             0.1 * features.joint_vel,  # rad/s ~ 10x rad over a gait cycle
-            features.x_ref[:, 3:7],  # gravity direction, height
-            features.x_ref[:, 0:3],  # trunk velocity in the yaw frame, yaw rate
+            features.x_ref[:, RG_HAT],  # gravity direction
+            features.x_ref[:, H_HAT],  # height
+            features.x_ref[:, V_HAT],  # trunk velocity in the yaw frame, yaw rate
         ],
         axis=1,
     )
