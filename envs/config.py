@@ -11,11 +11,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, Optional, TypeVar
 
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
+
+from platform.paths import CONFIG_DIR
 
 T = TypeVar("T")
 
@@ -303,7 +304,6 @@ def parse_env_settings(cfg: DictConfig) -> EnvSettings:
     )
 
 
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "conf"
 
 
 def compose_config(overrides: Sequence[str] = ()) -> DictConfig:
@@ -315,3 +315,25 @@ def compose_config(overrides: Sequence[str] = ()) -> DictConfig:
 
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         return compose("config", overrides=list(overrides))
+
+
+def randomization_preset(name: str, changes: Sequence[str] = ()) -> DictConfig:
+    """conf/randomization/<name>.yaml as Hydra composes it (its defaults list resolved), with dotlist ``changes``
+    (e.g. ``friction=[0.4,0.5]``, ``push.enabled=false``) applied; an unknown preset or key is a ConfigError
+    naming it and what is allowed."""
+    folder = CONFIG_DIR / "randomization"
+    if not (folder / f"{name}.yaml").is_file():
+        raise ConfigError(f"randomization={name!r} is no preset; allowed: {sorted(p.stem for p in folder.glob('*.yaml'))}")
+    node = compose_config([f"randomization={name}"]).randomization
+    cfg = OmegaConf.create(OmegaConf.to_container(node, resolve=True))
+    OmegaConf.set_struct(cfg, True)
+    for change in changes:
+        key = change.split("=", 1)[0]
+        if "=" not in change:
+            raise ConfigError(f"randomization change {change!r}: write KEY=VALUE, e.g. friction=[0.4,0.5]")
+        try:
+            cfg.merge_with_dotlist([change])
+        except Exception as err:  # omegaconf's ConfigKeyError / ValidationError
+            raise ConfigError(f"randomization change {change!r}: no key {key!r} in preset {name!r} "
+                              f"(keys: {sorted(OmegaConf.to_container(cfg))})") from err
+    return cfg

@@ -33,7 +33,6 @@ from platform.motion.clip import Clip, derive
 from platform.files import written_whole
 
 log = logging.getLogger(__name__)
-REPO = Path(__file__).resolve().parents[1]
 
 
 @dataclasses.dataclass(frozen=True)

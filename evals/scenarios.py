@@ -19,8 +19,8 @@ from typing import Any, Sequence
 from omegaconf import OmegaConf
 
 from platform.motion.clip import Clip, load
+from platform.paths import REPO
 
-REPO = Path(__file__).resolve().parents[1]
 SCENARIO_DIR = REPO / "conf" / "scenario"
 
 

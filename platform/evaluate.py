@@ -27,8 +27,8 @@ from typing import Any, Sequence
 from omegaconf import DictConfig
 
 from platform.cli import OneLineArgumentParser
+from platform.paths import REPO
 
-REPO = Path(__file__).resolve().parents[1]
 CONF = REPO / "conf"
 
 

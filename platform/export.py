@@ -54,7 +54,8 @@ from platform.deploy import spec as policy_format  # noqa: E402
 from platform.deploy.policy import INPUTS, META_FINGERPRINT, META_FORMAT, META_VERSION, OUTPUTS, OnnxPolicy  # noqa: E402
 from platform.deploy.spec import NUM_JOINTS, PolicySpec  # noqa: E402
 from platform.files import umask  # noqa: E402
-from platform.learning.checkpoint import REPO, CheckpointError, LoadedRun, load_run, make_policy_env  # noqa: E402
+from platform.learning.checkpoint import CheckpointError, LoadedRun, load_run, make_policy_env  # noqa: E402
+from platform.paths import REPO  # noqa: E402
 from platform.learning.logging import log_policy_artifact  # noqa: E402
 from platform.learning.provenance import git_state, training_commit  # noqa: E402
 from platform.learning.sampler import load_training_clips, skill_weighted_clips  # noqa: E402

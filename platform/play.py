@@ -55,9 +55,10 @@ from platform.files import written_whole  # noqa: E402
 from platform.motion.clip import Clip  # noqa: E402
 from platform.motion.state_machine import JOINTS, POS, QUAT, CommandError, parse_script  # noqa: E402
 from platform.cli import OneLineArgumentParser
+from platform.paths import CONFIG_DIR  # noqa: E402
 
 #: the default script: conf/scenario/play.yaml's, which ``python -m platform.evaluate scenarios=[play]`` runs too
-PLAY_SCENARIO = Path(__file__).resolve().parents[1] / "conf" / "scenario" / "play.yaml"
+PLAY_SCENARIO = CONFIG_DIR / "scenario" / "play.yaml"
 VIDEO_FPS = 50  # every second 100 Hz tick is a frame: the video plays in real time
 #: the training's fall criteria where a policy's config lacks them (conf/task/imitation.yaml)
 FALL_DEFAULTS = {"min_height": 0.12, "max_tilt": 1.2, "trunk_contact": True}

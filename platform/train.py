@@ -27,9 +27,9 @@ from platform.learning.logging import RunFileError  # noqa: E402
 from platform.learning.run_lock import RunFolderInUse  # noqa: E402
 from platform.learning.trainer import TrainingDiverged, plan_training, train  # noqa: E402
 from platform.motion.folder import LibraryError  # noqa: E402
+from platform.paths import CONFIG_DIR as CONF  # noqa: E402
 
 PROG = "python -m platform.train"
-CONF = Path(__file__).resolve().parents[1] / "conf"  # absolute: the same config however this module is run
 ERRORS = (ConfigError, EnvConfigError, CheckpointError, RunFileError, RunFolderInUse, TrainingDiverged, LibraryError, DiskFull)
 
 

@@ -291,11 +291,13 @@ def test_bench_skills_end_to_end(tmp_path: Path, capsys: pytest.CaptureFixture[s
 
 
 def test_randomization_preset_applies_changes() -> None:
-    from platform.learning.checkpoint import randomization_preset
+    from envs.config import randomization_preset
 
     cfg = randomization_preset("paper", ["friction=[0.4,0.5]", "push.enabled=false", "mass_std=0.0"])
     assert list(cfg.friction) == [0.4, 0.5] and cfg.push.enabled is False and cfg.mass_std == 0.0
     assert cfg.size_std == 0.05  # untouched
+    robust = randomization_preset("robust", ["joint_damping=[1.0,3.0]"])  # a preset on a defaults list
+    assert robust.name == "robust" and list(robust.joint_damping) == [1.0, 3.0] and list(robust.friction) == [0.4, 1.2]
     with pytest.raises(ValueError, match="is no preset"):
         randomization_preset("papr")
     with pytest.raises(ValueError, match="KEY=VALUE"):

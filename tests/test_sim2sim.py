@@ -17,7 +17,7 @@ import pytest
 
 from platform.bench.__main__ import SUITES
 from platform.bench.sim2sim import (FOOT_FIELDS, main, model_differences, models_under_test, prepared_robot,
-                                   randomization_preset, set_ground_friction, trial_models)
+                                   randomization_config, set_ground_friction, trial_models)
 from platform.deploy.batch import BatchedController, BatchedMujocoRobots, load_robot
 from platform.deploy.controller import joint_targets
 from platform.deploy.controller import Controller, place_at_reference
@@ -95,7 +95,7 @@ def test_paper_randomization_maps_onto_menagerie(tiny_policy_dir: Path, menageri
     it drew is the friction MuJoCo gives a foot-floor contact (its feet have priority 1 over the floor's 0)."""
     spec = load_spec(tiny_policy_dir)
     robot = load_robot(menagerie, spec.joint_names, spec.torque_limits)
-    models, notes = trial_models(robot, randomization_preset("paper"), None, 3, np.random.default_rng(0))
+    models, notes = trial_models(robot, randomization_config("paper"), None, 3, np.random.default_rng(0))
     nominal, floor = robot.model, mujoco.mj_name2id(robot.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
     assert len(models) == 3 and notes["floor_geom"] == "floor" and notes["mass_scaled_bodies"] == nominal.nbody - 1
     for m in models:
@@ -117,7 +117,7 @@ def test_robust_randomization_scales_menageries_own_joint_damping(tiny_policy_di
     abduction), joint by joint, within x [0.5, 2.5]; the trunk's free joint keeps its own."""
     spec = load_spec(tiny_policy_dir)
     robot = load_robot(menagerie, spec.joint_names, spec.torque_limits)
-    models, notes = trial_models(robot, randomization_preset("robust"), None, 4, np.random.default_rng(0))
+    models, notes = trial_models(robot, randomization_config("robust"), None, 4, np.random.default_rng(0))
     nominal = robot.model.dof_damping[robot.qvel_j]
     assert sorted(set(nominal.tolist())) == [1.0, 2.0] and notes["joint_damping_scale"] == [0.5, 2.5]
     for m in models:

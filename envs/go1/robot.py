@@ -18,8 +18,8 @@ import mujoco
 import numpy as np
 
 from envs.go1 import constants as go1
+from platform.paths import GO1_MJCF as MJCF_PATH
 
-MJCF_PATH = Path(__file__).with_name("go1.xml")
 TRUNK_BODY = "trunk"
 TRUNK_GEOM = "trunk"
 FLOOR_GEOM = "floor"

@@ -16,7 +16,6 @@ import json
 import sys
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -25,8 +24,8 @@ from tqdm import tqdm
 
 from platform.bench.host import HostClock, usable_cpus
 from platform.cli import OneLineArgumentParser
+from platform.paths import CONFIG_DIR as CONF_DIR
 
-CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 WARMUP_STEPS = 20
 ACTION_BANK = 64  # random actions drawn before timing and cycled through
 

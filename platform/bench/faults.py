@@ -26,8 +26,8 @@ from typing import Any
 from platform.learning.checkpoint import CKPT_RE, list_checkpoints
 from platform.learning.logging import read_metrics
 from platform.cli import OneLineArgumentParser
+from platform.paths import REPO
 
-REPO = Path(__file__).resolve().parents[2]
 ITERATIONS = 6  # iterations of each tiny training (32 frames each)
 TINY = ["+exp=locomotion", "env.num_envs=4", "env.threads=1", "trainer.rollout_steps=8",
         f"trainer.total_frames={32 * ITERATIONS}", "trainer.checkpoint_every=1", "trainer.progress_bar=false",

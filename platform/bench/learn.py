@@ -37,8 +37,8 @@ from platform.learning.curves import plot_curve
 from platform.learning.trainer import train
 from platform.files import written_whole
 from platform.cli import OneLineArgumentParser
+from platform.paths import REPO
 
-REPO = Path(__file__).resolve().parents[2]
 PROTOCOLS = ("continue", "clip-end")
 #: what an --eval-only override may change: the world the trained policy is evaluated in, not the policy
 EVALUATION = ("robot", "randomization", "task.termination", "env.threads", "env.torch_threads")

@@ -61,7 +61,7 @@ import numpy as np
 import yaml
 from omegaconf import OmegaConf
 
-from envs.config import ConfigError, NoiseConfig, RandomizationConfig, compose_config, parse
+from envs.config import ConfigError, NoiseConfig, RandomizationConfig, parse, randomization_preset
 from envs.go1.robot import apply_config
 from envs.robot_state import gravity_in_trunk, velocity_in_yaw_frame
 from envs.tasks.randomization import Pushes, sample_domain
@@ -79,12 +79,11 @@ from platform.layouts import ROBOT_STATE
 from platform.motion.clip import Clip
 from platform.motion.folder import load_library
 from platform.motion.state_machine import CommandError
+from platform.paths import REPO
 from platform.play import PlayError, Script, fall_criteria, fallen, resolve_policy, training_robot_config
 from platform.cli import OneLineArgumentParser
 
-REPO = Path(__file__).resolve().parents[2]
 EVALUATE_YAML = REPO / "conf" / "evaluate.yaml"
-RANDOMIZATION_DIR = REPO / "conf" / "randomization"
 #: geoms whose size does not scale their collision shape (MuJoCo reads it from the asset)
 UNSCALED_GEOMS = (mujoco.mjtGeom.mjGEOM_MESH, mujoco.mjtGeom.mjGEOM_HFIELD, mujoco.mjtGeom.mjGEOM_SDF, mujoco.mjtGeom.mjGEOM_PLANE)
 
@@ -231,13 +230,9 @@ def trial_models(robot: MujocoRobot, cfg: RandomizationConfig, friction: float |
     return models, notes
 
 
-def randomization_preset(name: str) -> RandomizationConfig:
-    """conf/randomization/<name>.yaml, checked (envs/config.py)."""
-    path = RANDOMIZATION_DIR / f"{name}.yaml"
-    if not path.is_file():
-        raise ConfigError(f"--randomization {name!r}: no preset {path}; allowed: {sorted(p.stem for p in RANDOMIZATION_DIR.glob('*.yaml'))}")
-    node = compose_config([f"randomization={name}"]).randomization  # Hydra resolves the preset's defaults list
-    return parse(OmegaConf.to_container(node, resolve=True), RandomizationConfig, "randomization")
+def randomization_config(name: str) -> RandomizationConfig:
+    """conf/randomization/<name>.yaml, composed and checked (envs/config.py)."""
+    return parse(OmegaConf.to_container(randomization_preset(name), resolve=True), RandomizationConfig, "randomization")
 
 
 def observation_noise(noise: NoiseConfig, spec: PolicySpec, seed: int) -> Callable[[np.ndarray], None] | None:
@@ -627,8 +622,8 @@ def context(args: argparse.Namespace, spec: PolicySpec) -> RunContext:
     criteria = SkillCriteria.from_mapping(evaluate.get("skills"))
     termination = fall_criteria(spec)
     return RunContext(spec=spec, policy=OnnxPolicy(spec), cases=cases(spec, criteria, evaluate, args.locomotion),
-                      criteria=criteria, termination=termination, randomization=randomization_preset(args.randomization),
-                      push=dataclasses.replace(randomization_preset("paper").push, enabled=True), trials=args.trials,
+                      criteria=criteria, termination=termination, randomization=randomization_config(args.randomization),
+                      push=dataclasses.replace(randomization_config("paper").push, enabled=True), trials=args.trials,
                       seed=args.seed, latency_ms=args.latency_ms, threads=args.threads, progress=not args.no_progress)
 
 

@@ -252,7 +252,7 @@ def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria
     """Every chosen skill of checkpoint ``which`` of args.run: (the result dict, the motion library)."""
     from evals.closed_loop import PolicyRun
     from evals.report import EvaluateConfig, load_motion_library
-    from platform.learning.checkpoint import randomization_preset
+    from envs.config import randomization_preset
 
     run = PolicyRun.load(args.run, which, weights=args.weights)
     skills = chosen_skills(run, args.skills)

@@ -27,8 +27,8 @@ from platform import keys
 from platform.bench.host import HostClock, usable_cpus
 from platform.learning.trainer import Trainer
 from platform.cli import OneLineArgumentParser
+from platform.paths import CONFIG_DIR as CONF
 
-CONF = Path(__file__).resolve().parents[2] / "conf"
 
 
 def _parse(argv: list[str]) -> argparse.Namespace:

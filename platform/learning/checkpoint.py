@@ -28,6 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule
 from torchrl.envs import InitTracker, TransformedEnv
 
+from envs.config import randomization_preset
 from platform import tensor_files
 from platform.learning.config import typed_group
 from platform.learning.policy import ActorCritic, build_actor_critic
@@ -37,7 +38,6 @@ from platform.files import written_whole
 log = logging.getLogger(__name__)
 
 CKPT_RE = re.compile(r"ckpt_(\d{6})\.pt$")
-REPO = Path(__file__).resolve().parents[2]
 _MT19937_KEY = np.zeros(0, np.uint32)  # the key array of numpy's global RNG state, as rng_state() saves it
 # what a checkpoint holds beyond torch's defaults: numpy's RNG state ("rng"/"numpy", a tuple around that uint32
 # array), pickled as numpy's array reconstructor, ndarray, dtype and the uint32 dtype's class
@@ -248,27 +248,6 @@ def average_checkpoints(run_dir: Path, first: int, out_dir: Path, last: int | No
             with written_whole(out_dir / name) as tmp:
                 tmp.write_bytes((run_dir / name).read_bytes())
     return save_checkpoint(out_dir, state, int(state["iteration"]), keep=1)
-
-
-def randomization_preset(name: str, changes: Sequence[str] = ()) -> DictConfig:
-    """conf/randomization/<name>.yaml with dotlist ``changes`` (e.g. ``friction=[0.4,0.5]``,
-    ``push.enabled=false``) applied; an unknown preset or key is an error naming it."""
-    preset = REPO / "conf" / "randomization" / f"{name}.yaml"
-    if not preset.is_file():
-        allowed = sorted(p.stem for p in preset.parent.glob("*.yaml"))
-        raise ValueError(f"randomization={name!r} is no preset; allowed: {allowed}")
-    cfg = OmegaConf.load(preset)
-    OmegaConf.set_struct(cfg, True)
-    for change in changes:
-        key = change.split("=", 1)[0]
-        if "=" not in change:
-            raise ValueError(f"randomization change {change!r}: write KEY=VALUE, e.g. friction=[0.4,0.5]")
-        try:
-            cfg.merge_with_dotlist([change])
-        except Exception as err:  # omegaconf's ConfigKeyError / ValidationError
-            raise ValueError(f"randomization change {change!r}: no key {key!r} in preset {name!r} "
-                             f"(keys: {sorted(OmegaConf.to_container(cfg))})") from err
-    return cfg
 
 
 def _with_overrides(cfg: DictConfig, init: str, randomization: str | DictConfig | None) -> DictConfig:

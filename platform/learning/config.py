@@ -18,7 +18,8 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
-REPO = Path(__file__).resolve().parents[2]
+from platform.paths import REPO
+
 
 
 class ConfigError(ValueError):

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-CONF = Path(__file__).resolve().parents[2] / "conf"
+from platform.paths import CONFIG_DIR as CONF
+
 CURVE_KEYS = ("reward", "reward/r_j", "reward/r_v", "episode_length", "eval/fall_rate", "eval/joint_rmse_rad")
 
 

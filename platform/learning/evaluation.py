@@ -34,13 +34,13 @@ from tensordict.nn import InteractionType, set_interaction_type
 
 from platform.learning.config import LoggerConfig, TrainerConfig
 from platform.files import written_whole
+from platform.paths import CONFIG_DIR as CONF
 
 if TYPE_CHECKING:
     from platform.learning.trainer import Trainer
 
 EVAL_SEED_OFFSET = 7_777_777
 MAX_VIDEO_FPS = 100.0  #: frames per second a training video is written at, at most (a faster policy: every k-th step)
-CONF = Path(__file__).resolve().parents[2] / "conf"
 log = logging.getLogger(__name__)
 
 
@@ -145,7 +145,8 @@ class Evaluator:
         (bench skills' render_trials): <run_dir>/videos/skills_<iteration>_<skill>_trial<k>_<outcome>.mp4."""
         from evals.closed_loop import PolicyRun, track_reference
         from evals.skills import skill_trials, summarize
-        from platform.learning.checkpoint import LoadedRun, randomization_preset
+        from envs.config import randomization_preset
+        from platform.learning.checkpoint import LoadedRun
 
         t = self.trainer
         actor = self.actor()

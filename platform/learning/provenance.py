@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any
 
 from platform.files import written_whole
+from platform.paths import REPO
 
 RUN_INFO = "run_info.json"
-REPO = Path(__file__).resolve().parents[2]
 
 
 def git_state(repo: Path = REPO) -> dict[str, Any]:

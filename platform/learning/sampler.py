@@ -22,7 +22,6 @@ from platform.motion.clip import Clip
 
 log = logging.getLogger(__name__)
 
-REPO = Path(__file__).resolve().parents[2]
 
 
 def skill_weighted_clips(clips: Sequence[Clip], skill_weights: Mapping[str, float]) -> tuple[list[Clip], list[float]]:

@@ -37,10 +37,10 @@ from platform.motion import gaits
 from platform.motion.clip import Clip
 from platform.motion.folder import GRAPH_FILE, GRAPH_VERSION, LibraryError, MotionLibrary, load_library, transition_key  # noqa: F401 (re-exported: the library API)
 from platform.files import umask
+from platform.paths import REPO as REPO_ROOT
 
 log = logging.getLogger(__name__)
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = REPO_ROOT / "conf" / "motion" / "default.yaml"
 SKILL_NAMES: tuple[str, ...] = ("kick", "jump")
 #: source files whose change invalidates a cached library (the "code version" of the cache key)

@@ -17,8 +17,8 @@ from tqdm import tqdm
 from envs.go1 import constants as go1
 from platform.motion.clip import Clip
 from platform.files import written_whole
+from platform.paths import GO1_MJCF as MJCF
 
-MJCF = Path(__file__).resolve().parents[2] / "envs" / "go1" / "go1.xml"
 
 
 def _qpos_indices(model) -> tuple[int, np.ndarray]:  # noqa: ANN001 (mujoco.MjModel)

@@ -40,8 +40,9 @@ from platform.motion.inputs import read_yaml_mapping
 from platform.motion.kinematics import IKResult, feet_ik, feet_in_world, feet_world_to_trunk
 from platform.motion.mocap import AXES, Keypoints, check_keypoints, load_keypoints
 from platform.motion.rotations import matrix_to_quat, quat_to_matrix, yaw_of
+from platform.paths import CONFIG_DIR
 
-CONFIG_FILE = Path(__file__).resolve().parents[2] / "conf" / "motion" / "retarget.yaml"
+CONFIG_FILE = CONFIG_DIR / "motion" / "retarget.yaml"
 T = TypeVar("T")
 
 
