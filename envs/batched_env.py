@@ -28,7 +28,7 @@ from torchrl.envs import EnvBase, InitTracker, StepCounter, TensorDictPrimer, Tr
 from torchrl.envs.transforms import Compose, Transform
 from torchrl.envs.utils import _replace_last
 
-from envs.go1.constants import NUM_JOINTS
+from platform.go1 import NUM_JOINTS
 from envs.transforms import mark_assembled
 from platform import keys
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.clip import Clip
 from platform.motion.kinematics import feet_ik, feet_in_trunk
 

@@ -30,7 +30,7 @@ from dm_env import specs
 from omegaconf import DictConfig
 
 from envs.config import parse_env_settings
-from envs.go1.constants import NUM_JOINTS
+from platform.go1 import NUM_JOINTS
 from envs.go1.robot import RobotConfig, RobotIndex, load_model
 from envs.transforms import add_observation_noise, assemble_observation
 from platform.layouts import observation as observation_layout

@@ -16,7 +16,7 @@ from typing import Any, Sequence
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from envs.go1 import constants as go1
+from platform import go1
 from evals.rollout import TrackingLog, run_tracking
 from platform.motion.clip import Clip
 

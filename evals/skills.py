@@ -33,7 +33,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from envs.go1 import constants as go1
+from platform import go1
 from evals.schema import checked_node
 from evals.tracking import TrackingLog, pitch_up_rad
 from platform.motion.clip import Clip, derive

@@ -46,7 +46,7 @@ from torchrl.modules import LSTMModule  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
 from envs.config import parse_env_settings  # noqa: E402
-from envs.go1 import constants as go1  # noqa: E402
+from platform import go1  # noqa: E402
 from envs.go1.robot import RobotConfig, load_model  # noqa: E402
 from envs.reference import KNOWN_SKILLS, POLICY_FPS  # noqa: E402
 from platform import keys  # noqa: E402

@@ -44,7 +44,7 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 from envs.go1.robot import RobotConfig, load_model  # noqa: E402
-from envs.robot_state import R_G, gravity_in_trunk, velocity_in_yaw_frame  # noqa: E402
+from envs.robot_state import R_G  # noqa: E402
 from evals.metrics import tracking_metrics  # noqa: E402
 from evals.skills import jump_forward, kick_measures, kicking_foot  # noqa: E402
 from evals.tracking import TrackingLog, pitch_up_rad  # noqa: E402
@@ -53,6 +53,7 @@ from platform.deploy.robot import MujocoRobot, RobotError  # noqa: E402
 from platform.deploy.spec import SPEC_FILE, PolicyFileError, PolicySpec, load_spec  # noqa: E402
 from platform.files import written_whole  # noqa: E402
 from platform.motion.clip import Clip  # noqa: E402
+from platform.motion.rotations import gravity_in_trunk, velocity_in_yaw_frame  # noqa: E402
 from platform.motion.state_machine import JOINTS, POS, QUAT, CommandError, parse_script  # noqa: E402
 from platform.cli import OneLineArgumentParser
 from platform.paths import CONFIG_DIR  # noqa: E402

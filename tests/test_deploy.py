@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from envs.go1 import constants as go1
+from platform import go1
 from envs.go1.robot import RobotConfig, load_model
 from envs.physics import BatchedPhysics
 from platform.deploy.controller import Controller

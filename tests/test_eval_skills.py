@@ -17,7 +17,7 @@ from omegaconf import OmegaConf
 from tensordict.nn import TensorDictModule
 
 from envs.demo_clips import demo_clips, stand_height
-from envs.go1 import constants as go1
+from platform import go1
 from evals.rollout import BodyReader, TrackingLog, run_tracking
 from evals.skills import (
     SkillCriteria,

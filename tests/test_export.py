@@ -43,7 +43,7 @@ def test_the_onnx_policy_acts_as_the_torch_policy_over_a_rollout_with_resets(tin
 
 
 def test_policy_json_states_the_training_layout(tiny_policy_dir: Path) -> None:
-    from envs.go1 import constants as go1
+    from platform import go1
     from platform.motion.library import load_library
 
     spec = load_spec(tiny_policy_dir)

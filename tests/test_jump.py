@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from omegaconf import OmegaConf
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion import gaits, jump
 from platform.motion.clip import derive
 from platform.motion.library import DEFAULT_CONFIG

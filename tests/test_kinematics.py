@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.kinematics import (
     SAGITTAL_REACH_MAX,
     feet_ik,

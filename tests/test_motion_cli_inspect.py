@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion import cli_inspect
 from platform.motion.cli_inspect import clip_stats
 from platform.motion.clip import Clip, load, save

@@ -6,7 +6,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from envs.go1 import constants as go1
+from platform import go1
 from envs.go1.robot import RobotConfig, load_model
 from envs.physics import BatchedPhysics
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.cli_inspect import clip_stats
 from platform.motion.clip import derive
 from platform.motion.mocap import Keypoints, MocapError, convert_axes, load_keypoints, read_keypoint_file

@@ -9,7 +9,7 @@ import pytest
 
 from envs.config import RewardConfig, RewardWeights
 from envs.tasks.rewards import TERMS, ReferenceTarget, RobotMeasurement, compute_reward
-from envs.go1 import constants as go1
+from platform import go1
 
 B = 3
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.clip import Clip, derive
 from platform.motion.retarget import retarget_file
 from platform.motion.rotations import quat_from_euler

@@ -17,7 +17,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.paths import GO1_MJCF as MJCF_PATH
 
 TRUNK_BODY = "trunk"
@@ -123,7 +123,7 @@ class RobotIndex:
 
     @classmethod
     def from_model(cls, model: mujoco.MjModel) -> RobotIndex:
-        """Resolve the names of envs/go1/constants.py and this module in ``model``."""
+        """Resolve the names of platform/go1.py and this module in ``model``."""
         joints = _ids(model, mujoco.mjtObj.mjOBJ_JOINT, go1.JOINT_NAMES)
         root = int(_ids(model, mujoco.mjtObj.mjOBJ_JOINT, (ROOT_JOINT,))[0])
         sensors = {

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from envs import kernels
-from envs.go1 import constants as go1
+from platform import go1
 from envs.reference import start_draws
 from envs.tasks.imitation import Imitation
 from envs.tasks.randomization import SCALE_BAND, joint_damping_scales

@@ -27,17 +27,8 @@ import dataclasses
 import numpy as np
 
 from envs.config import ConfigError, RandomizationConfig, ReferenceConfig, TaskConfig
-from envs.go1 import constants as go1
-from envs.robot_state import (  # noqa: F401 (the task's robot state and its measures; importers read them here too)
-    DQ_J,
-    OMEGA,
-    Q_J,
-    R_G,
-    ROBOT_STATE_DIM,
-    gravity_in_trunk,
-    velocity_in_yaw_frame,
-    world_to_trunk,
-)
+from platform import go1
+from envs.robot_state import DQ_J, OMEGA, Q_J, R_G, ROBOT_STATE_DIM  # noqa: F401 (importers read them here too)
 from envs.reference import POLICY_FPS, ClipBank, normalize_weights
 from envs.tasks import register
 from envs.tasks.randomization import Pushes, sample_domain

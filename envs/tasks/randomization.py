@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 
 from envs.config import PushConfig, RandomizationConfig
-from envs.go1.constants import NUM_JOINTS
+from platform.go1 import NUM_JOINTS
 from envs.kernels import push_reset_kernel, push_schedule_kernel
 
 #: Scales are clipped to this band so that a far tail sample can never make a mass or size <= 0.

@@ -27,7 +27,7 @@ from pathlib import Path
 import torch
 from hydra import compose, initialize_config_dir
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform import keys
 from platform.learning.checkpoint import WEIGHTS, LoadedRun, load_run, make_policy_env
 from platform.learning.config import check_whole_config

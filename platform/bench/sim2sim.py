@@ -63,7 +63,6 @@ from omegaconf import OmegaConf
 
 from envs.config import ConfigError, NoiseConfig, RandomizationConfig, parse, randomization_preset
 from envs.go1.robot import apply_config
-from envs.robot_state import gravity_in_trunk, velocity_in_yaw_frame
 from envs.tasks.randomization import Pushes, sample_domain
 from evals.metrics import tracking_metrics
 from evals.scenarios import Scenario, load_scenario, synthesize_reference
@@ -78,6 +77,7 @@ from platform.files import written_whole
 from platform.layouts import ROBOT_STATE
 from platform.motion.clip import Clip
 from platform.motion.folder import load_library
+from platform.motion.rotations import gravity_in_trunk, velocity_in_yaw_frame
 from platform.motion.state_machine import CommandError
 from platform.paths import REPO
 from platform.play import PlayError, Script, fall_criteria, fallen, resolve_policy, training_robot_config

@@ -28,14 +28,13 @@ from typing import Any
 
 import numpy as np
 
-from envs.robot_state import gravity_in_trunk
 from platform.deploy.policy import OnnxPolicy
 from platform.deploy.robot import MujocoRobot, Robot, RobotState
 from platform.deploy.spec import PolicyFileError, PolicySpec
 from platform.layouts import ROBOT_STATE, WINDOW, X_REF
 from platform.motion.clip import QJ_HAT, X_REF_DIM, Clip, derive
 from platform.motion.folder import load_library
-from platform.motion.rotations import gravity_in_body
+from platform.motion.rotations import gravity_in_body, gravity_in_trunk
 from platform.motion.state_machine import JOINTS, POS, QUAT, STAND, CommandError, StateMachine
 
 #: x_ref's fields by name, as policy.json's frame_layout names them (platform/layouts.py X_REF)

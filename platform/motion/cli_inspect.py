@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.cli import OneLineArgumentParser, bad_input_as_one_line
 from platform.motion.clip import Clip, ClipError, derive, load, save
 from platform.motion.mocap import MocapError

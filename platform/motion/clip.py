@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.kinematics import feet_in_world
 from platform.motion.rotations import (
     quat_log_angular_velocity,

@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.clip import Clip
 from platform.motion.kinematics import feet_ik, feet_world_to_trunk
 from platform.motion.rotations import quat_from_euler

@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.clip import Clip
 from platform.motion.gaits import joints_by_ik, smoothstep
 from platform.motion.kick import plain_mapping

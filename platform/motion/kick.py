@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.clip import Clip
 from platform.motion.gaits import GaitSettings, joints_by_ik, nominal_feet, smoothstep
 from platform.motion.kinematics import feet_in_world

@@ -1,6 +1,6 @@
 """Go1 leg kinematics, vectorized over leading axes.
 
-Leg geometry (envs/go1/constants.py): the abduction joint sits at HIP_OFFSETS in the trunk
+Leg geometry (platform/go1.py): the abduction joint sits at HIP_OFFSETS in the trunk
 frame and turns about x; the thigh joint sits ABDUCTION_OFFSETS further along y and turns
 about y; the calf joint is THIGH_LENGTH below it and turns about y; the foot-sphere centre is
 CALF_LENGTH below the calf joint. At zero angles the leg hangs straight down.
@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.rotations import quat_to_matrix
 
 

@@ -16,7 +16,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from envs.go1 import constants as go1  # noqa: E402
+from platform import go1  # noqa: E402
 from platform.motion.clip import Clip, ClipFeatures, derive  # noqa: E402
 from platform.files import written_whole
 

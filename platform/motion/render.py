@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.clip import Clip
 from platform.files import written_whole
 from platform.paths import GO1_MJCF as MJCF

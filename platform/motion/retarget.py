@@ -34,7 +34,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.ndimage import distance_transform_edt, gaussian_filter1d
 
-from envs.go1 import constants as go1
+from platform import go1
 from platform.motion.clip import CONTACT_HEIGHT, Clip
 from platform.motion.inputs import read_yaml_mapping
 from platform.motion.kinematics import IKResult, feet_ik, feet_in_world, feet_world_to_trunk

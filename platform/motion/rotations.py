@@ -108,8 +108,10 @@ def rotate_inverse(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def gravity_in_body(q: np.ndarray) -> np.ndarray:
-    """Unit gravity direction in the trunk frame, r_g (..., 3): R(q)^T (0, 0, -1), minus R's third row."""
-    return -quat_to_matrix(q)[..., 2, :]
+    """Unit gravity direction in the trunk frame, r_g (..., 3), of quaternions (..., 4), normalized first
+    (:func:`gravity_in_trunk` of the unit quaternions)."""
+    q = quat_normalize(np.asarray(q, dtype=np.float64))
+    return gravity_in_trunk(q.reshape(-1, 4)).reshape(q.shape[:-1] + (3,))
 
 
 def quat_log_angular_velocity(q: np.ndarray, dt: float) -> np.ndarray:
@@ -132,3 +134,40 @@ def quat_log_angular_velocity(q: np.ndarray, dt: float) -> np.ndarray:
     angle = 2.0 * np.arctan2(norm, rel[:, 0])
     axis = vec / np.maximum(norm, 1e-12)[:, None]
     return axis * (angle / span)[:, None]
+
+
+# --- batched helpers of the env and the controller (w x y z), (B, 4), no normalization -------------
+def gravity_in_trunk(quat: np.ndarray) -> np.ndarray:
+    """r_g (B, 3): R^T (0, 0, -1), minus the third row of the rotation matrix."""
+    w, x, y, z = quat.T
+    return -np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for (B, 3) arrays (written out: np.cross costs ~50 us at B = 256)."""
+    ax, ay, az = a.T
+    bx, by, bz = b.T
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+
+
+def world_to_trunk(quat: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """R(q)^T v for (B, 4), (B, 3) -> (B, 3)."""
+    u = -quat[:, 1:]
+    t = 2.0 * _cross(u, v)
+    return v + quat[:, :1] * t + _cross(u, t)
+
+
+def velocity_in_yaw_frame(quat: np.ndarray, lin_vel_world: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """x_ref's v representation (B, 3): forward and lateral velocity in the yaw frame, yaw rate.
+
+    The heading (cos yaw, sin yaw) is the normalized horizontal part of the trunk x axis,
+    (1 - 2 (y^2 + z^2), 2 (w z + x y)); the yaw rate is the world-z component of the angular
+    velocity, (R omega)_z = -r_g . omega.
+    """
+    w, x, y, z = quat.T
+    hx, hy = 1 - 2 * (y * y + z * z), 2 * (w * z + x * y)
+    norm = np.maximum(np.sqrt(hx * hx + hy * hy), 1e-12)  # 0 only with the trunk x axis vertical
+    c, s = hx / norm, hy / norm
+    vx, vy = lin_vel_world[:, 0], lin_vel_world[:, 1]
+    yaw_rate = -np.einsum("bi,bi->b", gravity_in_trunk(quat), omega)
+    return np.stack([c * vx + s * vy, -s * vx + c * vy, yaw_rate], axis=-1)
