@@ -29,11 +29,13 @@ reference's frame t + 1 (the episode starts at frame 0).
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
 from platform import go1
+from evals.scenarios import SCENARIO_DIR, load_scenario, synthesize_reference
 from evals.schema import checked_node
 from evals.tracking import TrackingLog, pitch_up_rad
 from platform.motion.clip import Clip, derive
@@ -301,3 +303,38 @@ def thresholds(criteria: SkillCriteria) -> dict[str, float]:
         "jump_forward_m_min": criteria.jump_forward_m,
         "required_rate": criteria.required_rate,
     }
+
+
+def skill_reference(lib: Any, skill: str, criteria: SkillCriteria, seed: int, scenario_dir: str | None = None) -> Any:
+    """The skill's scenario reference (state machine from stand and back), with its frame labels; the scenario
+    file is read from ``scenario_dir`` (conf/evaluate.yaml's key, as the report reads it; None: conf/scenario)."""
+    if skill not in lib.clips:
+        raise ValueError(f"the motion library {getattr(lib, 'root', '')} has no {skill!r} clip; "
+                         f"it has skills {sorted(getattr(lib, 'skills', {}) or [])}")
+    scenario = load_scenario(criteria.scenarios[skill], Path(scenario_dir) if scenario_dir else SCENARIO_DIR)
+    return synthesize_reference(lib, scenario, seed)
+
+
+def render_trials(log: TrackingLog, trials: SkillTrials, reference: Any, stem: Path, progress: bool = True,
+                  fail_first: bool = False, width: int = 640, height: int = 480) -> list[Path]:
+    """MP4s of a skill's trials: on the left the episode's recorded trunk pose and joint positions, on the right
+    the reference frame it tracked at each step (``log.clip_time``), both on the nominal model (the trial's
+    randomized masses and sizes are not drawn), ``width`` x ``height`` each: ``<stem>_trial<k>_<success|fail>.mp4``.
+    The first successful and the first failed trial, where there is one; ``fail_first``: one video only, of the
+    first failed trial, else of trial 0."""
+    from platform.motion.render import render_poses  # noqa: PLC0415 (MuJoCo's renderer: only when asked)
+
+    firsts = {outcome: np.flatnonzero(picked)[:1] for outcome, picked in (("success", trials.success), ("fail", ~trials.success))}
+    chosen = [(o, int(k[0])) for o, k in firsts.items() if k.size]
+    if fail_first:
+        chosen = [("fail", int(firsts["fail"][0]))] if firsts["fail"].size else [("success", 0)]
+    paths = []
+    for outcome, k in chosen:
+        alive = log.alive[k]
+        frame = np.clip(log.clip_time[k, alive], 0, reference.num_frames - 1)
+        paths.append(render_poses(log.trunk_pos[k, alive], log.trunk_quat[k, alive], log.joint_pos[k, alive],
+                                  1.0 / log.dt, stem.with_name(f"{stem.name}_trial{k}_{outcome}.mp4"),
+                                  width=width, height=height, label=f"{stem.name} trial {k} ({outcome})",
+                                  progress=progress, beside=(reference.base_pos[frame], reference.base_quat[frame],
+                                                             reference.joint_pos[frame])))
+    return paths

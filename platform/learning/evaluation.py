@@ -122,7 +122,7 @@ class Evaluator:
             from omegaconf import OmegaConf
 
             from evals.skills import SKILLS, SkillCriteria
-            from platform.bench.skills import skill_reference
+            from evals.skills import skill_reference
             from platform.motion import library
 
             conf = OmegaConf.load(CONF / "evaluate.yaml")
@@ -142,7 +142,7 @@ class Evaluator:
     def skills(self, videos: bool = False) -> tuple[dict[str, float], dict[str, Path]]:
         """trainer.skills_trials trials of each trained skill (module docstring): skills/<skill>_<figure>; with
         ``videos``, also an MP4 per skill of its first failed trial, else its trial 0, the reference beside it
-        (bench skills' render_trials): <run_dir>/videos/skills_<iteration>_<skill>_trial<k>_<outcome>.mp4."""
+        (evals.skills render_trials): <run_dir>/videos/skills_<iteration>_<skill>_trial<k>_<outcome>.mp4."""
         from evals.closed_loop import PolicyRun, track_reference
         from evals.skills import skill_trials, summarize
         from envs.config import randomization_preset
@@ -164,7 +164,7 @@ class Evaluator:
             out.update({f"skills/{k}": float(v) for k, v in summary.items()
                         if isinstance(v, (int, float)) and not isinstance(v, bool) and "_ref_" not in k})
             if videos:
-                from platform.bench.skills import render_trials
+                from evals.skills import render_trials
 
                 stem = t.run_dir / "videos" / f"skills_{t.iteration:06d}_{skill}"
                 rendered = self._rendered(lambda: render_trials(log_, trials, reference, stem, progress=False, fail_first=True,
