@@ -28,6 +28,7 @@ from torchrl.envs import EnvBase, InitTracker, StepCounter, TensorDictPrimer, Tr
 from torchrl.envs.transforms import Compose, Transform
 from torchrl.envs.utils import _replace_last
 
+from envs.transforms import ObservationNoise, ReferenceWindow, add_observation_noise, assemble_observation
 from platform.go1 import NUM_JOINTS
 from envs.transforms import mark_assembled
 from platform import keys
@@ -666,8 +667,6 @@ class _FusedPlan:
 
 def _fused_step_of(transform: Transform, env: TransformedEnv) -> Callable[[TensorDictBase, dict], None] | None:
     """The ``_step`` effect of a known transform on the flat "next" dict (given the root), or None."""
-    from envs.transforms import ObservationNoise, ReferenceWindow, add_observation_noise, assemble_observation
-
     if type(transform) is ReferenceWindow:
 
         def window(root: TensorDictBase, nxt: dict) -> None:  # noqa: ARG001

@@ -304,6 +304,9 @@ def parse_env_settings(cfg: DictConfig) -> EnvSettings:
     )
 
 
+def has_noise(noise: NoiseConfig) -> bool:
+    """Whether any observation noise is switched on."""
+    return any(v > 0 for v in (noise.joint_pos, noise.joint_vel, noise.posture, noise.angular_velocity))
 
 
 def compose_config(overrides: Sequence[str] = ()) -> DictConfig:

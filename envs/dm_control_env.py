@@ -29,7 +29,8 @@ from dm_control.suite import base
 from dm_env import specs
 from omegaconf import DictConfig
 
-from envs.config import parse_env_settings
+from envs.config import has_noise, parse_env_settings
+from envs.tasks import build_task
 from platform.go1 import NUM_JOINTS
 from envs.go1.robot import RobotConfig, RobotIndex, load_model
 from envs.transforms import add_observation_noise, assemble_observation
@@ -199,8 +200,6 @@ class ImitationTaskAdapter(base.Task):
 
 def make_dm_control_env(cfg: DictConfig, clips: Sequence[Clip], seed: int | None = None) -> control.Environment:
     """A single dm_control ``control.Environment`` running the configured task on ``clips``."""
-    from envs.factory import build_task, has_noise  # noqa: PLC0415 (factory imports this module)
-
     settings = parse_env_settings(cfg)
     seed = cfg.get("seed") if seed is None else seed
     task = build_task(settings, clips, None)

@@ -10,41 +10,18 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import numpy as np
 from omegaconf import DictConfig
 from torchrl.envs import Compose
 
 from envs.batched_env import ImitationEnv, ImitationTransformedEnv
-from envs.config import ConfigError, EnvSettings, NoiseConfig, parse_env_settings
+from envs.config import ConfigError, has_noise, parse_env_settings
 from envs.dm_control_env import make_dm_control_env
 from envs.physics import BatchedPhysics
-from envs.reference import build_clip_bank
-from envs.tasks import make_task
+from envs.tasks import build_task
 from envs.transforms import ObservationNoise, ReferenceWindow
 from platform.motion.clip import Clip
 
 __all__ = ["make_env", "make_dm_control_env", "build_task"]
-
-
-def has_noise(noise: NoiseConfig) -> bool:
-    """Whether any observation noise is switched on."""
-    return any(v > 0 for v in (noise.joint_pos, noise.joint_vel, noise.posture, noise.angular_velocity))
-
-
-def build_task(settings: EnvSettings, clips: Sequence[Clip], clip_weights: Sequence[float] | None, *, kernels: bool = True):  # noqa: ANN201
-    """The registered task of ``settings.task.name`` over a clip bank of ``clips`` (``kernels``: its compiled
-    implementation, envs/kernels.py; False: the numpy reference)."""
-    bank = build_clip_bank(clips)
-    weights = None if clip_weights is None else np.asarray(clip_weights, dtype=np.float64)
-    return make_task(
-        settings.task.name,
-        task=settings.task,
-        reference=settings.reference,
-        randomization=settings.randomization,
-        bank=bank,
-        clip_weights=weights,
-        kernels=kernels,
-    )
 
 
 def make_env(

@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from platform import go1  # noqa: E402
-from evals.closed_loop import ScenarioEval  # noqa: E402
+from evals.tracking import ScenarioEval  # noqa: E402
 from evals.metrics import METRICS  # noqa: E402
 from evals.rollout import pitch_up_rad  # noqa: E402
 from platform.files import written_whole  # noqa: E402

@@ -19,7 +19,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from evals.closed_loop import ScenarioEval
+from evals.tracking import ScenarioEval
 from evals.metrics import METRICS, assign_bins, step_errors, tracking_metrics
 from evals.rollout import concat_logs
 

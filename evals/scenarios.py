@@ -18,6 +18,7 @@ from typing import Any, Sequence
 
 from omegaconf import OmegaConf
 
+from platform.motion.state_machine import synthesize
 from platform.motion.clip import Clip, load
 from platform.paths import REPO
 
@@ -71,7 +72,5 @@ def synthesize_reference(library: Any, scenario: Scenario, seed: int = 0) -> Cli
         path = Path(scenario.clip)
         clip = load(path if path.is_absolute() else REPO / path)
     else:
-        from platform.motion.state_machine import synthesize
-
         clip = synthesize(library, scenario.commands, seed)
     return dataclasses.replace(clip, name=f"scenario:{scenario.name}", loop=False)

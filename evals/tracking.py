@@ -12,7 +12,8 @@ import dataclasses
 import numpy as np
 
 from envs.robot_state import Q_J, R_G
-from platform.motion.clip import QJ_HAT, RG_HAT, V_HAT
+from platform import go1
+from platform.motion.clip import QJ_HAT, RG_HAT, V_HAT, Clip
 
 @dataclasses.dataclass
 class TrackingLog:
@@ -107,3 +108,34 @@ def concat_logs(logs: list[TrackingLog]) -> TrackingLog:
         raise ValueError(f"concat_logs: logs have different lengths {sorted(steps)}")
     fields = {f.name for f in dataclasses.fields(TrackingLog)} - {"dt"}
     return TrackingLog(dt=logs[0].dt, **{n: np.concatenate([getattr(g, n) for g in logs], axis=0) for n in fields})
+
+
+@dataclasses.dataclass
+class ScenarioEval:
+    """One policy on one scenario: a TrackingLog per evaluation seed and the reference's
+    per-frame predictability error (F,) (NaN where not computed)."""
+
+    policy: str
+    horizon: int
+    scenario: str
+    study: bool
+    seeds: list[int]
+    logs: list[TrackingLog]
+    frame_error: np.ndarray
+    reference: Clip
+    action_mode: str = "absolute"
+    action_scale: float = 0.5
+
+    def joint_targets(self, log: TrackingLog) -> np.ndarray:
+        """(B, T, 12) q_des (rad) the env derived from the action, as envs/tasks/imitation.py does:
+        absolute: nominal pose + scale * a; residual: qj_hat[t+1] + scale * a; clipped to the joint ranges."""
+        base = go1.STAND_JOINTS if self.action_mode == "absolute" else log.joint_ref
+        return np.clip(base + self.action_scale * log.action, go1.JOINT_LOWER, go1.JOINT_UPPER)
+
+    def step_pred_error(self, log: TrackingLog) -> np.ndarray:
+        """(B, T) predictability error of the reference frame each step tracked (by clip_time)."""
+        frames = self.frame_error.shape[0]
+        t = log.clip_time
+        fallback = np.broadcast_to(np.arange(1, log.num_steps + 1)[None, :], t.shape)
+        idx = np.clip(np.where(t >= 0, t, fallback), 0, frames - 1)
+        return self.frame_error[idx]

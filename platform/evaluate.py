@@ -27,9 +27,7 @@ from typing import Any, Sequence
 from omegaconf import DictConfig
 
 from platform.cli import OneLineArgumentParser
-from platform.paths import REPO
-
-CONF = REPO / "conf"
+from platform.paths import CONFIG_DIR as CONF
 
 
 def compose(overrides: Sequence[str] = ()) -> DictConfig:
@@ -58,7 +56,7 @@ def check_report_config(cfg: DictConfig) -> None:
 
 
 def report(overrides: Sequence[str]) -> dict[str, Any]:
-    from evals.report import build_report
+    from platform.report import build_report
 
     cfg = compose(overrides)
     result = build_report(cfg)
@@ -78,7 +76,7 @@ def predictability(argv: Sequence[str]) -> dict[str, Any]:
     parser.add_argument("--loop", action="store_true", help="treat the reference as looping (default: the clip's flag)")
     parser.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. predictability.hidden=256")
     args = parser.parse_intermixed_args(list(argv))
-    from evals.predictability_cli import reference_predictability
+    from platform.predictability_report import reference_predictability
 
     cfg = compose(args.overrides)
     out = args.out or args.reference.parent
@@ -95,7 +93,7 @@ def predictability_search(argv: Sequence[str]) -> list[dict[str, Any]]:
     parser.add_argument("--library", type=Path, default=None, help="motion library (default: the default library)")
     parser.add_argument("overrides", nargs="*", help="overrides of conf/evaluate.yaml, e.g. predictability.max_epochs=50")
     args = parser.parse_intermixed_args(list(argv))
-    from evals.predictability_cli import search
+    from platform.predictability_report import search
 
     rows = search(compose(args.overrides), library=args.library)
     for r in rows:

@@ -211,5 +211,36 @@ def fingerprint() -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+#: the markers around the generated tables in a markdown file (docs/design.md)
+DOC_BEGIN, DOC_END = "<!-- layouts: python -m platform.layouts -->", "<!-- /layouts -->"
+
+
+def markdown() -> str:
+    """The tables of the layouts a reader of the observation needs, at the default pad_to (32)."""
+    return "\n".join(lay.markdown() for lay in (ROBOT_STATE, X_REF, observation(32), PRIVILEGED, MOTION_FRAME))
+
+
+def with_tables(text: str) -> str:
+    """``text`` with the part between :data:`DOC_BEGIN` and :data:`DOC_END` replaced by :func:`markdown`."""
+    if DOC_BEGIN not in text or DOC_END not in text:
+        raise ValueError(f"no {DOC_BEGIN} ... {DOC_END} block to fill")
+    head, rest = text.split(DOC_BEGIN, 1)
+    _, tail = rest.split(DOC_END, 1)
+    return f"{head}{DOC_BEGIN}\n{markdown()}{DOC_END}{tail}"
+
+
 if __name__ == "__main__":
-    print("\n".join(lay.markdown() for lay in (ROBOT_STATE, X_REF, observation(32), PRIVILEGED, MOTION_FRAME)))
+    import sys
+
+    from platform.files import written_whole
+
+    if sys.argv[1:2] == ["--update"] and len(sys.argv) == 3:
+        from pathlib import Path
+
+        target = Path(sys.argv[2])
+        text = with_tables(target.read_text())
+        with written_whole(target) as tmp:
+            tmp.write_text(text)
+        print(f"{target}: layout tables written")
+    else:
+        print(markdown(), end="")

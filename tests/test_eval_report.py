@@ -116,7 +116,7 @@ def test_predictability_command(setup: dict[str, Path], capsys: pytest.CaptureFi
 def test_scenario_episodes_outlast_the_training_time_limit(setup: dict[str, Path]) -> None:
     import dataclasses
 
-    from evals.closed_loop import PolicyRun, _long_enough
+    from platform.learning.closed_loop import PolicyRun, _long_enough
 
     run = PolicyRun.load(setup["runs"][0])
     stand = next(c for c in demo_clips() if c.name == "stand")

@@ -313,7 +313,7 @@ def test_curve_iterations_takes_the_multiples_and_the_last() -> None:
 
 
 def test_bench_skills_names_an_untrained_skill() -> None:
-    from evals.closed_loop import PolicyRun
+    from platform.learning.closed_loop import PolicyRun
     from platform.bench.skills import chosen_skills
 
     def run_with(weights: dict[str, float]) -> PolicyRun:
@@ -329,8 +329,8 @@ def test_bench_skills_names_an_untrained_skill() -> None:
 
 
 def test_report_skill_table_from_scenario_evals() -> None:
-    from evals.closed_loop import ScenarioEval
-    from evals.report import References, markdown_tables, skill_markdown, skill_rows
+    from evals.tracking import ScenarioEval
+    from platform.report import References, markdown_tables, skill_markdown, skill_rows
     from evals.scenarios import Scenario
     from evals.skills import thresholds
 

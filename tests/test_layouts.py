@@ -131,3 +131,9 @@ def test_the_compiled_cache_is_dropped_when_the_layouts_change(monkeypatch: pyte
     monkeypatch.undo()
     kernels._check_cache()  # back to the shipped layouts (emptied again: the next run recompiles once)
     assert stamp.read_text() == layouts.fingerprint()
+
+
+def test_the_design_document_carries_the_generated_tables() -> None:
+    """docs/design.md's layout tables are platform.layouts' own (`python -m platform.layouts --update docs/design.md`)."""
+    text = (REPO / "docs" / "design.md").read_text()
+    assert layouts.with_tables(text) == text, "run: python -m platform.layouts --update docs/design.md"

@@ -6,10 +6,14 @@ registered ones (dm_control's ``suite`` pattern).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
-from envs.config import ConfigError
+import numpy as np
+
+from envs.config import ConfigError, EnvSettings
+from envs.reference import build_clip_bank
+from platform.motion.clip import Clip
 
 TASKS: dict[str, Callable[..., Any]] = {}
 
@@ -26,6 +30,14 @@ def register(name: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     return add
 
 
+def build_task(settings: EnvSettings, clips: Sequence[Clip], clip_weights: Sequence[float] | None, *, kernels: bool = True) -> Any:  # noqa: ANN401
+    """The registered task of ``settings.task.name`` over a clip bank of ``clips`` (``kernels``: its compiled
+    implementation, envs/kernels.py; False: the numpy reference)."""
+    weights = None if clip_weights is None else np.asarray(clip_weights, dtype=np.float64)
+    return make_task(settings.task.name, task=settings.task, reference=settings.reference,
+                     randomization=settings.randomization, bank=build_clip_bank(clips), clip_weights=weights, kernels=kernels)
+
+
 def make_task(name: str, **arguments: Any) -> Any:  # noqa: ANN401 (each task states its own arguments)
     """Build the registered task ``name`` with its constructor's keyword arguments."""
     if name not in TASKS:
@@ -33,4 +45,4 @@ def make_task(name: str, **arguments: Any) -> Any:  # noqa: ANN401 (each task st
     return TASKS[name](**arguments)
 
 
-from envs.tasks import imitation as _imitation  # noqa: E402,F401  (registers "imitation")
+from envs.tasks import compiled as _compiled  # noqa: E402,F401  (registers "imitation")

@@ -19,6 +19,9 @@ import numpy as np
 from envs import kernels
 from platform import go1
 from envs.reference import start_draws
+from envs.config import RandomizationConfig, ReferenceConfig, TaskConfig
+from envs.reference import ClipBank
+from envs.tasks import register
 from envs.tasks.imitation import Imitation
 from envs.tasks.randomization import SCALE_BAND, joint_damping_scales
 from envs.tasks.rewards import TERMS
@@ -227,3 +230,24 @@ class CompiledImitation(Imitation):
         if self._outputs is None:
             self.get_observation(physics)
         return self._outputs[5]
+
+
+@register("imitation")
+def imitation(
+    *,
+    task: TaskConfig,
+    reference: ReferenceConfig,
+    randomization: RandomizationConfig,
+    bank: ClipBank,
+    clip_weights: np.ndarray | None = None,
+    kernels: bool = True,
+) -> Imitation:
+    """The paper's imitation task (its variants: task.init, task.action_mode, ...).
+
+    kernels: the per-step math in compiled kernels (this module, the default); False: envs/tasks/imitation.py's
+    numpy implementation, the reference (the same outputs and draws, slower).
+    """
+    arguments = {"task": task, "reference": reference, "randomization": randomization, "bank": bank, "clip_weights": clip_weights}
+    if kernels:
+        return CompiledImitation(**arguments)
+    return Imitation(**arguments)

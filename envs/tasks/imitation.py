@@ -30,7 +30,6 @@ from envs.config import ConfigError, RandomizationConfig, ReferenceConfig, TaskC
 from platform import go1
 from envs.robot_state import DQ_J, OMEGA, Q_J, R_G, ROBOT_STATE_DIM  # noqa: F401 (importers read them here too)
 from envs.reference import POLICY_FPS, ClipBank, normalize_weights
-from envs.tasks import register
 from envs.tasks.randomization import Pushes, sample_domain
 from envs.tasks.rewards import TERMS, ReferenceTarget, RobotMeasurement, compute_reward
 from platform.layouts import PRIVILEGED, ROBOT_STATE
@@ -442,26 +441,3 @@ def base_drift_limits(max_base_drift: dict[str, float] | None, bank: ClipBank) -
                               "limit is for non-looping clips (kick, jump) only")
         limits[clips] = float(limit)
     return limits
-
-
-@register("imitation")
-def imitation(
-    *,
-    task: TaskConfig,
-    reference: ReferenceConfig,
-    randomization: RandomizationConfig,
-    bank: ClipBank,
-    clip_weights: np.ndarray | None = None,
-    kernels: bool = True,
-) -> Imitation:
-    """The paper's imitation task (its variants: task.init, task.action_mode, ...).
-
-    kernels: the per-step math in compiled kernels (envs/tasks/compiled.py, the default); False: this
-    module's numpy implementation, the reference (the same outputs and draws, slower).
-    """
-    arguments = {"task": task, "reference": reference, "randomization": randomization, "bank": bank, "clip_weights": clip_weights}
-    if kernels:
-        from envs.tasks.compiled import CompiledImitation  # noqa: PLC0415 (it subclasses Imitation)
-
-        return CompiledImitation(**arguments)
-    return Imitation(**arguments)

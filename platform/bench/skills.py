@@ -133,7 +133,7 @@ def chosen_skills(run: Any, requested: str | None) -> list[str]:
 def run_skill(run: Any, skill: str, reference: Any, criteria: SkillCriteria, *, trials: int, seed: int,
               randomization: str, progress: bool) -> tuple[SkillTrials, TrackingLog]:
     """``trials`` episodes of the run's policy on the skill's scenario: the scored trials and the log."""
-    from evals.closed_loop import track_reference
+    from platform.learning.closed_loop import track_reference
 
     log = track_reference(run, reference, num_envs=trials, seed=seed, randomization=randomization, progress=progress)
     return skill_trials(skill, log, reference, criteria), log
@@ -215,8 +215,8 @@ def _line(summary: dict[str, Any], skill: str) -> str:
 def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria, which: str, lib: Any = None,
                      plot: Path | None = None) -> tuple[dict[str, Any], Any]:
     """Every chosen skill of checkpoint ``which`` of args.run: (the result dict, the motion library)."""
-    from evals.closed_loop import PolicyRun
-    from evals.report import EvaluateConfig, load_motion_library
+    from platform.learning.closed_loop import PolicyRun
+    from platform.report import EvaluateConfig, load_motion_library
     from envs.config import randomization_preset
 
     run = PolicyRun.load(args.run, which, weights=args.weights)

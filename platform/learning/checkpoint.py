@@ -28,6 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict.nn import TensorDictModule
 from torchrl.envs import InitTracker, TransformedEnv
 
+from envs.factory import make_env
 from envs.config import randomization_preset
 from platform import tensor_files
 from platform.learning.config import typed_group
@@ -293,8 +294,6 @@ def make_policy_env(
     init: "start" (frame 0 of each clip) or "random"; randomization: a preset name, a preset's config (randomization_preset) or None (the
     run's own); clip_weights: per-clip sampling weights (None: uniform).
     """
-    from envs.factory import make_env
-
     cfg = _with_overrides(run.cfg, init, randomization)
     env = make_env(cfg, list(clips), clip_weights, num_envs=num_envs, seed=seed)
     return policy_transforms(env, run.ac)

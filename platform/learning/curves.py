@@ -12,7 +12,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from omegaconf import OmegaConf
 
+from evals.skills import SkillCriteria
+from platform.learning.logging import read_metrics
 from platform.paths import CONFIG_DIR as CONF
 
 CURVE_KEYS = ("reward", "reward/r_j", "reward/r_v", "episode_length", "eval/fall_rate", "eval/joint_rmse_rad")
@@ -31,10 +34,6 @@ def _trial_skills_in(rows: list[dict]) -> list[str]:
 
 def _required_rate() -> float:
     """The success rate a skill must reach (conf/evaluate.yaml skills.required_rate, as bench skills reads it)."""
-    from omegaconf import OmegaConf
-
-    from evals.skills import SkillCriteria
-
     return SkillCriteria.from_mapping(OmegaConf.load(CONF / "evaluate.yaml").get("skills")).required_rate
 
 
@@ -62,8 +61,6 @@ def plot_curve(run_dir: Path) -> Path:
     import matplotlib.pyplot as plt
 
     from evals.figures import save_figure, trailing_mean
-
-    from platform.learning.trainer import read_metrics
 
     rows = read_metrics(run_dir)
     titles, panels = zip(*curve_panels(rows))

@@ -29,9 +29,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
+from omegaconf import OmegaConf
 from torchrl.envs import EnvBase
 from tensordict.nn import InteractionType, set_interaction_type
 
+from envs.config import randomization_preset
+from evals.metrics import tracking_metrics
+from evals.rollout import run_tracking
+from evals.skills import SKILLS, SkillCriteria, render_trials, skill_reference, skill_trials, summarize
+from platform.learning.checkpoint import LoadedRun, _with_overrides, policy_transforms
+from platform.learning.closed_loop import PolicyRun, track_reference
+from platform.motion import library
 from platform.learning.config import LoggerConfig, TrainerConfig
 from platform.files import written_whole
 from platform.paths import CONFIG_DIR as CONF
@@ -108,8 +116,6 @@ class Evaluator:
 
     def _env(self) -> EnvBase:
         if self.env is None:
-            from platform.learning.checkpoint import _with_overrides, policy_transforms
-
             t = self.trainer
             cfg = _with_overrides(t.cfg, "random", None)
             self.env = t.env_factory(cfg, t.clips, t.clip_weights, num_envs=self.tr.eval_envs, seed=t.seed + EVAL_SEED_OFFSET)
@@ -119,18 +125,12 @@ class Evaluator:
     def _skill_references(self, run: Any) -> tuple[Any, dict[str, Any]]:
         """(criteria, {skill: scenario reference}) of the skills the run trains whose clip its library has."""
         if self._skills is None:
-            from omegaconf import OmegaConf
-
-            from evals.skills import SKILLS, SkillCriteria
-            from evals.skills import skill_reference
-            from platform.motion import library
-
             conf = OmegaConf.load(CONF / "evaluate.yaml")
             criteria = SkillCriteria.from_mapping(conf.get("skills"))
             t = self.trainer
             motion = t.cfg.get("motion") or {}
             lib = None if motion.get("demo", False) else library.load_library(library.run_library(motion, progress=False))
-            trained = [s for s in SKILLS if run.trained_on(s)]  # bench skills' rule (evals.closed_loop.PolicyRun)
+            trained = [s for s in SKILLS if run.trained_on(s)]  # bench skills' rule (closed_loop.PolicyRun)
             missing = [s for s in trained if lib is None or s not in lib.clips]
             if missing:
                 log.warning("trainer.skills_every: the motion library has no %s clip: no skill trials for it", missing)
@@ -143,10 +143,6 @@ class Evaluator:
         """trainer.skills_trials trials of each trained skill (module docstring): skills/<skill>_<figure>; with
         ``videos``, also an MP4 per skill of its first failed trial, else its trial 0, the reference beside it
         (evals.skills render_trials): <run_dir>/videos/skills_<iteration>_<skill>_trial<k>_<outcome>.mp4."""
-        from evals.closed_loop import PolicyRun, track_reference
-        from evals.skills import skill_trials, summarize
-        from envs.config import randomization_preset
-        from platform.learning.checkpoint import LoadedRun
 
         t = self.trainer
         actor = self.actor()
@@ -164,7 +160,6 @@ class Evaluator:
             out.update({f"skills/{k}": float(v) for k, v in summary.items()
                         if isinstance(v, (int, float)) and not isinstance(v, bool) and "_ref_" not in k})
             if videos:
-                from evals.skills import render_trials
 
                 stem = t.run_dir / "videos" / f"skills_{t.iteration:06d}_{skill}"
                 rendered = self._rendered(lambda: render_trials(log_, trials, reference, stem, progress=False, fail_first=True,
@@ -186,9 +181,6 @@ class Evaluator:
             return None
 
     def evaluate(self) -> dict[str, float]:
-        from evals.metrics import tracking_metrics
-        from evals.rollout import run_tracking
-
         log = run_tracking(self._env(), self.actor(), self.tr.eval_steps, progress=False)
         return {f"eval/{k}": float(v) for k, v in tracking_metrics(log).items()}
 

@@ -17,6 +17,9 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, open_dict
 
+from envs.demo_clips import demo_clips
+from platform.motion import library
+from platform.motion.state_machine import lead_in_clip
 from platform.learning.config import ConfigError
 from platform.motion.clip import Clip
 
@@ -54,21 +57,14 @@ def load_training_clips(cfg: DictConfig) -> list[Clip]:
     """
     motion = cfg.get("motion") or {}
     if not motion.get("demo", False):
-        try:
-            from platform.motion import library
-        except ImportError:
-            log.warning("platform.motion.library is not available: training on envs.demo_clips instead")
-        else:
-            path = library.run_library(motion)
-            if not motion.get("library", None):
-                with open_dict(cfg):  # pinned: config.yaml names the clips this run trains on (resume, evaluation)
-                    cfg.motion.built_library = str(path.resolve())
-            lib = library.load_library(Path(path))
-            if not lib.clips:
-                raise ConfigError(f"motion library {path} holds no clips")
-            return with_lead_in(lib, float((cfg.get("trainer") or {}).get("skill_lead_in_s", 0.0)))
-    from envs.demo_clips import demo_clips
-
+        path = library.run_library(motion)
+        if not motion.get("library", None):
+            with open_dict(cfg):  # pinned: config.yaml names the clips this run trains on (resume, evaluation)
+                cfg.motion.built_library = str(path.resolve())
+        lib = library.load_library(Path(path))
+        if not lib.clips:
+            raise ConfigError(f"motion library {path} holds no clips")
+        return with_lead_in(lib, float((cfg.get("trainer") or {}).get("skill_lead_in_s", 0.0)))
     return list(demo_clips())
 
 
@@ -79,8 +75,6 @@ def with_lead_in(lib, lead_in_s: float) -> list[Clip]:  # noqa: ANN001 (platform
     only from its own frames. Names, skills and order are kept."""
     if lead_in_s <= 0.0:
         return list(lib.clips.values())
-    from platform.motion.state_machine import lead_in_clip
-
     lead = {name: lead_in_clip(lib, skill, lead_in_s) for skill, name in lib.skills.items()}
     return [lead.get(name, clip) for name, clip in lib.clips.items()]
 

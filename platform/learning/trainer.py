@@ -22,6 +22,9 @@ from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 from tqdm import tqdm
 
+from envs.config import parse_env_settings
+from envs.factory import make_env
+from envs.reference import build_clip_bank
 from platform import keys
 from platform.learning import checkpoint as ckpt
 from platform.learning.provenance import record_start
@@ -47,16 +50,12 @@ class TrainingDiverged(RuntimeError):
 
 
 def default_env_factory(cfg: DictConfig, clips: Sequence[Clip], clip_weights: Sequence[float] | None, *, num_envs: int | None = None, seed: int | None = None) -> EnvBase:
-    from envs.factory import make_env
-
     return make_env(cfg, clips, clip_weights, num_envs=num_envs, seed=seed)
 
 
 def skill_vocabulary(clips: Sequence[Clip]) -> tuple[tuple[str, ...], torch.Tensor]:
     """Names for SKILL_INDEX values (the env's clip bank vocabulary, envs.reference) and each clip's
     index among them (C,)."""
-    from envs.reference import build_clip_bank
-
     bank = build_clip_bank(clips)
     return tuple(bank.skills), torch.as_tensor(bank.skill_index, dtype=torch.int64)
 
@@ -66,8 +65,6 @@ def validate_config(cfg: DictConfig) -> dict[str, Any]:
 
     Raises ConfigError (learning) or envs.config.ConfigError, each naming the key.
     """
-    from envs.config import parse_env_settings
-
     typed = validate_learning_config(cfg)
     parse_env_settings(cfg)
     return typed

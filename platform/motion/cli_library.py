@@ -19,7 +19,7 @@ from omegaconf import OmegaConf
 
 from platform.cli import OneLineArgumentParser, bad_input_as_one_line
 from platform.motion import library
-from platform.motion.inputs import read_yaml_mapping
+from platform.motion.config_files import read_yaml_mapping
 
 
 def _build(args: argparse.Namespace) -> None:

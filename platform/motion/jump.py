@@ -36,6 +36,7 @@ from typing import Any
 
 import numpy as np
 
+from platform.motion.rotations import quat_to_matrix
 from platform import go1
 from platform.motion.clip import Clip
 from platform.motion.gaits import joints_by_ik, smoothstep
@@ -282,8 +283,6 @@ def _flight_feet(base_pos: np.ndarray, base_quat: np.ndarray, feet: np.ndarray, 
     u = smoothstep(s)[:, None, None]
     local[flight] = (1.0 - u) * local[k0] + u * local[k1]
     local[flight, :, 2] += tuck_m * np.sin(np.pi * s)[:, None] ** 2
-    from platform.motion.rotations import quat_to_matrix
-
     return np.einsum("tij,tkj->tki", quat_to_matrix(base_quat), local) + base_pos[:, None, :]
 
 

@@ -36,7 +36,7 @@ from scipy.ndimage import distance_transform_edt, gaussian_filter1d
 
 from platform import go1
 from platform.motion.clip import CONTACT_HEIGHT, Clip
-from platform.motion.inputs import read_yaml_mapping
+from platform.motion.config_files import read_yaml_mapping
 from platform.motion.kinematics import IKResult, feet_ik, feet_in_world, feet_world_to_trunk
 from platform.motion.mocap import AXES, Keypoints, check_keypoints, load_keypoints
 from platform.motion.rotations import matrix_to_quat, quat_to_matrix, yaw_of

@@ -15,7 +15,7 @@ from evals import figures
 from evals.horizon_study import reference_fractions
 from evals.metrics import assign_bins
 from evals.predictability import PredictabilityConfig, load_or_fit, per_step_error
-from evals.report import EvaluateConfig, _write_text, fig7_instants, library_sequences, load_motion_library
+from platform.report import EvaluateConfig, _write_text, fig7_instants, library_sequences, load_motion_library
 from platform.motion.clip import derive, load
 
 

@@ -16,8 +16,9 @@ from typing import Any, Sequence
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from platform import go1
 from evals.rollout import TrackingLog, run_tracking
+from evals.tracking import ScenarioEval
+from platform.learning.checkpoint import load_run, make_policy_env
 from platform.motion.clip import Clip
 
 
@@ -39,8 +40,6 @@ class PolicyRun:
 
     @classmethod
     def load(cls, run_dir: Path | str, which: str = "last", weights: str = "auto") -> "PolicyRun":
-        from platform.learning.checkpoint import load_run
-
         run_dir = Path(run_dir)
         if not run_dir.is_dir():
             raise FileNotFoundError(f"runs: {run_dir} is not a run folder (a training run's hydra.run.dir)")
@@ -75,37 +74,6 @@ def sweep_runs(sweep_dir: Path | str) -> list[Path]:
     return runs
 
 
-@dataclasses.dataclass
-class ScenarioEval:
-    """One policy on one scenario: a TrackingLog per evaluation seed and the reference's
-    per-frame predictability error (F,) (NaN where not computed)."""
-
-    policy: str
-    horizon: int
-    scenario: str
-    study: bool
-    seeds: list[int]
-    logs: list[TrackingLog]
-    frame_error: np.ndarray
-    reference: Clip
-    action_mode: str = "absolute"
-    action_scale: float = 0.5
-
-    def joint_targets(self, log: TrackingLog) -> np.ndarray:
-        """(B, T, 12) q_des (rad) the env derived from the action, as envs/tasks/imitation.py does:
-        absolute: nominal pose + scale * a; residual: qj_hat[t+1] + scale * a; clipped to the joint ranges."""
-        base = go1.STAND_JOINTS if self.action_mode == "absolute" else log.joint_ref
-        return np.clip(base + self.action_scale * log.action, go1.JOINT_LOWER, go1.JOINT_UPPER)
-
-    def step_pred_error(self, log: TrackingLog) -> np.ndarray:
-        """(B, T) predictability error of the reference frame each step tracked (by clip_time)."""
-        frames = self.frame_error.shape[0]
-        t = log.clip_time
-        fallback = np.broadcast_to(np.arange(1, log.num_steps + 1)[None, :], t.shape)
-        idx = np.clip(np.where(t >= 0, t, fallback), 0, frames - 1)
-        return self.frame_error[idx]
-
-
 def _long_enough(loaded: Any, reference: Clip) -> Any:
     """The run with its time limit (task.episode_seconds) raised to cover the whole reference,
     so that the episode ends at the reference's end (truncated), not at the training time limit."""
@@ -125,8 +93,6 @@ def track_reference(
     progress: bool = True,
 ) -> TrackingLog:
     """``num_envs`` episodes of ``run``'s policy tracking ``reference`` from its frame 0."""
-    from platform.learning.checkpoint import make_policy_env
-
     env = make_policy_env(
         _long_enough(run.loaded, reference), [reference], num_envs=num_envs, seed=seed, init="start",
         randomization=randomization,

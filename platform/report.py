@@ -22,7 +22,8 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from evals import figures
-from evals.closed_loop import PolicyRun, ScenarioEval, evaluate_scenarios, sweep_runs
+from evals.tracking import ScenarioEval
+from platform.learning.closed_loop import PolicyRun, evaluate_scenarios, sweep_runs
 from evals.horizon_study import horizon_tables, reference_fractions, scenario_summary
 from evals.metrics import METRICS
 from evals.predictability import PredictabilityConfig, PredictabilityModel, ReferenceSequence, load_or_fit, per_step_error
