@@ -16,13 +16,10 @@ from typing import Any, Optional, TypeVar
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
 
+from platform.cli import ConfigError
 from platform.paths import CONFIG_DIR
 
 T = TypeVar("T")
-
-
-class ConfigError(ValueError):
-    """An invalid environment config value: the message names the key and what is allowed."""
 
 
 # --- task ------------------------------------------------------------------------------------

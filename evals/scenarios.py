@@ -14,15 +14,18 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
 
 from omegaconf import OmegaConf
 
 from platform.motion.state_machine import synthesize
 from platform.motion.clip import Clip, load
-from platform.paths import REPO
+from platform.paths import CONFIG_DIR, REPO
 
-SCENARIO_DIR = REPO / "conf" / "scenario"
+if TYPE_CHECKING:
+    from evals.skills import SkillCriteria
+
+SCENARIO_DIR = CONFIG_DIR / "scenario"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,3 +77,13 @@ def synthesize_reference(library: Any, scenario: Scenario, seed: int = 0) -> Cli
     else:
         clip = synthesize(library, scenario.commands, seed)
     return dataclasses.replace(clip, name=f"scenario:{scenario.name}", loop=False)
+
+
+def skill_reference(lib: Any, skill: str, criteria: "SkillCriteria", seed: int, scenario_dir: str | None = None) -> Any:
+    """The skill's scenario reference (state machine from stand and back), with its frame labels; the scenario
+    file is read from ``scenario_dir`` (conf/evaluate.yaml's key, as the report reads it; None: conf/scenario)."""
+    if skill not in lib.clips:
+        raise ValueError(f"the motion library {getattr(lib, 'root', '')} has no {skill!r} clip; "
+                         f"it has skills {sorted(getattr(lib, 'skills', {}) or [])}")
+    scenario = load_scenario(criteria.scenarios[skill], Path(scenario_dir) if scenario_dir else SCENARIO_DIR)
+    return synthesize_reference(lib, scenario, seed)

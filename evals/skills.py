@@ -35,7 +35,6 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from platform import go1
-from evals.scenarios import SCENARIO_DIR, load_scenario, synthesize_reference
 from evals.schema import checked_node
 from evals.tracking import TrackingLog, pitch_up_rad
 from platform.motion.clip import Clip, derive
@@ -303,16 +302,6 @@ def thresholds(criteria: SkillCriteria) -> dict[str, float]:
         "jump_forward_m_min": criteria.jump_forward_m,
         "required_rate": criteria.required_rate,
     }
-
-
-def skill_reference(lib: Any, skill: str, criteria: SkillCriteria, seed: int, scenario_dir: str | None = None) -> Any:
-    """The skill's scenario reference (state machine from stand and back), with its frame labels; the scenario
-    file is read from ``scenario_dir`` (conf/evaluate.yaml's key, as the report reads it; None: conf/scenario)."""
-    if skill not in lib.clips:
-        raise ValueError(f"the motion library {getattr(lib, 'root', '')} has no {skill!r} clip; "
-                         f"it has skills {sorted(getattr(lib, 'skills', {}) or [])}")
-    scenario = load_scenario(criteria.scenarios[skill], Path(scenario_dir) if scenario_dir else SCENARIO_DIR)
-    return synthesize_reference(lib, scenario, seed)
 
 
 def render_trials(log: TrackingLog, trials: SkillTrials, reference: Any, stem: Path, progress: bool = True,

@@ -19,6 +19,11 @@ from typing import Any, NoReturn
 HINT = "(PLATFORM_TRACEBACK=1 shows the traceback)"
 
 
+class ConfigError(ValueError):
+    """A config value that is unknown or impossible (any group: env, learning, evaluation); the message names
+    the key and what is allowed."""
+
+
 def config_errors() -> tuple[type[BaseException], ...]:
     """The exception types of a bad config: Hydra's (composition, overrides, a missing option) and OmegaConf's."""
     from hydra.errors import HydraException

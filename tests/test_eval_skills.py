@@ -359,7 +359,7 @@ def test_report_skill_table_from_scenario_evals() -> None:
 
 def test_bench_skills_reads_the_scenario_folder_it_is_given(tmp_path: Path) -> None:
     """`bench skills scenario_dir=DIR`: the skill's scenario comes from DIR (as the report reads it), not conf/scenario."""
-    from evals.skills import skill_reference
+    from evals.scenarios import skill_reference
     from platform.motion import library
 
     lib = library.load_library(library.ensure_default_library(library.REPO_ROOT / ".cache/motion", None, progress=False))

@@ -45,6 +45,7 @@ import numpy as np
 
 from evals.rollout import TrackingLog
 from platform.learning.checkpoint import WEIGHTS
+from evals.scenarios import skill_reference
 from evals.skills import (
     SKILLS,
     Series,
@@ -53,7 +54,6 @@ from evals.skills import (
     forward_series,
     kicking_foot,
     render_trials,
-    skill_reference,
     skill_start_step,
     skill_trials,
     summarize,

@@ -18,12 +18,8 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 
+from platform.cli import ConfigError
 from platform.paths import REPO
-
-
-
-class ConfigError(ValueError):
-    """A learning config value is unknown or impossible; the message names the key."""
 
 
 @dataclass

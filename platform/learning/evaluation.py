@@ -36,7 +36,8 @@ from tensordict.nn import InteractionType, set_interaction_type
 from envs.config import randomization_preset
 from evals.metrics import tracking_metrics
 from evals.rollout import run_tracking
-from evals.skills import SKILLS, SkillCriteria, render_trials, skill_reference, skill_trials, summarize
+from evals.scenarios import skill_reference
+from evals.skills import SKILLS, SkillCriteria, render_trials, skill_trials, summarize
 from platform.learning.checkpoint import LoadedRun, _with_overrides, policy_transforms
 from platform.learning.closed_loop import PolicyRun, track_reference
 from platform.motion import library
