@@ -18,6 +18,7 @@ markdown table (the package guides carry that output).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 from collections.abc import Iterator, Mapping, Sequence
 
@@ -134,6 +135,7 @@ X_REF = Layout("x_ref", [
 WINDOW = "reference_window"
 
 
+@functools.lru_cache(maxsize=None)  # one Layout per pad_to: the env reads it every step
 def observation(pad_to: int) -> Layout:
     """The policy's observation: :data:`ROBOT_STATE`, then ``pad_to`` frames of :data:`X_REF` (the window
     t+1 .. t+N, zeros after N: the paper's zero padding, so that every horizon shares one input size)."""
