@@ -33,8 +33,6 @@ ROBOT_STATE_DIM = ROBOT_STATE.dim
 X_REF_DIM = X_REF.dim
 NUM_JOINTS = ROBOT_STATE.field("q_j").size
 NUM_TERMS = len(REWARD_TERMS)
-NUM_PARAMS = KERNEL_PARAMS.dim
-NUM_COLS = STATE_COLUMNS.dim
 
 # offsets, compiled in as constants: the robot state's fields, x_ref's, the privileged state's
 _S_QJ, _S_DQ, _S_OM, _S_RG = (ROBOT_STATE.offset(n) for n in ("q_j", "dq_j", "omega", "r_g"))

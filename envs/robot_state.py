@@ -10,5 +10,3 @@ from platform.layouts import ROBOT_STATE
 ROBOT_STATE_DIM = ROBOT_STATE.dim
 #: slices into the robot state (platform/layouts.py ROBOT_STATE)
 Q_J, DQ_J, OMEGA, R_G = (ROBOT_STATE[name] for name in ("q_j", "dq_j", "omega", "r_g"))
-#: name -> slice, in order (the exported policy's observation layout)
-ROBOT_STATE_LAYOUT: dict[str, slice] = ROBOT_STATE.slices()
