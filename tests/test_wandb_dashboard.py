@@ -99,9 +99,11 @@ def test_after_a_resume_the_wandb_history_is_metrics_jsonl(resumed: tuple[Path, 
         row = after[m["iteration"]]
         numbers = {k: v for k, v in m.items() if isinstance(v, (int, float))}
         assert {k: row[k] for k in numbers} == pytest.approx(numbers, rel=1e-12), m["iteration"]
-    for step in (3, 4):  # the iterations done again are the new ones (their own wall time), not the lost ones
-        assert after[step]["wall_s"] == pytest.approx(metrics[step - 1]["wall_s"])
-        assert after[step]["wall_s"] != before[step]["wall_s"]
+    for step in (3, 4):  # the iterations done again are the new ones, not the lost ones: their own timings
+        # (iteration_s: unrounded perf_counter seconds, which two runs of an iteration never share; wall_s is
+        # rounded to ms, and a redone iteration can take the same ms)
+        assert after[step]["iteration_s"] == pytest.approx(metrics[step - 1]["iteration_s"], rel=1e-12)
+        assert after[step]["iteration_s"] != before[step]["iteration_s"]
     run = next(r["run"] for r in logs[1] if r["type"] == "run")
     assert run["notes"] == f"resumed training; replaces W&B run {first}; iterations 1-2 logged again from metrics.jsonl"
 
