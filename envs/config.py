@@ -1,7 +1,8 @@
 """Typed structured configs of the environment (task, reference, randomization, env) and their checks.
 
-A Hydra node is merged into its dataclass schema (:func:`parse`): an unknown key is an error
-naming it (with the allowed keys), a wrong type names the key and the expected type, and
+The schemas hold each key's type only: every default, and what each key means, is in the group's YAML under
+``conf/`` (one copy). A Hydra node is merged into its dataclass schema (:func:`parse`): an unknown key or one the
+node leaves out is an error naming it (with the allowed keys), a wrong type names the key and the expected type, and
 :meth:`check` methods reject impossible values with the allowed range. Configs are never
 mutated: parsing builds new dataclass instances.
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import typing
 from collections.abc import Sequence
 from typing import Any, Optional, TypeVar
 
@@ -25,13 +27,13 @@ T = TypeVar("T")
 # --- task ------------------------------------------------------------------------------------
 @dataclasses.dataclass
 class RewardWeights:
-    """Eq. (1): r = 0.2 r_v + 0.1 r_h + 0.1 r_b + 0.2 r_tau + 0.4 r_j."""
+    """Eq. (1): r = w_v r_v + w_h r_h + w_b r_b + w_tau r_tau + w_j r_j (the paper's weights: conf/task/imitation.yaml)."""
 
-    r_v: float = 0.2
-    r_h: float = 0.1
-    r_b: float = 0.1
-    r_tau: float = 0.2
-    r_j: float = 0.4
+    r_v: float
+    r_h: float
+    r_b: float
+    r_tau: float
+    r_j: float
 
 
 @dataclasses.dataclass
@@ -43,33 +45,33 @@ class RewardConfig:
     r_j = joint_pos_weight * exp(-joint_pos_scale ||dq_j||^2) + joint_vel_weight * exp(-joint_vel_scale ||d dq_j||^2).
     """
 
-    weights: RewardWeights = dataclasses.field(default_factory=RewardWeights)
-    velocity_scale: float = 8.0
-    height_scale: float = 80.0
-    posture_scale: float = 80.0
-    torque_coef: float = 0.05
-    torque_rate_coef: float = 0.5
-    torque_mix: float = 0.5
-    joint_pos_scale: float = 2.0
-    joint_vel_scale: float = 2.0
-    joint_pos_weight: float = 0.25
-    joint_vel_weight: float = 0.75
+    weights: RewardWeights
+    velocity_scale: float
+    height_scale: float
+    posture_scale: float
+    torque_coef: float
+    torque_rate_coef: float
+    torque_mix: float
+    joint_pos_scale: float
+    joint_vel_scale: float
+    joint_pos_weight: float
+    joint_vel_weight: float
 
 
 @dataclasses.dataclass
 class TerminationConfig:
     """Early termination: falls and drift from the reference (thresholds; see envs/README.md)."""
 
-    min_height: float = 0.12  # m, trunk height below this is a fall
-    max_tilt: float = 1.2  # rad, angle between trunk z axis and world z
-    trunk_contact: bool = True  # trunk touching the ground is a fall
-    max_height_error: float = 0.15  # m, |h - h_hat|
-    max_posture_error: float = 0.8  # ||r_g - rg_hat|| (0.8 = about 47 degrees)
-    max_joint_error: float = 1.0  # rad, RMS over the 12 joints of q_j - qj_hat
+    min_height: float  # m, trunk height below this is a fall
+    max_tilt: float  # rad, angle between trunk z axis and world z
+    trunk_contact: bool  # trunk touching the ground is a fall
+    max_height_error: float  # m, |h - h_hat|
+    max_posture_error: float  # ||r_g - rg_hat|| (0.8 = about 47 degrees)
+    max_joint_error: float  # rad, RMS over the 12 joints of q_j - qj_hat
     #: per skill (m): the trunk's horizontal distance from where the reference has it, both measured from the
     #: episode's start (or its last divergence reset), beyond which the episode ends as drift; for non-looping
     #: clips only; null (the default) or {}: off. A short jump landing is not a fall; this makes it end the episode.
-    max_base_drift: Optional[dict[str, float]] = None  # noqa: UP045 (OmegaConf reads Optional, not X | None)
+    max_base_drift: Optional[dict[str, float]]  # noqa: UP045 (OmegaConf reads Optional, not X | None)
 
     def check(self) -> None:
         if not self.min_height >= 0.0:
@@ -85,14 +87,14 @@ class TerminationConfig:
 
 @dataclasses.dataclass
 class TaskConfig:
-    name: str = "imitation"
-    init: str = "random"  # random: RSI at a random frame; start: frame 0 (evaluation)
-    init_start_prob: float = 0.0  # with init=random: this share of the episodes starts at frame 0 instead
-    action_mode: str = "absolute"  # absolute | residual
-    action_scale: float = 0.5  # rad per unit action
-    episode_seconds: float = 10.0
-    reward: RewardConfig = dataclasses.field(default_factory=RewardConfig)
-    termination: TerminationConfig = dataclasses.field(default_factory=TerminationConfig)
+    name: str
+    init: str  # random: RSI at a random frame; start: frame 0 (evaluation)
+    init_start_prob: float  # with init=random: this share of the episodes starts at frame 0 instead
+    action_mode: str  # absolute | residual
+    action_scale: float  # rad per unit action
+    episode_seconds: float
+    reward: RewardConfig
+    termination: TerminationConfig
 
     def check(self) -> None:
         _one_of("task.init", self.init, ("random", "start"))
@@ -112,9 +114,9 @@ class TaskConfig:
 # --- reference window --------------------------------------------------------------------------
 @dataclasses.dataclass
 class ReferenceConfig:
-    horizon: int = 32  # N: frames t+1 .. t+N in the observation
-    pad_to: int = 32  # frames after zero-padding (observation 30 + 19 * pad_to)
-    keep_window: bool = False  # also emit keys.REFERENCE_WINDOW (B, pad_to, 19) beside the observation
+    horizon: int  # N: frames t+1 .. t+N in the observation
+    pad_to: int  # frames after zero-padding (observation 30 + 19 * pad_to)
+    keep_window: bool  # also emit keys.REFERENCE_WINDOW (B, pad_to, 19) beside the observation
 
     def check(self) -> None:
         if self.pad_to < 1:
@@ -130,35 +132,35 @@ class ReferenceConfig:
 class NoiseConfig:
     """Observation noise standard deviations (zero-mean Gaussians)."""
 
-    joint_pos: float = 0.0  # rad
-    joint_vel: float = 0.0  # rad/s
-    posture: float = 0.0  # rad, rotation of r_g (see envs/README.md)
-    angular_velocity: float = 0.0  # rad/s
+    joint_pos: float  # rad
+    joint_vel: float  # rad/s
+    posture: float  # rad, rotation of r_g (see envs/README.md)
+    angular_velocity: float  # rad/s
 
 
 @dataclasses.dataclass
 class PushConfig:
     """Random external wrenches on the trunk: each env waits U(interval) s, then is pushed for U(duration) s."""
 
-    enabled: bool = False
-    force_max: float = 0.0  # N, horizontal force magnitude ~ U(0, force_max), random direction
-    torque_max: float = 0.0  # N m, torque magnitude ~ U(0, torque_max), random direction
-    duration: tuple[float, float] = (0.05, 0.2)  # s
-    interval: tuple[float, float] = (2.0, 6.0)  # s
+    enabled: bool
+    force_max: float  # N, horizontal force magnitude ~ U(0, force_max), random direction
+    torque_max: float  # N m, torque magnitude ~ U(0, torque_max), random direction
+    duration: tuple[float, float]  # s
+    interval: tuple[float, float]  # s
 
 
 @dataclasses.dataclass
 class RandomizationConfig:
-    name: str = "none"
-    mass_std: float = 0.0  # per-body mass (and inertia) x N(1, mass_std)
-    size_std: float = 0.0  # per-geom size x N(1, size_std)
-    friction: tuple[float, float] | None = None  # floor sliding friction ~ U(low, high); None: the model's
+    name: str
+    mass_std: float  # per-body mass (and inertia) x N(1, mass_std)
+    size_std: float  # per-geom size x N(1, size_std)
+    friction: tuple[float, float] | None  # floor sliding friction ~ U(low, high); None: the model's
     # each leg joint's viscous damping x U(low, high) of the model's (N m s/rad); None: the model's. The Go1's
     # published models disagree on it (this MJCF 1, Menagerie 1-2) and a policy trained on one value walks
     # slower and falls more on the other (platform/bench/sim2sim.py measures it)
-    joint_damping: tuple[float, float] | None = None
-    noise: NoiseConfig = dataclasses.field(default_factory=NoiseConfig)
-    push: PushConfig = dataclasses.field(default_factory=PushConfig)
+    joint_damping: tuple[float, float] | None
+    noise: NoiseConfig
+    push: PushConfig
 
     def check(self) -> None:
         for key in ("mass_std", "size_std"):
@@ -180,10 +182,10 @@ class RandomizationConfig:
 # --- env ---------------------------------------------------------------------------------------
 @dataclasses.dataclass
 class EnvConfig:
-    num_envs: int = 256
-    threads: int = 2
-    device: str = "cpu"
-    torch_threads: int = 1  # torch threads inside env step/reset (0: leave torch's setting); see envs/README.md
+    num_envs: int
+    threads: int
+    device: str
+    torch_threads: int  # torch threads inside env step/reset (0: leave torch's setting); see envs/README.md
 
     def check(self) -> None:
         if self.num_envs < 1:
@@ -227,13 +229,18 @@ def _range(key: str, value: tuple[float, float], low_bound: float) -> None:
         raise ConfigError(f"{key}: low {low} must be >= {low_bound}")
 
 
+def _nested(schema: type) -> dict[str, type]:
+    """{field name: its dataclass type} for the fields of ``schema`` that are dataclasses themselves."""
+    hints = typing.get_type_hints(schema)
+    return {f.name: hints[f.name] for f in dataclasses.fields(schema) if dataclasses.is_dataclass(hints[f.name])}
+
+
 def _allowed_keys(schema: type, path: str) -> str:
     node = schema
     for part in path.split(".")[:-1]:
-        fields = {f.name: f for f in dataclasses.fields(node)}
-        if part not in fields or not dataclasses.is_dataclass(fields[part].default_factory):  # type: ignore[arg-type]
+        if part not in _nested(node):
             return ""
-        node = fields[part].default_factory  # type: ignore[assignment]
+        node = _nested(node)[part]
     return ", ".join(f.name for f in dataclasses.fields(node))
 
 
@@ -247,8 +254,8 @@ def _failing_key(schema: type, node: DictConfig | dict | None) -> str:
             OmegaConf.merge(OmegaConf.structured(schema), {f.name: node[f.name]})
         except (ValidationError, OmegaConfBaseException):
             sub = node[f.name]
-            if dataclasses.is_dataclass(f.default_factory) and isinstance(sub, (dict, DictConfig)):  # type: ignore[arg-type]
-                inner = _failing_key(f.default_factory, sub)  # type: ignore[arg-type]
+            if f.name in _nested(schema) and isinstance(sub, (dict, DictConfig)):
+                inner = _failing_key(_nested(schema)[f.name], sub)
                 return f.name if inner == "?" else f"{f.name}.{inner}"
             return f.name
     return "?"
@@ -259,9 +266,16 @@ def parse(node: DictConfig | dict | None, schema: type[T], group: str) -> T:
 
     Raises ConfigError naming ``group.key`` for an unknown key, a wrong type or a bad value.
     """
+    if node is None:
+        raise ConfigError(f"{group}: the config holds no {group} group (compose the config from conf/, e.g. "
+                          "envs.config.compose_config())")
     base = OmegaConf.structured(schema)
     try:
-        merged = OmegaConf.merge(base, node if node is not None else {})
+        merged = OmegaConf.merge(base, node)
+        missing = sorted(OmegaConf.missing_keys(merged))
+        if missing:
+            raise ConfigError(f"{group}.{missing[0]} has no value: the {group} config (conf/{group}/*.yaml, or a run's "
+                              f"stored config) must give every key of {schema.__name__}")
         value = OmegaConf.to_object(merged)
     except ConfigKeyError as exc:
         key = exc.full_key or exc.key
@@ -291,8 +305,8 @@ def _freeze_lists(value: Any) -> Any:
 
 
 def parse_env_settings(cfg: DictConfig) -> EnvSettings:
-    """Parse and check cfg.env, cfg.task, cfg.reference and cfg.randomization (missing groups: defaults)."""
-    get = lambda key: cfg.get(key) if cfg is not None else None  # noqa: E731
+    """Parse and check cfg.env, cfg.task, cfg.reference and cfg.randomization (each a ConfigError where missing)."""
+    get = cfg.get
     return EnvSettings(
         env=parse(get("env"), EnvConfig, "env"),
         task=parse(get("task"), TaskConfig, "task"),
@@ -312,7 +326,10 @@ def compose_config(overrides: Sequence[str] = ()) -> DictConfig:
     For tests, benchmarks and notebooks: ``compose_config(["randomization=none", "reference.horizon=8"])``.
     """
     from hydra import compose, initialize_config_dir  # noqa: PLC0415 (hydra is heavy; only here)
+    from hydra.core.global_hydra import GlobalHydra  # noqa: PLC0415
 
+    if GlobalHydra.instance().is_initialized():  # inside a Hydra app (platform.train's @hydra.main): its config
+        return compose("config", overrides=list(overrides))  # search path is conf/, and Hydra nests no second one
     with initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
         return compose("config", overrides=list(overrides))
 

@@ -12,6 +12,8 @@
     python -m platform.evaluate curve RUN_DIR
         RUN_DIR/learning_curve.png from its metrics.jsonl (a run still training too): training and evaluation
         figures, per-skill curves, the trials from stand (platform/learning/curves.py)
+    python -m platform.evaluate speed --runs LABEL RUN_DIR [RUN_DIR ...] [--runs LABEL ...] --out PNG
+        the learning speed of recipes: skill trials and evaluation figures against wall minutes, a colour per recipe
 
 Bad input (an unknown key or option, a value out of range, a run folder that does not exist) prints one line and
 exits 1 (platform.cli; PLATFORM_TRACEBACK=1 shows the traceback).
@@ -139,6 +141,28 @@ def curve(argv: Sequence[str]) -> Path:
     return path
 
 
+def speed(argv: Sequence[str]) -> Path:
+    """Draw the learning speed of recipes (platform.learning.curves.plot_speed); prints its path."""
+    parser = OneLineArgumentParser(prog="python -m platform.evaluate speed")
+    parser.add_argument("--runs", nargs="+", action="append", required=True, metavar=("LABEL", "RUN"),
+                        help="a recipe's label and its run folders; give --runs once per recipe")
+    parser.add_argument("--out", type=Path, required=True, help="the PNG to write")
+    args = parser.parse_args(list(argv))
+    groups: dict[str, list[Path]] = {}
+    for label, *runs in args.runs:
+        if not runs:
+            parser.error(f"--runs {label}: give the recipe's run folders after its label")
+        for run in map(Path, runs):
+            if not (run / "metrics.jsonl").is_file():
+                parser.error(f"--runs {label}: {run} has no metrics.jsonl (not a training run folder)")
+        groups[label] = [Path(r) for r in runs]
+    from platform.learning.curves import plot_speed
+
+    path = plot_speed(groups, args.out)
+    print(path)
+    return path
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     from platform.cli import bad_input_as_one_line, config_errors
     from platform.learning.checkpoint import CheckpointError
@@ -161,6 +185,8 @@ def _dispatch(argv: list[str]) -> None:
         average(argv[1:])
     elif argv and argv[0] == "curve":
         curve(argv[1:])
+    elif argv and argv[0] == "speed":
+        speed(argv[1:])
     else:
         report(argv)
 

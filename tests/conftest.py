@@ -10,10 +10,21 @@ os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("WANDB_SILENT", "true")
 
 import pytest  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
+
+from envs.config import compose_config  # noqa: E402
+from platform.learning.config import typed_group  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("GO1_SHARED_DIR", REPO.parent / "shared"))
 MOCAP_DIR = SHARED / "mocap"
+
+
+def config_group(group: str, *overrides: str, **changes: object) -> object:
+    """A learning config group as the code reads it: conf/'s defaults (with Hydra ``overrides``, e.g. "model=mlp"),
+    then ``changes`` to its keys, typed and checked: ``config_group("model", encoder=5)``."""
+    cfg = compose_config(list(overrides))
+    return typed_group(OmegaConf.merge(cfg, {group: changes}), group)
 
 
 @pytest.fixture(scope="session")

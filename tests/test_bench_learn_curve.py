@@ -10,7 +10,8 @@ import pytest
 from PIL import Image
 
 from evals.figures import CURVE_SMOOTHING, trailing_mean
-from platform.learning.curves import CURVE_KEYS, curve_panels, plot_curve
+from platform.evaluate import main
+from platform.learning.curves import CURVE_KEYS, SPEED_PANELS, curve_panels, plot_curve, speed_figure
 
 
 def test_trailing_mean_is_the_mean_of_each_value_and_the_ones_before_it() -> None:
@@ -58,11 +59,37 @@ def test_a_run_with_skill_trials_gets_their_success_and_fall_rate_panels(tmp_pat
 
 
 def test_evaluate_curve_draws_a_runs_curve_at_any_time(tmp_path: Path, capsys) -> None:  # noqa: ANN001
-    from platform.evaluate import main
-
     (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in _rows(True)[:50]))
     main(["curve", str(tmp_path)])
     assert capsys.readouterr().out.strip() == str(tmp_path / "learning_curve.png")
     assert (tmp_path / "learning_curve.png").stat().st_size > 0
     with pytest.raises(SystemExit, match="no metrics.jsonl"):
         main(["curve", str(tmp_path / "nothing")])
+
+
+def test_the_speed_figure_draws_each_recipe_in_its_colour_and_each_run_against_wall_minutes(tmp_path: Path) -> None:
+    groups = {}
+    for label, seeds in (("old", (0, 1)), ("new", (0,))):
+        groups[label] = []
+        for seed in seeds:
+            run = tmp_path / f"{label}_s{seed}"
+            run.mkdir()
+            rows = [dict(r, wall_s=30.0 * (r["iteration"] + 1) * (2 if label == "old" else 1)) for r in _rows(True)]
+            (run / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+            groups[label].append(run)
+    fig = speed_figure(groups)
+    kick = fig.axes[0]
+    assert kick.get_title() == SPEED_PANELS[0][1]
+    lines = [line for line in kick.get_lines() if line.get_label().startswith(("old", "new"))]
+    assert [line.get_label() for line in lines] == ["old: old_s0", "old: old_s1", "new: new_s0"]
+    assert lines[0].get_color() == lines[1].get_color() != lines[2].get_color()  # a colour per recipe
+    assert lines[0].get_linestyle() != lines[1].get_linestyle()  # a line style per run
+    np.testing.assert_allclose(lines[2].get_xdata(), [0.5, 20.5, 40.5])  # wall_s / 60 at iterations 0, 40, 80
+    np.testing.assert_allclose(lines[2].get_ydata(), [0.0, 40 / 120, 80 / 120])
+    assert [line.get_ydata()[0] for line in kick.get_lines() if line.get_label().startswith("required")] == [0.9]
+    with pytest.raises(SystemExit) as refused:
+        main(["speed", "--runs", "new", str(tmp_path / "missing"), "--out", str(tmp_path / "x.png")])
+    assert refused.value.code != 0 and not (tmp_path / "x.png").exists()
+    assert main(["speed", "--runs", "old", *map(str, groups["old"]), "--runs", "new", str(groups["new"][0]),
+                 "--out", str(tmp_path / "speed.png")]) == 0
+    assert (tmp_path / "speed.png").is_file()

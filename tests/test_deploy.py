@@ -122,7 +122,7 @@ def test_the_runtime_observation_is_the_training_envs_for_the_same_state_and_ref
 
 def test_the_mujoco_backend_is_the_training_physics() -> None:
     """The PD law as torque motors (the runtime) against the training's position servos: the same states."""
-    cfg = RobotConfig()
+    cfg = RobotConfig.from_cfg(None)
     physics = BatchedPhysics(cfg, 1, 1)
     stand = physics.stand_qpos.copy()
     physics.set_state(np.array([0]), stand[None], np.zeros((1, physics.index.nv)))

@@ -7,6 +7,7 @@ import re
 
 import numpy as np
 import pytest
+from omegaconf import OmegaConf
 
 from envs import demo_clips
 from envs.config import ConfigError, TaskConfig, compose_config, parse, parse_env_settings
@@ -70,11 +71,26 @@ def test_no_clips_and_bad_weights_are_clear_errors() -> None:
 
 def test_the_defaults_parse_to_the_paper_constants() -> None:
     settings = parse_env_settings(compose_config([]))
-    assert settings.task == parse(None, TaskConfig, "task")  # conf/task/imitation.yaml == the schema defaults
     w = settings.task.reward.weights
     assert (w.r_v, w.r_h, w.r_b, w.r_tau, w.r_j) == (0.2, 0.1, 0.1, 0.2, 0.4)
     assert settings.randomization.friction == (0.4, 1.2) and settings.randomization.mass_std == 0.05
     assert (settings.reference.horizon, settings.reference.pad_to) == (32, 32)
+
+
+@pytest.mark.parametrize("group, key", [("task", "reward.height_scale"), ("task", "termination.max_tilt"),
+                                        ("randomization", "push.interval"), ("reference", "pad_to")])
+def test_the_defaults_are_the_yaml_s_alone_a_key_it_leaves_out_is_named(group: str, key: str) -> None:
+    cfg = compose_config([])
+    node = OmegaConf.to_container(cfg[group])
+    *path, last = key.split(".")
+    parent = node
+    for part in path:
+        parent = parent[part]
+    del parent[last]  # the schemas hold no value of their own to fall back on
+    with pytest.raises(ConfigError, match=rf"^{group}\.{re.escape(key)} has no value"):
+        parse_env_settings(OmegaConf.merge(cfg, {group: None}, {group: node}))
+    with pytest.raises(ConfigError, match=rf"^{group}: the config holds no {group} group"):
+        parse_env_settings(OmegaConf.masked_copy(cfg, [g for g in ("env", "task", "reference", "randomization") if g != group]))
 
 
 @pytest.mark.parametrize("override, key", [("task.reward.weights=5", "task.reward.weights"), ("task.termination=3", "task.termination")])

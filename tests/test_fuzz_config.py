@@ -85,7 +85,7 @@ BAD_CONFIGS = [
     (["env.num_envs=abc"], "env.num_envs: Value 'abc' of type 'str' could not be converted to Integer"),
     (["model.name=gru"], r"model.name='gru' is not allowed; choose one of \['lstm', 'mlp'\]"),
     (["model.hidden_size=0"], "model.hidden_size=0 must be > 0"),
-    (["+logger.video_steps=0"], "logger.video_steps=0 must be > 0"),
+    (["logger.video_steps=0"], "logger.video_steps=0 must be > 0"),
     (["reference.horizon=0"], r"reference.horizon must be in \[1, reference.pad_to=32\]"),
     (["seed=-1"], "seed=-1 must be an integer >= 0"),
     (["motion=mocap"], r"motion=mocap needs motion.mocap_dir \(a folder of \*_joint_pos.txt dog captures\)"),
@@ -342,10 +342,11 @@ def test_disk_full_while_writing_metrics_names_the_file(tmp_path: Path) -> None:
     from omegaconf import OmegaConf  # noqa: PLC0415
 
     from platform.files import DiskFull  # noqa: PLC0415
-    from platform.learning.config import LoggerConfig  # noqa: PLC0415
+    from envs.config import compose_config  # noqa: PLC0415
+    from platform.learning.config import typed_group  # noqa: PLC0415
     from platform.learning.logging import MetricsLogger  # noqa: PLC0415
 
-    logger = MetricsLogger(tmp_path, LoggerConfig(backend="none"), OmegaConf.create({}), resume=False)
+    logger = MetricsLogger(tmp_path, typed_group(compose_config(["logger=none"]), "logger"), OmegaConf.create({}), resume=False)
 
     class FullDevice:
         def write(self, text: str) -> int:

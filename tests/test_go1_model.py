@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import mujoco
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ from envs.go1.robot import RobotConfig, RobotIndex, load_model
 
 @pytest.fixture(scope="module")
 def model() -> mujoco.MjModel:
-    return load_model(RobotConfig())
+    return load_model(RobotConfig.from_cfg(None))
 
 
 def test_total_mass_is_the_published_sum(model: mujoco.MjModel) -> None:
@@ -48,7 +50,7 @@ def test_motor_torque_limits_and_configured_gains(model: mujoco.MjModel) -> None
     index = RobotIndex.from_model(model)
     limits = np.tile([23.7, 23.7, 35.55], 4)  # go1.md, per leg hip, thigh, calf
     np.testing.assert_array_equal(model.actuator_forcerange[index.actuators], np.stack([-limits, limits], 1))
-    cfg = RobotConfig()
+    cfg = RobotConfig.from_cfg(None)
     np.testing.assert_array_equal(model.actuator_gainprm[index.actuators, 0], cfg.kp)
     np.testing.assert_array_equal(model.actuator_biasprm[index.actuators, :3], [[0.0, -cfg.kp, -cfg.kd]] * 12)
     # actuator i drives joint i of the joint order
@@ -56,7 +58,7 @@ def test_motor_torque_limits_and_configured_gains(model: mujoco.MjModel) -> None
 
 
 def test_gains_come_from_the_config() -> None:
-    model = load_model({"kp": 40.0, "kd": 1.5, "frictionloss": 0.0})
+    model = load_model(dataclasses.replace(RobotConfig.from_cfg(None), kp=40.0, kd=1.5, frictionloss=0.0))
     assert model.actuator_gainprm[0, 0] == 40.0
     np.testing.assert_array_equal(model.actuator_biasprm[0, :3], [0.0, -40.0, -1.5])
     assert model.dof_frictionloss[RobotIndex.from_model(model).joint_qvel].max() == 0.0
@@ -104,9 +106,13 @@ def test_sensor_layout(model: mujoco.MjModel) -> None:
 
 
 def test_robot_config_errors_name_the_key() -> None:
-    with pytest.raises(ValueError, match=r"unknown key\(s\) \['kpp'\].*allowed"):
-        RobotConfig.from_cfg({"kpp": 3.0})
+    defaults = dataclasses.asdict(RobotConfig.from_cfg(None))  # conf/robot/go1.yaml
+    with pytest.raises(ValueError, match=r"unknown key\(s\) \['kpp'\].*the keys"):
+        RobotConfig.from_cfg({**defaults, "kpp": 3.0})
+    without_kd = {k: v for k, v in defaults.items() if k != "kd"}
+    with pytest.raises(ValueError, match=r"missing key\(s\) \['kd'\]"):  # no default of its own: the YAML's
+        RobotConfig.from_cfg(without_kd)
     with pytest.raises(ValueError, match="robot.kp must be > 0"):
-        RobotConfig.from_cfg({"kp": -1.0})
+        RobotConfig.from_cfg({**defaults, "kp": -1.0})
     with pytest.raises(FileNotFoundError, match="robot.mjcf"):
-        load_model({"mjcf": "/nonexistent/go1.xml"})
+        load_model({**defaults, "mjcf": "/nonexistent/go1.xml"})

@@ -55,7 +55,7 @@ def test_api_shapes_and_rates() -> None:
 
 
 def test_nominal_pose_stands_still_for_5_seconds() -> None:
-    physics = BatchedPhysics(RobotConfig(), num_envs=2, threads=1)
+    physics = BatchedPhysics(RobotConfig.from_cfg(None), num_envs=2, threads=1)
     start_height = physics.qpos[:, 2].copy()  # 0.2878 m: the stand keyframe, feet on the ground
     q_des = np.tile(STAND, (2, 1))
     heights = []

@@ -9,15 +9,15 @@ import torch
 from tensordict import TensorDict
 
 from platform import keys
-from platform.learning.config import AlgoConfig, ModelConfig
+from tests.conftest import config_group
 from platform.learning.policy import GaussianStd, RunningNorm, build_actor_critic, std_ceiling
 from platform.learning.ppo import PPO
 
 
 def _gae(next_value: list[float], done: list[bool], terminated: list[bool]) -> list[float]:
     """Advantages of a 3-step trajectory: rewards 1, V(s_t) = 0.5, gamma 0.9, lambda 0.8."""
-    ac = build_actor_critic(ModelConfig(name="mlp", critic="mlp"), obs_dim=4, action_dim=2)
-    ppo = PPO(AlgoConfig(gamma=0.9, lmbda=0.8), ac)
+    ac = build_actor_critic(config_group("model", "model=mlp"), obs_dim=4, action_dim=2)
+    ppo = PPO(config_group("algo", gamma=0.9, lmbda=0.8), ac)
     col = lambda xs, dtype=torch.float32: torch.tensor(xs, dtype=dtype).reshape(1, 3, 1)  # noqa: E731
     td = TensorDict(
         {
@@ -99,8 +99,8 @@ def test_running_norm_normalizes_and_clamps_without_touching_its_input() -> None
 
 
 def test_adaptive_lr_follows_the_kl_rule() -> None:
-    ac = build_actor_critic(ModelConfig(name="mlp", critic="mlp"), obs_dim=4, action_dim=2)
-    ppo = PPO(AlgoConfig(lr=1e-3, desired_kl=0.01), ac)
+    ac = build_actor_critic(config_group("model", "model=mlp"), obs_dim=4, action_dim=2)
+    ppo = PPO(config_group("algo", lr=1e-3, desired_kl=0.01), ac)
     ppo._adapt_lr(0.05)  # > 2 * 0.01: lr / 1.5
     assert ppo.lr == pytest.approx(1e-3 / 1.5)
     ppo._adapt_lr(0.001)  # < 0.01 / 2: lr * 1.5
@@ -110,6 +110,6 @@ def test_adaptive_lr_follows_the_kl_rule() -> None:
 
 
 def test_normalization_can_be_switched_off() -> None:
-    ac = build_actor_critic(ModelConfig(name="mlp", critic="mlp", normalize_observations=False), obs_dim=3, action_dim=2)
+    ac = build_actor_critic(config_group("model", "model=mlp", normalize_observations=False), obs_dim=3, action_dim=2)
     ac.update_normalizers(TensorDict({keys.OBSERVATION: torch.full((8, 3), 5.0)}, [8]))
     assert ac.obs_norm.mean.tolist() == [0.0, 0.0, 0.0]  # statistics untouched: the identity map

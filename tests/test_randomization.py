@@ -122,7 +122,7 @@ def test_posture_noise_rotates_r_g_by_the_configured_angle() -> None:
     n = 20000
     r_g = torch.zeros(n, 30, dtype=torch.float64)
     r_g[:, 27:30] = torch.tensor([0.3, -0.2, -0.9327379053088815], dtype=torch.float64)  # a unit vector
-    noisy = add_observation_noise(r_g, NoiseConfig(posture=0.1), torch.Generator().manual_seed(0))[:, 27:30]
+    noisy = add_observation_noise(r_g, NoiseConfig(joint_pos=0.0, joint_vel=0.0, posture=0.1, angular_velocity=0.0), torch.Generator().manual_seed(0))[:, 27:30]
     np.testing.assert_allclose(torch.linalg.vector_norm(noisy, dim=1).numpy(), 1.0, atol=1e-12)
     angle = torch.arccos((noisy * r_g[:, 27:30]).sum(1).clamp(-1, 1)).numpy()
     # rotation vector ~ N(0, 0.1^2 I): the angle moved is the norm of its 2 components normal to r_g,

@@ -7,11 +7,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from envs.config import RewardConfig, RewardWeights
+from envs.config import RewardConfig, RewardWeights, TaskConfig, compose_config, parse
 from envs.tasks.rewards import TERMS, ReferenceTarget, RobotMeasurement, compute_reward
 from platform import go1
 
 B = 3
+
+
+def _paper_reward() -> RewardConfig:
+    """The reward's constants as conf/task/imitation.yaml gives them (the paper's eq. 1-6)."""
+    return parse(compose_config().task, TaskConfig, "task").reward
 
 
 def _reference() -> ReferenceTarget:
@@ -46,7 +51,7 @@ def _perfect(ref: ReferenceTarget) -> RobotMeasurement:
 
 def test_perfect_tracking_gives_one_for_every_term_and_the_total() -> None:
     ref = _reference()
-    total, terms = compute_reward(_perfect(ref), ref, RewardConfig())
+    total, terms = compute_reward(_perfect(ref), ref, _paper_reward())
     assert set(terms) == {"r_v", "r_h", "r_b", "r_tau", "r_j"} == set(TERMS)
     for name, value in terms.items():
         np.testing.assert_allclose(value, 1.0, rtol=0, atol=1e-12, err_msg=name)
@@ -71,7 +76,7 @@ def _with_errors(ref: ReferenceTarget) -> RobotMeasurement:
 
 def test_known_errors_give_the_values_of_eq_2_to_6() -> None:
     ref = _reference()
-    total, terms = compute_reward(_with_errors(ref), ref, RewardConfig())
+    total, terms = compute_reward(_with_errors(ref), ref, _paper_reward())
     # eq. (2): exp(-8 * 0.1^2) = exp(-0.08) = 0.923116
     np.testing.assert_allclose(terms["r_v"], 0.9231163, atol=1e-6)
     # eq. (3): exp(-80 * 0.05^2) = exp(-0.2) = 0.818731
@@ -89,7 +94,8 @@ def test_known_errors_give_the_values_of_eq_2_to_6() -> None:
 
 def test_weights_and_scales_come_from_the_config() -> None:
     ref = _reference()
-    cfg = RewardConfig(weights=RewardWeights(r_v=1.0, r_h=0.0, r_b=0.0, r_tau=0.0, r_j=0.0), velocity_scale=2.0)
+    cfg = dataclasses.replace(_paper_reward(), weights=RewardWeights(r_v=1.0, r_h=0.0, r_b=0.0, r_tau=0.0, r_j=0.0),
+                              velocity_scale=2.0)
     total, terms = compute_reward(_with_errors(ref), ref, cfg)
     # only r_v counts, with scale 2: exp(-2 * 0.01) = 0.980199
     np.testing.assert_allclose(total, 0.9801987, atol=1e-6)
@@ -110,6 +116,6 @@ def test_every_term_is_in_zero_one_and_falls_with_a_larger_error(name: str) -> N
         q_j=big.q_j + 0.3,
         dq_j=big.dq_j + 1.0,
     )
-    cfg = RewardConfig()
+    cfg = _paper_reward()
     lo, hi = TERMS[name](big, ref, cfg), TERMS[name](small, ref, cfg)
     assert np.all((0 <= lo) & (lo < hi) & (hi <= 1))

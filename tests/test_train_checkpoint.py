@@ -16,6 +16,7 @@ from hydra import compose, initialize_config_dir
 from platform import tensor_files
 from platform.learning.checkpoint import (CHECKPOINT_TYPES, RefusedCheckpoint, list_checkpoints, load_checkpoint,
                                           load_run, set_rng_state)
+from platform.learning.config import ADDED_KEYS, complete_stored_config
 from platform.learning.trainer import train
 from tests.conftest import CallOnLoad
 from tests.test_train_loop import TINY
@@ -76,3 +77,28 @@ def test_a_checkpoint_carrying_a_pickled_call_is_refused_and_the_call_never_runs
     # the file does carry a call: unpickled in full, it runs
     torch.load(bad, weights_only=False) if write == "torch.save" else pickle.loads(bad.read_bytes())
     assert marker.exists()
+
+
+def test_an_earlier_run_whose_config_lacks_the_keys_added_since_loads_and_resumes(run_dir: Path, tmp_path: Path) -> None:
+    old = tmp_path / "earlier_run"  # the run as a version before these keys would have stored it
+    (old / "checkpoints").mkdir(parents=True)
+    dropped = {"logger": ("video_every", "skill_videos"), "trainer": ("max_skipped_iterations", "base_drift_from"),
+               "randomization": ("joint_damping",), "model": ("precision",)}
+    for path in list_checkpoints(run_dir)[:1]:  # iteration 1 of 2: the resume has one to do
+        state = tensor_files.load(path, allowed=CHECKPOINT_TYPES)
+        for group, keys in dropped.items():
+            for key in keys:
+                del state["cfg"][group][key]
+        torch.save(state, old / "checkpoints" / path.name)
+    cfg = load_run(old).cfg
+    assert cfg.model.precision == "fp32"  # what a run before the key meant (ADDED_KEYS), not the YAML's bf16
+    assert cfg.trainer.max_skipped_iterations == 5 and cfg.randomization.joint_damping is None  # the YAML's
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
+        resumed = train(compose("config", overrides=[f"resume={old}"]))
+    assert [p.name for p in list_checkpoints(resumed)] == ["ckpt_000001.pt", "ckpt_000002.pt"]
+    # a key the run did store is never changed; a model key added later takes the value the run had before it
+    earlier = {"model": {"name": "lstm", "hidden_size": 32}, "trainer": {"skill_weights": {"kick": 1.0}}}
+    completed = complete_stored_config(earlier)
+    assert completed["model"]["hidden_size"] == 32 and completed["model"]["encoder"] == ADDED_KEYS["model.encoder"] == 0
+    assert completed["trainer"]["skill_weights"] == {"kick": 1.0} and earlier == {"model": {"name": "lstm", "hidden_size": 32},
+                                                                                   "trainer": {"skill_weights": {"kick": 1.0}}}

@@ -286,6 +286,19 @@ def test_skill_trials_during_training_are_what_bench_skills_scores(tmp_path: Pat
         train(_cfg(["+exp=multi_skill", "logger=none", "trainer.skills_every=-1"]), run_dir=tmp_path / "bad")
 
 
+def test_the_training_command_runs_its_skill_trials_inside_hydra(tmp_path: Path) -> None:
+    """``python -m platform.train`` (a Hydra app: the trials compose the evaluation's randomization inside it)."""
+    import subprocess
+    import sys
+
+    cmd = [sys.executable, "-m", "platform.train", *TINY, "+exp=multi_skill", "logger=none", "trainer.max_minutes=null",
+           "trainer.skills_every=2", "trainer.skills_trials=2", f"hydra.run.dir={tmp_path / 'run'}"]
+    out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    logged = read_metrics(tmp_path / "run")[-1]
+    assert logged["iteration"] == 2 and logged["skills/kick_trials"] == logged["skills/jump_trials"] == 2
+
+
 def test_a_run_without_the_average_refuses_weights_ema(tmp_path: Path) -> None:
     run_dir = train(_cfg(["+exp=locomotion", "logger=none"]), run_dir=tmp_path)
     assert load_run(run_dir).weights == "live"
@@ -355,10 +368,11 @@ def test_overlap_learns_each_batch_one_update_behind(tmp_path: Path) -> None:
 
 
 def test_csv_log_widens_its_header_when_new_keys_arrive(tmp_path: Path) -> None:
-    from platform.learning.config import LoggerConfig
+    from platform.learning.config import typed_group
     from platform.learning.logging import MetricsLogger
 
-    logger = MetricsLogger(tmp_path, LoggerConfig(backend="csv"), _cfg([]), resume=False)
+    cfg = _cfg(["logger=csv"])
+    logger = MetricsLogger(tmp_path, typed_group(cfg, "logger"), cfg, resume=False)
     logger.log({"iteration": 1, "reward": 0.5})
     logger.log({"iteration": 2, "reward": 0.6, "loss/kl": 0.01})
     logger.close()

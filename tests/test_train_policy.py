@@ -11,7 +11,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.modules import set_recurrent_mode
 
 from platform import keys
-from platform.learning.config import ModelConfig
+from tests.conftest import config_group
 from platform.learning.policy import _LeanParts, build_actor_critic
 
 B, T, OBS = 3, 6, 10
@@ -23,7 +23,7 @@ IS_INIT[0, 3] = IS_INIT[2, 1] = IS_INIT[2, 4] = True
 
 def _ac(encoder: int = 0):
     torch.manual_seed(0)
-    ac = build_actor_critic(ModelConfig(precision="fp32", encoder=encoder), obs_dim=OBS, action_dim=2)  # exact comparisons
+    ac = build_actor_critic(config_group("model", precision="fp32", encoder=encoder), obs_dim=OBS, action_dim=2)  # exact comparisons
     ac.obs_norm.update(torch.randn(100, OBS))
     return ac
 
@@ -89,7 +89,7 @@ def test_deterministic_actor_gives_the_mean_and_stochastic_samples_around_it() -
 def test_the_input_projection_is_a_rank_limited_lstm_input_matrix() -> None:
     # model.encoder = E: each LSTM reads Linear(D -> E) of the normalized observation; the LSTM's
     # input size is E, the critic has its own projection, and a bf16 input runs (and returns) bf16
-    ac = build_actor_critic(ModelConfig(encoder=5), obs_dim=OBS, action_dim=2)
+    ac = build_actor_critic(config_group("model", encoder=5), obs_dim=OBS, action_dim=2)
     lstms = [m.lstm for m in ac.actor.modules() if hasattr(m, "lstm")] + [m.lstm for m in ac.critic.modules() if hasattr(m, "lstm")]
     assert [lstm.input_size for lstm in lstms] == [5, 5]
     projections = [m for m in ac.modules().modules() if type(m).__name__ == "InputProjection"]
@@ -97,7 +97,7 @@ def test_the_input_projection_is_a_rank_limited_lstm_input_matrix() -> None:
     assert projections[0].linear.weight.shape == (5, OBS)
     y = projections[0](torch.randn(7, OBS).to(torch.bfloat16))
     assert y.dtype == torch.bfloat16 and y.shape == (7, 5)
-    plain = build_actor_critic(ModelConfig(), obs_dim=OBS, action_dim=2)
+    plain = build_actor_critic(config_group("model", encoder=0), obs_dim=OBS, action_dim=2)
     assert not any(type(m).__name__ == "InputProjection" for m in plain.modules().modules())
 
 
@@ -112,7 +112,7 @@ def test_the_lean_rollout_step_gives_the_modules_numbers_from_the_same_draws(opt
     same random draws, same log-probabilities, values and next recurrent states, bit for bit."""
     torch.manual_seed(0)
     priv = 3 if options.get("privileged_critic") else 0
-    ac = build_actor_critic(ModelConfig(precision="fp32", **options), obs_dim=OBS, action_dim=2, privileged_dim=priv)
+    ac = build_actor_critic(config_group("model", precision="fp32", **options), obs_dim=OBS, action_dim=2, privileged_dim=priv)
     ac.obs_norm.update(torch.randn(100, OBS))
     if ac.priv_norm is not None:
         ac.priv_norm.update(torch.randn(100, priv))

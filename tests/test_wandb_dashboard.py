@@ -168,8 +168,8 @@ def _mode(tmp_path: Path, **env: str) -> str:
     (no credentials file there) and whose W&B environment is only ``env``."""
     clean = {k: v for k, v in os.environ.items() if not k.startswith("WANDB_")}
     clean.update(HOME=str(tmp_path), WANDB_CONFIG_DIR=str(tmp_path / ".config"), WANDB_SILENT="true", **env)
-    code = ("from platform.learning.config import LoggerConfig; from platform.learning.logging import wandb_mode; "
-            "print(wandb_mode(LoggerConfig()))")
+    code = ("from envs.config import compose_config; from platform.learning.config import typed_group; "
+            "from platform.learning.logging import wandb_mode; print(wandb_mode(typed_group(compose_config(), 'logger')))")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env={**clean, "PYTHONPATH": str(REPO)},
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]

@@ -1,2 +1,5 @@
-# metrics.jsonl plus <run_dir>/metrics.csv; no W&B.
+# metrics.jsonl plus <run_dir>/metrics.csv; no W&B. The other logger keys (videos) as wandb.yaml sets them.
+defaults:
+  - wandb
+  - _self_
 backend: csv

@@ -18,6 +18,7 @@ skill_weights: {}  # {locomotion: w, kick: w, jump: w}; empty: equal shares
 failure_sampling: 0.0  # > 0 (e.g. 2): each clip's weight x (1 + this x its recent early-termination rate): more episodes for the clips the policy falls on (README "Failure sampling")
 failure_sampling_decay: 0.9  # moving average of each clip's termination rate over iterations (weight on the past)
 skill_lead_in_s: 0.0  # > 0 (e.g. 2): each skill clip (kick, jump) played by the state machine after 0 .. this many seconds of stand, the way bench skills evaluates it (README "Lead-in")
+base_drift_from: 0.0  # in [0, 1]: task.termination.max_base_drift applies from this training progress on (0: throughout)
 swa_start: null  # in [0, 1) (e.g. 0.5): from this training progress on, also the uniform average of the weights (of model_ema where kept), in every checkpoint (model_swa), which evaluation then loads; null: none (README "Tail average")
 skills_every: 0  # > 0: every this many iterations, trainer.skills_trials kick and jump trials from stand, as python -m platform.bench skills runs them (randomization paper, the skills the run trains), logged as skills/<skill>_success_rate, _fall_rate and the measures' medians (skills/jump_forward_m_median, ...); 0: never
 skills_trials: 32

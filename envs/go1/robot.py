@@ -16,8 +16,10 @@ from typing import Any
 
 import mujoco
 import numpy as np
+import yaml
 
 from platform import go1
+from platform.paths import CONFIG_DIR
 from platform.paths import GO1_MJCF as MJCF_PATH
 
 TRUNK_BODY = "trunk"
@@ -35,14 +37,14 @@ ACTUATOR_NAMES: tuple[str, ...] = tuple(name.replace("_joint", "") for name in g
 class RobotConfig:
     """The ``robot`` config group (conf/robot/go1.yaml). Units: N m/rad, N m s/rad, kg m^2, N m."""
 
-    name: str = "go1"
-    mjcf: str | None = None
-    kp: float = 150.0
-    kd: float = 2.0
-    joint_damping: float = 1.0
-    armature: float = 0.01
-    frictionloss: float = 0.2
-    floor_friction: float = 0.8
+    name: str
+    mjcf: str | None
+    kp: float
+    kd: float
+    joint_damping: float
+    armature: float
+    frictionloss: float
+    floor_friction: float
 
     def __post_init__(self) -> None:
         for key in ("kp", "floor_friction"):
@@ -56,16 +58,18 @@ class RobotConfig:
 
     @classmethod
     def from_cfg(cls, cfg: RobotConfig | Mapping[str, Any] | None) -> RobotConfig:
-        """Build from a Hydra node or a dict; an unknown key is an error naming it and the allowed keys."""
-        if cfg is None:
-            return cls()
+        """Build from a Hydra node or a dict (None: conf/robot/go1.yaml, the defaults); an unknown or a missing key
+        is an error naming it and the allowed keys."""
+        if cfg is None:  # plain YAML (no interpolation in it): the simulated robot of the runtime's tests reads it too
+            cfg = yaml.safe_load((CONFIG_DIR / "robot" / "go1.yaml").read_text())
         if isinstance(cfg, RobotConfig):
             return cfg
         values = dict(cfg.items())
         allowed = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(values) - allowed)
-        if unknown:
-            raise ValueError(f"robot: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+        unknown, missing = sorted(set(values) - allowed), sorted(allowed - set(values))
+        if unknown or missing:
+            raise ValueError(f"robot: {'unknown' if unknown else 'missing'} key(s) {unknown or missing}; "
+                             f"the keys: {sorted(allowed)}")
         return cls(**values)
 
     @property

@@ -31,7 +31,7 @@ from torchrl.envs import InitTracker, TransformedEnv
 from envs.factory import make_env
 from envs.config import randomization_preset
 from platform import tensor_files
-from platform.learning.config import typed_group
+from platform.learning.config import complete_stored_config, typed_group
 from platform.learning.policy import ActorCritic, build_actor_critic
 from platform.motion.clip import Clip
 from platform.files import written_whole
@@ -96,6 +96,8 @@ def _read(path: Path) -> dict[str, Any]:
         raise CheckpointError(f"checkpoint {path} is unreadable ({type(err).__name__}: {err})") from err
     if not isinstance(state, dict) or "model" not in state:
         raise CheckpointError(f"checkpoint {path} is not a training checkpoint (no 'model' entry)")
+    if isinstance(state.get("cfg"), dict):  # an earlier run's config: the keys added since filled in
+        state["cfg"] = complete_stored_config(state["cfg"])
     return state
 
 

@@ -1,6 +1,8 @@
 """Typed schemas of the learning config groups (model/, algo/, logger/, trainer/), and the checks of the whole config.
 
-Each Hydra node is merged into its dataclass schema, so an unknown key or a value of the wrong
+The schemas hold each key's type only: every default, and what each key means, is in the group's YAML under
+``conf/`` (one copy). Each Hydra node is merged into its dataclass schema (a key the YAML leaves out is an error
+naming it), so an unknown key or a value of the wrong
 type is an error naming the key (with the allowed keys, or the type), and impossible values are checked
 here with a message naming the key and what is allowed. :func:`check_whole_config` checks what no one
 group's schema sees: every number of the config is finite, every mandatory value is given, and the
@@ -9,9 +11,11 @@ files and folders the config names exist.
 
 from __future__ import annotations
 
+import copy
+import functools
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -24,91 +28,91 @@ from platform.paths import REPO
 
 @dataclass
 class ModelConfig:
-    """conf/model/*.yaml: policy and value network."""
+    """conf/model/*.yaml: the policy and value network."""
 
-    name: str = "lstm"  # lstm | mlp
-    hidden_size: int = 64  # paper 5.1: two layers of 64 units
-    num_layers: int = 2
-    critic: str = "lstm"  # lstm | mlp: value network architecture
-    privileged_critic: bool = False  # the critic also reads keys.PRIVILEGED
-    std_init: float = 1.0  # paper 5.1: action std starts at 1.0 ...
-    std_final: float = 0.1  # ... and ends at 0.1
-    std_schedule: str = "exponential"  # exponential | linear: ceiling on the std over training progress
-    normalize_observations: bool = True  # running mean/var normalizer, saved with the policy
-    recurrent_backend: str = "segments"  # recurrent (training) mode: segments (ours) | pad | scan (TorchRL's)
-    precision: str = "bf16"  # bf16 | fp32: the training-mode LSTM under CPU bf16 autocast (segments only)
-    encoder: int = 0  # > 0: a linear input projection to this width before each LSTM (a rank-limited input matrix); 0: none
+    name: str
+    hidden_size: int
+    num_layers: int
+    critic: str
+    privileged_critic: bool
+    std_init: float
+    std_final: float
+    std_schedule: str
+    normalize_observations: bool
+    recurrent_backend: str
+    precision: str
+    encoder: int
 
 
 @dataclass
 class AlgoConfig:
     """conf/algo/ppo.yaml: PPO with TorchRL's ClipPPOLoss and GAE."""
 
-    name: str = "ppo"
-    gamma: float = 0.99
-    lmbda: float = 0.95
-    clip_epsilon: float = 0.2
-    entropy_coeff: float = 0.0
-    critic_coeff: float = 1.0
-    loss_critic_type: str = "l2"
-    normalize_advantage: bool = True
-    epochs: int = 3
-    minibatches: int = 4  # minibatches over environments (whole env trajectories)
-    lr: float = 1.0e-3
-    lr_schedule: str = "adaptive"  # adaptive (on KL, as rsl_rl) | linear | constant
-    desired_kl: float = 0.01
-    lr_min: float = 1.0e-5
-    lr_max: float = 1.0e-2
-    max_grad_norm: float = 1.0
-    parallel_critic: bool = True  # the critic's loss and backward on a second thread beside the actor's (the same numbers)
+    name: str
+    gamma: float
+    lmbda: float
+    clip_epsilon: float
+    entropy_coeff: float
+    critic_coeff: float
+    loss_critic_type: str
+    normalize_advantage: bool
+    epochs: int
+    minibatches: int
+    lr: float
+    lr_schedule: str
+    desired_kl: float
+    lr_min: float
+    lr_max: float
+    max_grad_norm: float
+    parallel_critic: bool
 
 
 @dataclass
 class LoggerConfig:
     """conf/logger/*.yaml: where metrics go besides <run_dir>/metrics.jsonl."""
 
-    backend: str = "wandb"  # wandb | csv | none
-    project: str = "go1-motor-skills"
-    entity: str | None = None
-    mode: str | None = None  # wandb mode; null: offline unless the user is logged in
-    group: str | None = None  # null: the sweep directory name inside a multirun, else none
-    video_every: int = 0  # evaluation video every K iterations (0: never)
-    video_steps: int = 300  # policy steps per video (100 Hz)
-    video_width: int = 320
-    video_height: int = 240
-    skill_videos: bool = False  # with trainer.skills_every: at each round of trials, an MP4 per skill (videos/, W&B video/<skill>)
+    backend: str
+    project: str
+    entity: str | None
+    mode: str | None
+    group: str | None
+    video_every: int
+    video_steps: int
+    video_width: int
+    video_height: int
+    skill_videos: bool
 
 
 @dataclass
 class TrainerConfig:
     """conf/trainer/default.yaml: the loop's budget and bookkeeping."""
 
-    total_frames: int = 20_000_000  # stop after this many env frames ...
-    max_minutes: float | None = None  # ... or after this much wall time, whichever comes first
-    rollout_steps: int = 24  # policy steps per env per iteration (100 Hz)
-    checkpoint_every: int = 20  # iterations between checkpoints (and one at the end)
-    keep_checkpoints: int = 3
-    eval_every: int = 0  # iterations between evaluation episodes (0: never)
-    eval_envs: int = 16
-    eval_steps: int = 500
-    torch_threads: int = 1  # 0: same as env.threads
-    update_threads: int = 1  # torch threads during the PPO update (the env is idle then); 0: env.threads
-    progress_bar: bool = True
-    auto_resume: bool = True  # a run dir that already holds checkpoints is resumed (SLURM requeue)
-    skill_weights: dict[str, float] = field(default_factory=dict)  # per-skill clip weights; empty: equal
-    ema_decay: float = 0.0  # > 0: also keep an exponential moving average of the weights (per iteration), saved as model_ema
-    overlap: bool = False  # true: the PPO update of batch k runs on a second thread while batch k + 1 is collected (one update of policy lag)
-    update_nice: int = 19  # with overlap: the update thread's nice value (0-19; higher yields the cores to MuJoCo's stepping threads)
-    failure_sampling: float = 0.0  # > 0: each clip's sampling weight x (1 + this x its recent early-termination rate) (sampler.FailureWeights)
-    failure_sampling_decay: float = 0.9  # the per-iteration moving average of each clip's termination rate: weight on the past
-    skill_lead_in_s: float = 0.0  # > 0: the skill clips start after 0 .. this many seconds of stand, as evaluated (sampler.with_lead_in)
-    base_drift_from: float = 0.0  # in [0, 1]: task.termination.max_base_drift applies from this training progress on (0: throughout)
-    swa_start: float | None = None  # in [0, 1): from this training progress on, also keep the uniform average of the weights (of model_ema where kept), saved as model_swa; null: none
-    skills_every: int = 0  # iterations between skill trials (bench skills' protocol: kick and jump from stand), logged as skills/...; 0: never
-    skills_trials: int = 32  # trials per skill at each skills_every
-    learning_curve: bool = True  # draw <run_dir>/learning_curve.png when the run ends (platform/learning/curves.py)
-    eval_weights: str = "auto"  # the weights the periodic evaluation and videos run: auto (what load_run loads: swa, else ema, else live) | live | ema | swa
-    max_skipped_iterations: int = 5  # iterations in a row whose every PPO gradient step is skipped (a non-finite loss or gradient) before training stops with TrainingDiverged
+    total_frames: int
+    max_minutes: float | None
+    rollout_steps: int
+    checkpoint_every: int
+    keep_checkpoints: int
+    eval_every: int
+    eval_envs: int
+    eval_steps: int
+    torch_threads: int
+    update_threads: int
+    progress_bar: bool
+    auto_resume: bool
+    skill_weights: dict[str, float]
+    ema_decay: float
+    overlap: bool
+    update_nice: int
+    failure_sampling: float
+    failure_sampling_decay: float
+    skill_lead_in_s: float
+    base_drift_from: float
+    swa_start: float | None
+    skills_every: int
+    skills_trials: int
+    learning_curve: bool
+    eval_weights: str
+    max_skipped_iterations: int
 
 
 SCHEMAS: dict[str, type] = {
@@ -154,13 +158,18 @@ MANDATORY: dict[tuple[str, str], dict[str, str]] = {
 def _merge(group: str, node: Any) -> Any:
     schema = OmegaConf.structured(SCHEMAS[group])
     try:
-        return OmegaConf.merge(schema, node if node is not None else {})
+        merged = OmegaConf.merge(schema, node if node is not None else {})
     except ConfigKeyError as err:
         allowed = ", ".join(f.name for f in fields(SCHEMAS[group]))
         raise ConfigError(f"{group}.{err.full_key or err.key}: unknown key; allowed keys: {allowed}") from None
     except OmegaConfBaseException as err:
         key, first = getattr(err, "full_key", None) or "?", str(err).splitlines()[0]
         raise ConfigError(f"{group}.{key}: {first}") from None
+    missing = sorted(OmegaConf.missing_keys(merged))
+    if missing:
+        raise ConfigError(f"{group}.{missing[0]} has no value: the {group} config (conf/{group}/*.yaml, or a run's stored "
+                          f"config) must give every key of {SCHEMAS[group].__name__}")
+    return merged
 
 
 def _check_values(group: str, typed: Any) -> None:
@@ -223,6 +232,43 @@ def typed_group(cfg: DictConfig, group: str) -> Any:
     typed = _merge(group, cfg.get(group))
     _check_values(group, typed)
     return typed
+
+
+#: keys a run's stored config may lack (the run came before the key did), with the value that reproduces that run
+#: where the YAML's default would build another network or another training; any other key a stored config lacks
+#: takes the YAML's default (:func:`complete_stored_config`)
+ADDED_KEYS: dict[str, Any] = {
+    "model.encoder": 0,  # before the input projection: the LSTM read the observation
+    "model.precision": "fp32",  # before the bf16 update
+    "trainer.overlap": False,  # before the overlapped update
+}
+#: the groups with a schema: the ones a stored config is completed in
+TYPED_GROUPS = ("model", "algo", "logger", "trainer", "task", "reference", "randomization", "env", "robot")
+
+
+@functools.lru_cache(maxsize=1)
+def _yaml_defaults() -> dict[str, Any]:
+    from envs.config import compose_config  # noqa: PLC0415 (Hydra's compose: only when a stored config is read)
+
+    return OmegaConf.to_container(compose_config(), resolve=True)
+
+
+def complete_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
+    """A run's stored config (a plain dict) with the keys of the typed groups it lacks filled in: ADDED_KEYS' value
+    where it has one, else the YAML's default; a key it holds is never changed. An earlier run so stays loadable
+    and resumable after a key is added to the config."""
+    def fill(node: dict[str, Any], default: dict[str, Any], path: str) -> None:
+        for key, value in default.items():
+            dotted = f"{path}.{key}" if path else key
+            if key not in node:
+                node[key] = copy.deepcopy(ADDED_KEYS.get(dotted, value))
+            elif isinstance(node[key], dict) and isinstance(value, dict):
+                fill(node[key], value, dotted)
+
+    out = copy.deepcopy(stored)
+    defaults = _yaml_defaults()
+    fill(out, {group: defaults[group] for group in TYPED_GROUPS}, "")
+    return out
 
 
 def _numbers(node: Any, path: str = "") -> Iterator[tuple[str, float]]:

@@ -86,3 +86,61 @@ def plot_curve(run_dir: Path) -> Path:
         ax.grid(alpha=0.3)
     fig.tight_layout()
     return save_figure(fig, run_dir / "learning_curve.png")
+
+
+#: the learning-speed figure's panels: (metrics key, title); skills/ keys are the trials from stand
+#: (trainer.skills_every), eval/ keys the periodic evaluation episodes (trainer.eval_every)
+SPEED_PANELS = (
+    ("skills/kick_success_rate", "kick from stand: success rate"),
+    ("skills/jump_success_rate", "jump from stand: success rate"),
+    ("skills/jump_forward_m_median", "jump from stand: median distance (m)"),
+    ("eval/velocity_rmse_mps", "evaluation: velocity RMSE (m/s)"),
+    ("eval/joint_rmse_rad", "evaluation: joint RMSE (rad)"),
+    ("eval/fall_rate", "evaluation: fall rate"),
+)
+
+
+def plot_speed(groups: dict[str, list[Path]], out: Path) -> Path:
+    """``out``, the PNG of :func:`speed_figure`."""
+    from evals.figures import save_figure
+
+    return save_figure(speed_figure(groups), Path(out))
+
+
+def speed_figure(groups: dict[str, list[Path]]):  # noqa: ANN201 (a matplotlib Figure)
+    """The learning speed of recipes: each SPEED_PANELS figure against wall minutes, one colour per recipe
+    (``groups``: label -> its runs' folders), one line style per run (training seed); the required success rate
+    of conf/evaluate.yaml on the success panels. A run missing a figure (no skills_every) leaves its panel."""
+    import matplotlib.pyplot as plt
+
+    from evals.figures import trailing_mean
+
+    required = _required_rate()
+    fig, axes = plt.subplots(2, 3, figsize=(14, 7), squeeze=False)
+    styles = ("-", "--", ":", "-.")
+    for ax, (key, title) in zip(axes.flat, SPEED_PANELS):
+        if key.endswith("_success_rate"):
+            ax.axhline(required, color="k", ls="--", lw=1, label=f"required {required:.2f}")
+        for colour, (label, runs) in enumerate(groups.items()):
+            for k, run_dir in enumerate(runs):
+                pts = np.array([(m["wall_s"] / 60.0, m[key]) for m in read_metrics(run_dir) if key in m], dtype=float)
+                if not len(pts):
+                    continue
+                style = dict(color=f"C{colour}", ls=styles[k % len(styles)], label=f"{label}: {run_dir.name}")
+                if key.startswith("eval/"):  # 16 episodes each: faint, under the trailing mean
+                    ax.plot(pts[:, 0], pts[:, 1], color=f"C{colour}", alpha=0.15, lw=0.6)
+                    ax.plot(pts[:, 0], trailing_mean(pts[:, 1]), **style)
+                else:
+                    ax.plot(pts[:, 0], pts[:, 1], marker=".", ms=3, **style)
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("wall minutes")
+        ax.grid(alpha=0.3)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    for ax in axes.flat[1:]:  # one legend: every run on every panel it has
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            if lab not in labels:
+                handles.append(h)
+                labels.append(lab)
+    fig.legend(handles, labels, loc="lower center", ncol=min(4, len(labels)), fontsize=8)
+    fig.tight_layout(rect=(0, 0.04 + 0.025 * (len(labels) // 4), 1, 1))
+    return fig

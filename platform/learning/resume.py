@@ -25,7 +25,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from platform.learning import checkpoint as ckpt
-from platform.learning.config import ConfigError
+from platform.learning.config import ConfigError, complete_stored_config
 from platform.learning.logging import RunFileError
 
 #: config keys (and the keys below them) a resume may change: budget, logging, threads, cadence, bookkeeping
@@ -56,7 +56,7 @@ def stored_config(run_dir: Path, warn: bool = True) -> DictConfig:
             problem = f"is unreadable ({type(err).__name__})"
         else:
             if isinstance(stored, DictConfig) and len(stored) > 0:
-                return stored
+                return OmegaConf.create(complete_stored_config(OmegaConf.to_container(stored)))
             problem = "is empty (or holds no mapping)"
     if not ckpt.list_checkpoints(run_dir):
         raise ConfigError(f"resume={run_dir}: {path} {problem} and the folder holds no checkpoint "
