@@ -18,6 +18,7 @@ from typing import Any, Optional, TypeVar
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
 
+from platform.actions import ACTION_MODES
 from platform.cli import ConfigError
 from platform.paths import CONFIG_DIR
 
@@ -98,7 +99,7 @@ class TaskConfig:
 
     def check(self) -> None:
         _one_of("task.init", self.init, ("random", "start"))
-        _one_of("task.action_mode", self.action_mode, ("absolute", "residual"))
+        _one_of("task.action_mode", self.action_mode, ACTION_MODES)
         if not 0.0 <= self.init_start_prob <= 1.0:
             raise ConfigError(f"task.init_start_prob must be in [0, 1], got {self.init_start_prob}")
         _positive("task.action_scale", self.action_scale)

@@ -16,6 +16,7 @@ constants that numba compiles in. The compiled cache is dropped when the layouts
 
 from __future__ import annotations
 
+import hashlib
 import os
 import threading
 from pathlib import Path
@@ -25,6 +26,7 @@ import numpy as np
 from numba import njit, prange
 
 from envs.config import TaskConfig
+from platform import actions
 from platform.files import written_whole
 from platform.layouts import KERNEL_PARAMS, PRIVILEGED, REWARD_TERMS, ROBOT_STATE, STATE_COLUMNS, WINDOW, X_REF, observation
 from platform.layouts import fingerprint as layouts_fingerprint
@@ -126,33 +128,31 @@ def local_time(clip_index: int, clip_time: int, lengths: np.ndarray, loop: np.nd
     return min(clip_time, length - 1)
 
 
+_joint_targets = njit(cache=True, nogil=True)(actions.joint_targets)  # the action map, compiled as it is
+
+
 @njit(cache=True, nogil=True)
 def q_des_kernel(
     action: np.ndarray, base: np.ndarray, residual: bool, scale: float, lower: np.ndarray, upper: np.ndarray,
     clip_index: np.ndarray, clip_time: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, loop: np.ndarray,
     x_ref: np.ndarray,
 ) -> np.ndarray:  # fmt: skip
-    """q_des (B, 12) rad = clip(base + scale * action, lower, upper) (NaN passes, as np.clip).
+    """q_des (B, 12) rad: platform/actions.py's joint_targets of each env's base (NaN passes, as np.clip).
 
     action (B, 12) float64; base (12,) the nominal pose (absolute mode) or, with ``residual``,
     qj_hat at clip time t + 1 from x_ref (F, 19) float32.
     """
     b = action.shape[0]
-    q_des = np.empty((b, NUM_JOINTS))
-    g = 0
+    bases = np.empty((b, NUM_JOINTS))
     for i in range(b):
         if residual:
             c = clip_index[i]
             g = offsets[c] + local_time(c, clip_time[i] + 1, lengths, loop)
-        for j in range(NUM_JOINTS):
-            ref = np.float64(x_ref[g, _X_QJ + j]) if residual else base[j]
-            v = ref + scale * action[i, j]
-            if v < lower[j]:
-                v = lower[j]
-            elif v > upper[j]:
-                v = upper[j]
-            q_des[i, j] = v
-    return q_des
+            for j in range(NUM_JOINTS):
+                bases[i, j] = np.float64(x_ref[g, _X_QJ + j])
+        else:
+            bases[i] = base
+    return _joint_targets(bases, action, scale, lower, upper)
 
 
 @njit(cache=True, nogil=True)
@@ -539,15 +539,22 @@ def sorted_in_range(ids: np.ndarray, n: int) -> bool:
     return True
 
 
+def compiled_in() -> str:
+    """The fingerprint of what the kernels compile in from other modules: the layouts and platform/actions.py."""
+    return layouts_fingerprint() + ":" + hashlib.sha256(Path(actions.__file__).read_bytes()).hexdigest()[:16]
+
+
 def _check_cache() -> None:
-    """Empty the compiled cache of this module's kernels when the layouts changed since it was written: numba keys
-    its cache on this file and each function's bytecode, not on the module constants above that it compiles in.
-    The layouts' fingerprint is kept beside the cache files (numba's own cache folder for this file)."""
+    """Empty the compiled cache of this module's kernels when the layouts or platform/actions.py changed since it
+    was written: numba keys its cache on this file and each function's bytecode, not on the module constants above
+    that it compiles in, nor on the functions of other files it compiles into a kernel. Their fingerprint is kept
+    beside the cache files (numba's own cache folder for this file)."""
     dispatchers = [v for v in globals().values() if isinstance(v, numba.core.dispatcher.Dispatcher) and v._cache is not None]
-    if not dispatchers:
+    own = [d for d in dispatchers if d.py_func.__module__ == __name__]
+    if not own:
         return
-    stamp = Path(dispatchers[0]._cache.cache_path) / "kernels.layouts"
-    want = layouts_fingerprint()
+    stamp = Path(own[0]._cache.cache_path) / "kernels.layouts"
+    want = compiled_in()
     try:
         if stamp.read_text() == want:
             return

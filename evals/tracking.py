@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from envs.robot_state import Q_J, R_G
-from platform import go1
+from platform import actions, go1
 from platform.motion.clip import QJ_HAT, RG_HAT, V_HAT, Clip
 
 @dataclasses.dataclass
@@ -123,14 +123,14 @@ class ScenarioEval:
     logs: list[TrackingLog]
     frame_error: np.ndarray
     reference: Clip
-    action_mode: str = "absolute"
-    action_scale: float = 0.5
+    action_mode: str  # task.action_mode of the run (platform/actions.py)
+    action_scale: float  # task.action_scale, rad per unit action
 
     def joint_targets(self, log: TrackingLog) -> np.ndarray:
         """(B, T, 12) q_des (rad) the env derived from the action, as envs/tasks/imitation.py does:
         absolute: nominal pose + scale * a; residual: qj_hat[t+1] + scale * a; clipped to the joint ranges."""
-        base = go1.STAND_JOINTS if self.action_mode == "absolute" else log.joint_ref
-        return np.clip(base + self.action_scale * log.action, go1.JOINT_LOWER, go1.JOINT_UPPER)
+        base = actions.action_base(self.action_mode, go1.STAND_JOINTS, log.joint_ref)
+        return actions.joint_targets(base, log.action, self.action_scale, go1.JOINT_LOWER, go1.JOINT_UPPER)
 
     def step_pred_error(self, log: TrackingLog) -> np.ndarray:
         """(B, T) predictability error of the reference frame each step tracked (by clip_time)."""

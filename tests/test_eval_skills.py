@@ -339,8 +339,8 @@ def test_report_skill_table_from_scenario_evals() -> None:
     feet[:, 1, 0] = 0.47
     pitch = np.array([[0, 37, 10, 0]], float)
     logs = [hand_log(pitch, feet[:1]), hand_log(pitch, feet[1:], fell_at=[3])]
-    ev = ScenarioEval("p", 16, "kick", False, [0, 1], logs, np.zeros(ref.num_frames), ref)
-    loco = ScenarioEval("p", 16, "trot", True, [0], logs[:1], np.zeros(ref.num_frames), ref)
+    ev = ScenarioEval("p", 16, "kick", False, [0, 1], logs, np.zeros(ref.num_frames), ref, "residual", 0.1)
+    loco = ScenarioEval("p", 16, "trot", True, [0], logs[:1], np.zeros(ref.num_frames), ref, "residual", 0.1)
     scenarios = [Scenario("kick", commands="stand:1,kick,stand:1", study=False, skill="kick"),
                  Scenario("trot", commands="slow:2")]
     refs = References(scenarios, {"kick": ref, "trot": ref}, {}, {})

@@ -121,16 +121,16 @@ def test_the_compiled_cache_is_dropped_when_the_layouts_change(monkeypatch: pyte
     kernels.sorted_in_range(np.arange(3), 3)  # compiled (or loaded) and saved in the cache
     cache = kernels.sorted_in_range._cache
     stamp = Path(cache.cache_path) / "kernels.layouts"
-    assert stamp.read_text() == layouts.fingerprint()
+    assert stamp.read_text() == kernels.compiled_in() and kernels.compiled_in().startswith(layouts.fingerprint() + ":")
     index = Path(cache._cache_file._index_path)
     assert index.stat().st_size > 0
     monkeypatch.setattr(kernels, "layouts_fingerprint", lambda: "another layout")
     before = index.read_bytes()
     kernels._check_cache()
-    assert stamp.read_text() == "another layout" and index.read_bytes() != before  # the index was emptied
+    assert stamp.read_text().startswith("another layout:") and index.read_bytes() != before  # the index was emptied
     monkeypatch.undo()
     kernels._check_cache()  # back to the shipped layouts (emptied again: the next run recompiles once)
-    assert stamp.read_text() == layouts.fingerprint()
+    assert stamp.read_text() == kernels.compiled_in()
 
 
 def test_the_design_document_carries_the_generated_tables() -> None:

@@ -27,7 +27,7 @@ import dataclasses
 import numpy as np
 
 from envs.config import ConfigError, RandomizationConfig, ReferenceConfig, TaskConfig
-from platform import go1
+from platform import actions, go1
 from envs.robot_state import DQ_J, OMEGA, Q_J, R_G, ROBOT_STATE_DIM  # noqa: F401 (importers read them here too)
 from envs.reference import POLICY_FPS, ClipBank, normalize_weights
 from envs.tasks.randomization import Pushes, sample_domain
@@ -276,8 +276,9 @@ class Imitation:
 
         absolute: q_des = nominal pose + action_scale * a; residual: q_des = qj_hat[t+1] + action_scale * a.
         """
-        base = go1.STAND_JOINTS if self.cfg.action_mode == "absolute" else self.next_reference_joints()
-        q_des = np.clip(base + self.cfg.action_scale * action, go1.JOINT_LOWER, go1.JOINT_UPPER)
+        next_joints = self.next_reference_joints() if self.cfg.action_mode == "residual" else None
+        base = actions.action_base(self.cfg.action_mode, go1.STAND_JOINTS, next_joints)
+        q_des = actions.joint_targets(base, action, self.cfg.action_scale, go1.JOINT_LOWER, go1.JOINT_UPPER)
         wrench = self._pushes.step(rng) if self.randomization.push.enabled else None
         return q_des, wrench
 

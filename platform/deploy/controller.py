@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from platform import actions
 from platform.deploy.policy import OnnxPolicy
 from platform.deploy.robot import MujocoRobot, Robot, RobotState
 from platform.deploy.spec import PolicyFileError, PolicySpec
@@ -90,8 +91,8 @@ def joint_targets(spec: PolicySpec, window: np.ndarray, action: np.ndarray) -> n
     """q_des (..., 12) rad of actions (..., 12), as the training task maps them (envs/tasks/imitation.py before_step):
     residual: qj_hat[t+1] (the window's first frame) + action_scale * a; absolute: the default pose + action_scale * a;
     clipped to the joint ranges."""
-    base = window[0, QJ_HAT] if spec.action_mode == "residual" else spec.default_pose
-    return np.clip(base + spec.action_scale * np.asarray(action, dtype=np.float64), spec.joint_lower, spec.joint_upper)
+    base = actions.action_base(spec.action_mode, spec.default_pose, window[0, QJ_HAT])
+    return actions.joint_targets(base, np.asarray(action, dtype=np.float64), spec.action_scale, spec.joint_lower, spec.joint_upper)
 
 
 @dataclasses.dataclass

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from platform.actions import ACTION_MODES
 from platform.files import written_whole
 from platform.layouts import ROBOT_STATE, WINDOW, X_REF
 
@@ -33,7 +34,6 @@ LIBRARY_DIR = "library"
 FORMAT = "go1-motor-skills-policy"
 VERSION = 1
 NUM_JOINTS = 12
-ACTION_MODES = ("residual", "absolute")
 #: the observation's fields (platform/layouts.py observation; their offsets come from each policy.json)
 OBS_FIELDS = (*ROBOT_STATE, WINDOW)
 #: one reference frame's fields (platform/layouts.py X_REF)

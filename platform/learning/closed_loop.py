@@ -132,11 +132,11 @@ def evaluate_scenarios(
                 track_reference(run, clip, num_envs=num_envs, seed=s, randomization=randomization, progress=progress)
                 for s in seeds
             ]
-            task = run.loaded.cfg.get("task") or {}
+            task = run.loaded.cfg.task
             out.append(
                 ScenarioEval(
                     run.name, run.horizon, name, study, list(seeds), logs, frame_error, clip,
-                    action_mode=str(task.get("action_mode", "absolute")), action_scale=float(task.get("action_scale", 0.5)),
+                    action_mode=str(task.action_mode), action_scale=float(task.action_scale),
                 )
             )
     return out
