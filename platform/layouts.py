@@ -20,9 +20,13 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
+import sys
 from collections.abc import Iterator, Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
+
+from platform.files import written_whole
 
 
 @dataclasses.dataclass(frozen=True)
@@ -232,13 +236,7 @@ def with_tables(text: str) -> str:
 
 
 if __name__ == "__main__":
-    import sys
-
-    from platform.files import written_whole
-
     if sys.argv[1:2] == ["--update"] and len(sys.argv) == 3:
-        from pathlib import Path
-
         target = Path(sys.argv[2])
         text = with_tables(target.read_text())
         with written_whole(target) as tmp:

@@ -30,6 +30,7 @@ from evals.predictability import PredictabilityConfig, PredictabilityModel, Refe
 from evals.rollout import concat_logs
 from evals.scenarios import SCENARIO_DIR, Scenario, load_scenarios, synthesize_reference
 from evals.skills import SKILLS, SkillCriteria, skill_trials, summarize, thresholds
+from platform.motion import library
 from platform.motion.clip import Clip, derive
 from platform.files import written_whole
 
@@ -89,8 +90,6 @@ class EvaluateConfig:
 
 def load_motion_library(ecfg: EvaluateConfig, runs: Sequence[PolicyRun]) -> Any:
     """The library named by ``library``, else the first run's (library.run_library: the one it trained on), else the default one."""
-    from platform.motion import library
-
     if ecfg.library:
         return library.load_library(Path(ecfg.library))
     motion = runs[0].loaded.cfg.get("motion") if runs else None

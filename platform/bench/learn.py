@@ -27,6 +27,9 @@ from pathlib import Path
 import torch
 from hydra import compose, initialize_config_dir
 
+from envs.config import parse_env_settings
+from evals.metrics import tracking_metrics
+from evals.rollout import run_tracking
 from platform import go1
 from platform import keys
 from platform.learning.checkpoint import WEIGHTS, LoadedRun, load_run, make_policy_env
@@ -37,6 +40,7 @@ from platform.learning.curves import plot_curve
 from platform.learning.trainer import train
 from platform.files import written_whole
 from platform.cli import OneLineArgumentParser
+from platform.motion.state_machine import continued_transitions
 from platform.paths import REPO
 
 PROTOCOLS = ("continue", "clip-end")
@@ -92,8 +96,6 @@ def with_overrides(run: LoadedRun, overrides: list[str]) -> LoadedRun:
         return run
     cfg = apply_changes(run.cfg, _compose(overrides), override_keys(overrides), EVALUATION, f"--eval-only {run.path.parents[1]}")
     check_whole_config(cfg)
-    from envs.config import parse_env_settings
-
     parse_env_settings(cfg)
     run.cfg = cfg
     return run
@@ -119,11 +121,8 @@ def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str
     in residual action mode that is the reference replayed through the PD loop, the bar a policy
     has to beat. ``protocol``: module docstring; ``library``: a motion library folder instead of the run's;
     ``overrides``: changes of the run's config (:func:`with_overrides`)."""
-    from evals.metrics import tracking_metrics
-    from evals.rollout import run_tracking
-
     run = with_overrides(load_run(run_dir, which, weights), list(overrides or ()))
-    torch.set_num_threads(int(run.cfg.trainer.get("torch_threads", 1) or 1))  # see README: threads
+    torch.set_num_threads(int(run.cfg.trainer.torch_threads or 1))  # see README: threads
     skill_weights = {skill: 1.0} if skill else run.cfg.trainer.skill_weights
     if library is not None:
         run.cfg.motion.library = str(library)
@@ -132,8 +131,6 @@ def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str
         raise ValueError(f"protocol={protocol!r}: use one of {PROTOCOLS}")
     steps = int(round(seconds * 100))
     if protocol == "continue":
-        from platform.motion.state_machine import continued_transitions
-
         clips = continued_transitions(list(clips), steps + 1)
     env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=clip_weights)
     log = run_tracking(env, run.actor, steps, progress=True)
