@@ -12,8 +12,9 @@
     python -m platform.evaluate curve RUN_DIR
         RUN_DIR/learning_curve.png from its metrics.jsonl (a run still training too): training and evaluation
         figures, per-skill curves, the trials from stand (platform/learning/curves.py)
-    python -m platform.evaluate speed --runs LABEL RUN_DIR [RUN_DIR ...] [--runs LABEL ...] --out PNG
-        the learning speed of recipes: skill trials and evaluation figures against wall minutes, a colour per recipe
+    python -m platform.evaluate speed --runs LABEL RUN_DIR [RUN_DIR ...] [--runs LABEL ...] --out PNG [--x frames]
+        the learning speed of recipes: skill trials and evaluation figures against wall minutes (or env frames), a
+        colour per recipe
 
 Bad input (an unknown key or option, a value out of range, a run folder that does not exist) prints one line and
 exits 1 (platform.cli; PLATFORM_TRACEBACK=1 shows the traceback).
@@ -147,6 +148,8 @@ def speed(argv: Sequence[str]) -> Path:
     parser.add_argument("--runs", nargs="+", action="append", required=True, metavar=("LABEL", "RUN"),
                         help="a recipe's label and its run folders; give --runs once per recipe")
     parser.add_argument("--out", type=Path, required=True, help="the PNG to write")
+    parser.add_argument("--x", default="minutes", choices=("minutes", "frames"),
+                        help="the x axis: wall minutes (default) or env frames (runs timed on differently loaded machines)")
     args = parser.parse_args(list(argv))
     groups: dict[str, list[Path]] = {}
     for label, *runs in args.runs:
@@ -158,7 +161,7 @@ def speed(argv: Sequence[str]) -> Path:
         groups[label] = [Path(r) for r in runs]
     from platform.learning.curves import plot_speed
 
-    path = plot_speed(groups, args.out)
+    path = plot_speed(groups, args.out, args.x)
     print(path)
     return path
 

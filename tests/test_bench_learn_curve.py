@@ -87,6 +87,8 @@ def test_the_speed_figure_draws_each_recipe_in_its_colour_and_each_run_against_w
     np.testing.assert_allclose(lines[2].get_xdata(), [0.5, 20.5, 40.5])  # wall_s / 60 at iterations 0, 40, 80
     np.testing.assert_allclose(lines[2].get_ydata(), [0.0, 40 / 120, 80 / 120])
     assert [line.get_ydata()[0] for line in kick.get_lines() if line.get_label().startswith("required")] == [0.9]
+    by_frames = [line for line in speed_figure(groups, "frames").axes[0].get_lines() if line.get_label() == "new: new_s0"]
+    np.testing.assert_allclose(by_frames[0].get_xdata(), [0.006144, 0.251904, 0.497664])  # million frames
     with pytest.raises(SystemExit) as refused:
         main(["speed", "--runs", "new", str(tmp_path / "missing"), "--out", str(tmp_path / "x.png")])
     assert refused.value.code != 0 and not (tmp_path / "x.png").exists()

@@ -100,17 +100,24 @@ SPEED_PANELS = (
 )
 
 
-def plot_speed(groups: dict[str, list[Path]], out: Path) -> Path:
+#: the learning-speed figure's x axes: name -> (label, the value of a metrics row)
+SPEED_AXES = {"minutes": ("wall minutes", lambda m: m["wall_s"] / 60.0),
+              "frames": ("million env frames", lambda m: m["frames"] / 1e6)}
+
+
+def plot_speed(groups: dict[str, list[Path]], out: Path, x: str = "minutes") -> Path:
     """``out``, the PNG of :func:`speed_figure`."""
     from evals.figures import save_figure
 
-    return save_figure(speed_figure(groups), Path(out))
+    return save_figure(speed_figure(groups, x), Path(out))
 
 
-def speed_figure(groups: dict[str, list[Path]]):  # noqa: ANN201 (a matplotlib Figure)
-    """The learning speed of recipes: each SPEED_PANELS figure against wall minutes, one colour per recipe
-    (``groups``: label -> its runs' folders), one line style per run (training seed); the required success rate
-    of conf/evaluate.yaml on the success panels. A run missing a figure (no skills_every) leaves its panel."""
+def speed_figure(groups: dict[str, list[Path]], x: str = "minutes"):  # noqa: ANN201 (a matplotlib Figure)
+    """The learning speed of recipes: each SPEED_PANELS figure against wall minutes (``x`` "minutes") or env frames
+    ("frames"), one colour per recipe (``groups``: label -> its runs' folders), one line style per run (training
+    seed); the required success rate of conf/evaluate.yaml on the success panels. A run missing a figure (no
+    skills_every) leaves its panel."""
+    xlabel, x_of = SPEED_AXES[x]
     import matplotlib.pyplot as plt
 
     from evals.figures import trailing_mean
@@ -123,7 +130,7 @@ def speed_figure(groups: dict[str, list[Path]]):  # noqa: ANN201 (a matplotlib F
             ax.axhline(required, color="k", ls="--", lw=1, label=f"required {required:.2f}")
         for colour, (label, runs) in enumerate(groups.items()):
             for k, run_dir in enumerate(runs):
-                pts = np.array([(m["wall_s"] / 60.0, m[key]) for m in read_metrics(run_dir) if key in m], dtype=float)
+                pts = np.array([(x_of(m), m[key]) for m in read_metrics(run_dir) if key in m], dtype=float)
                 if not len(pts):
                     continue
                 style = dict(color=f"C{colour}", ls=styles[k % len(styles)], label=f"{label}: {run_dir.name}")
@@ -133,7 +140,7 @@ def speed_figure(groups: dict[str, list[Path]]):  # noqa: ANN201 (a matplotlib F
                 else:
                     ax.plot(pts[:, 0], pts[:, 1], marker=".", ms=3, **style)
         ax.set_title(title, fontsize=10)
-        ax.set_xlabel("wall minutes")
+        ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
     handles, labels = axes.flat[0].get_legend_handles_labels()
     for ax in axes.flat[1:]:  # one legend: every run on every panel it has
