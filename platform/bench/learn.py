@@ -106,7 +106,7 @@ METRICS = ("fall_rate", "velocity_rmse_mps", "joint_rmse_rad", "posture_rmse_rad
 DIAGNOSTICS = ("velocity_drift_rmse_mps", "forward_velocity_bias_mps", "slow_forward_velocity_bias_mps", "yaw_rate_rmse_radps")
 
 
-def _zero_action(td):  # noqa: ANN001, ANN202
+def zero_action(td):  # noqa: ANN001, ANN202
     """The replay baseline's actor: action 0 (residual mode: q_des = the reference's next joints)."""
     td.set(keys.ACTION, torch.zeros(*td.batch_size, go1.NUM_JOINTS))
     return td
@@ -140,7 +140,7 @@ def evaluate(run_dir: Path, episodes: int, seconds: float, seed: int, skill: str
         if run.cfg.task.action_mode != "residual":
             raise ValueError(f"--replay-baseline needs task.action_mode=residual (this run: {run.cfg.task.action_mode})")
         env = make_policy_env(run, clips, num_envs=episodes, seed=seed + 12345, init="random", clip_weights=clip_weights)
-        base = tracking_metrics(run_tracking(env, _zero_action, steps, progress=True))
+        base = tracking_metrics(run_tracking(env, zero_action, steps, progress=True))
         extra = {f"replay_{k}": base[k] for k in (*METRICS, *DIAGNOSTICS)}
     return {"frames": run.frames, **{k: metrics[k] for k in METRICS},
             **{k: metrics[k] for k in DIAGNOSTICS}, "mean_episode_s": metrics["mean_episode_s"],

@@ -34,6 +34,7 @@ the required rate as a line): how a skill was learned, and whether it held.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
 import time
@@ -43,8 +44,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from envs.config import randomization_preset
 from evals.rollout import TrackingLog
-from platform.learning.checkpoint import WEIGHTS
+from platform.bench.learn import zero_action
+from platform.evaluate import compose
+from platform.learning.checkpoint import CKPT_RE, WEIGHTS, best_choice, list_checkpoints
+from platform.learning.closed_loop import PolicyRun, track_reference
+from platform.report import EvaluateConfig, load_motion_library
 from evals.scenarios import skill_reference
 from evals.skills import (
     SKILLS,
@@ -133,8 +139,6 @@ def chosen_skills(run: Any, requested: str | None) -> list[str]:
 def run_skill(run: Any, skill: str, reference: Any, criteria: SkillCriteria, *, trials: int, seed: int,
               randomization: str, progress: bool) -> tuple[SkillTrials, TrackingLog]:
     """``trials`` episodes of the run's policy on the skill's scenario: the scored trials and the log."""
-    from platform.learning.closed_loop import track_reference
-
     log = track_reference(run, reference, num_envs=trials, seed=seed, randomization=randomization, progress=progress)
     return skill_trials(skill, log, reference, criteria), log
 
@@ -142,14 +146,10 @@ def run_skill(run: Any, skill: str, reference: Any, criteria: SkillCriteria, *, 
 def replay_run(run: Any) -> Any:
     """``run`` with action 0 as its actor: in residual action mode, the reference replayed through the PD loop
     (the replay baseline of ``bench learn --replay-baseline``)."""
-    import dataclasses
-
-    from platform.bench.learn import _zero_action
-
     if run.loaded.cfg.task.action_mode != "residual":
         raise SystemExit(f"bench skills: --replay-baseline needs task.action_mode=residual (run {run.path}: "
                          f"{run.loaded.cfg.task.action_mode})")
-    return dataclasses.replace(run, loaded=dataclasses.replace(run.loaded, actor=_zero_action))
+    return dataclasses.replace(run, loaded=dataclasses.replace(run.loaded, actor=zero_action))
 
 
 def skill_curves(skill: str, series: Series, reference: Any) -> dict[str, np.ndarray]:
@@ -215,10 +215,6 @@ def _line(summary: dict[str, Any], skill: str) -> str:
 def score_checkpoint(args: argparse.Namespace, cfg: Any, criteria: SkillCriteria, which: str, lib: Any = None,
                      plot: Path | None = None) -> tuple[dict[str, Any], Any]:
     """Every chosen skill of checkpoint ``which`` of args.run: (the result dict, the motion library)."""
-    from platform.learning.closed_loop import PolicyRun
-    from platform.report import EvaluateConfig, load_motion_library
-    from envs.config import randomization_preset
-
     run = PolicyRun.load(args.run, which, weights=args.weights)
     skills = chosen_skills(run, args.skills)
     if lib is None:
@@ -312,9 +308,6 @@ def output_suffix(args: argparse.Namespace) -> str:
 
 
 def main(argv: Sequence[str]) -> dict[str, Any]:
-    from platform.evaluate import compose
-    from platform.learning.checkpoint import CKPT_RE, list_checkpoints
-
     args = _parse(argv)
     start = time.perf_counter()
     cfg = compose(args.overrides)
@@ -350,8 +343,6 @@ def main(argv: Sequence[str]) -> dict[str, Any]:
     stem = {"last": "bench_skills", "best": "bench_skills_best"}.get(args.which, f"bench_skills_it{args.which}")
     stem += output_suffix(args)
     if args.which == "best":
-        from platform.learning.checkpoint import best_choice
-
         if best_choice(run_dir).get("seed") == args.seed:
             print(f"WARNING: seed {args.seed} is the seed the best checkpoint was selected on: "
                   "these figures are not independent of the choice (use another --seed)", flush=True)
