@@ -18,6 +18,7 @@ from typing import Any, Optional, TypeVar
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import ConfigKeyError, OmegaConfBaseException, ValidationError
 
+from envs import rewards
 from platform.actions import ACTION_MODES
 from platform.cli import ConfigError
 from platform.paths import CONFIG_DIR
@@ -26,39 +27,6 @@ T = TypeVar("T")
 
 
 # --- task ------------------------------------------------------------------------------------
-@dataclasses.dataclass
-class RewardWeights:
-    """Eq. (1): r = w_v r_v + w_h r_h + w_b r_b + w_tau r_tau + w_j r_j (the paper's weights: conf/task/imitation.yaml)."""
-
-    r_v: float
-    r_h: float
-    r_b: float
-    r_tau: float
-    r_j: float
-
-
-@dataclasses.dataclass
-class RewardConfig:
-    """Constants of eq. (2)-(6); each kernel is exp(-scale * ||error||^2) unless said otherwise.
-
-    r_tau = torque_mix * exp(-||torque_coef * tau||^2) + (1 - torque_mix) * exp(-||torque_rate_coef * dtau||^2),
-    dtau = the torque change per policy step (N m per 0.01 s; see envs/README.md).
-    r_j = joint_pos_weight * exp(-joint_pos_scale ||dq_j||^2) + joint_vel_weight * exp(-joint_vel_scale ||d dq_j||^2).
-    """
-
-    weights: RewardWeights
-    velocity_scale: float
-    height_scale: float
-    posture_scale: float
-    torque_coef: float
-    torque_rate_coef: float
-    torque_mix: float
-    joint_pos_scale: float
-    joint_vel_scale: float
-    joint_pos_weight: float
-    joint_vel_weight: float
-
-
 @dataclasses.dataclass
 class TerminationConfig:
     """Early termination: falls and drift from the reference (thresholds; see envs/README.md)."""
@@ -94,7 +62,8 @@ class TaskConfig:
     action_mode: str  # absolute | residual
     action_scale: float  # rad per unit action
     episode_seconds: float
-    reward: RewardConfig
+    #: eq. (1): {term: {"weight": w, <the term's parameters>: value}} for every term of envs/rewards.py TERMS
+    reward: dict[str, dict[str, Any]]  # numbers, checked (and ints made floats) by envs/rewards.py checked
     termination: TerminationConfig
 
     def check(self) -> None:
@@ -105,11 +74,7 @@ class TaskConfig:
         _positive("task.action_scale", self.action_scale)
         _positive("task.episode_seconds", self.episode_seconds)
         self.termination.check()
-        if not 0.0 <= self.reward.torque_mix <= 1.0:
-            raise ConfigError(f"task.reward.torque_mix must be in [0, 1], got {self.reward.torque_mix}")
-        for f in dataclasses.fields(RewardWeights):
-            if getattr(self.reward.weights, f.name) < 0:
-                raise ConfigError(f"task.reward.weights.{f.name} must be >= 0, got {getattr(self.reward.weights, f.name)}")
+        self.reward = rewards.checked(self.reward)  # parse's own new instance
 
 
 # --- reference window --------------------------------------------------------------------------

@@ -4,13 +4,14 @@ At B = 256 each numpy call costs 1-3 us whatever it computes (measured with `tim
 the task's ~150 calls a step cost ~2 ms of main-thread CPU. Each kernel here is one loop over the
 envs (``@njit(cache=True, nogil=True)``, compiled once per machine into ``envs/__pycache__``).
 
-The numpy implementations stay the reference (envs/tasks/imitation.py, envs/tasks/rewards.py,
-envs/transforms.py); tests/test_env_kernels.py compares every output on a rollout with resets:
+The reward's terms are envs/rewards.py's row functions, which the observe kernel composes (one copy). The numpy
+implementations stay the reference (envs/tasks/imitation.py, envs/transforms.py, and tests/oracle/rewards.py for the
+reward's formulas); tests/test_env_kernels.py compares every output on a rollout with resets:
 the same float64 formulas term by term (equal to ~1e-15), exactly equal flags and indices. Random
 draws stay outside (numpy's Generator and torch's), passed in, so seeding and determinism are as before.
 
 Layouts: every offset the kernels read comes from platform/layouts.py (the robot state, x_ref, the privileged
-state, ``cols`` = STATE_COLUMNS, ``params`` = KERNEL_PARAMS, the reward terms' order), bound here as module
+state, the measurement and target rows, ``cols`` = STATE_COLUMNS, ``params`` = KERNEL_PARAMS), bound here as module
 constants that numba compiles in. The compiled cache is dropped when the layouts change (:func:`_check_cache`).
 """
 
@@ -25,20 +26,27 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from envs import rewards
 from envs.config import TaskConfig
 from platform import actions
 from platform.files import written_whole
-from platform.layouts import KERNEL_PARAMS, PRIVILEGED, REWARD_TERMS, ROBOT_STATE, STATE_COLUMNS, WINDOW, X_REF, observation
+from platform.layouts import KERNEL_PARAMS, MEASUREMENT, PRIVILEGED, ROBOT_STATE, STATE_COLUMNS, TARGET, WINDOW, X_REF, observation
 from platform.layouts import fingerprint as layouts_fingerprint
 
 ROBOT_STATE_DIM = ROBOT_STATE.dim
 X_REF_DIM = X_REF.dim
+MEASUREMENT_DIM, TARGET_DIM = MEASUREMENT.dim, TARGET.dim
 NUM_JOINTS = ROBOT_STATE.field("q_j").size
-NUM_TERMS = len(REWARD_TERMS)
+NUM_TERMS = rewards.NUM_TERMS
 
 # offsets, compiled in as constants: the robot state's fields, x_ref's, the privileged state's
 _S_QJ, _S_DQ, _S_OM, _S_RG = (ROBOT_STATE.offset(n) for n in ("q_j", "dq_j", "omega", "r_g"))
-_X_V, _X_RG, _X_H, _X_QJ = (X_REF.offset(n) for n in ("v_hat", "rg_hat", "h_hat", "qj_hat"))
+_M_V, _M_H, _M_RG, _M_QJ, _M_DQ, _M_OM, _M_TAU, _M_DTAU = (
+    MEASUREMENT.offset(n) for n in ("v", "height", "r_g", "q_j", "dq_j", "omega", "tau", "dtau"))
+_X_QJ = X_REF.offset("qj_hat")
+_T_XREF, _T_DQJ = TARGET.offset(X_REF.fields[0].name), TARGET.offset("dqj_hat")
+_T_RG, _T_H, _T_QJ = (TARGET.offset(n) for n in ("rg_hat", "h_hat", "qj_hat"))
+assert [f.name for f in TARGET.fields[:len(X_REF.fields)]] == list(X_REF), "the target starts with x_ref's fields"
 _P_LIN, _P_H, _P_MU, _P_MASS, _P_FOOT = (
     PRIVILEGED.offset(n) for n in ("lin_vel_trunk", "height", "friction", "trunk_mass_scale", "foot_contact"))
 # where the observation's robot state and window start (their offsets do not depend on pad_to)
@@ -47,15 +55,10 @@ assert observation(2).offset(WINDOW) == _O_WIN, "the kernels need the window aft
 # the columns of ``cols``
 _Z, _QUAT, _QJ, _LV, _OM, _DQ, _TAU, _TOUCH, _XY = (
     STATE_COLUMNS.offset(n) for n in ("base_z", "quat", "q_j", "lin_vel", "omega", "dq_j", "tau", "touch", "base_xy"))
-# the rows of ``terms``, in REWARD_TERMS order
-_T_V, _T_H, _T_B, _T_TAU, _T_J = (REWARD_TERMS.index(n) for n in ("r_v", "r_h", "r_b", "r_tau", "r_j"))
 # the entries of ``params``
-(_K_VS, _K_HS, _K_PS, _K_TC, _K_TRC, _K_MIX, _K_JPS, _K_JVS, _K_JPW, _K_JVW, _K_W,
- _K_MIN_H, _K_TILT, _K_TRUNK, _K_MAX_H, _K_MAX_B, _K_MAX_Q, _K_STEPS) = (
-    KERNEL_PARAMS.offset(n) for n in (
-        "velocity_scale", "height_scale", "posture_scale", "torque_coef", "torque_rate_coef", "torque_mix",
-        "joint_pos_scale", "joint_vel_scale", "joint_pos_weight", "joint_vel_weight", "reward_weights", "min_height", "cos_max_tilt", "trunk_contact", "max_height_error",
-        "max_posture_error_sq", "max_joint_error_sq", "episode_steps"))  # fmt: skip
+_K_MIN_H, _K_TILT, _K_TRUNK, _K_MAX_H, _K_MAX_B, _K_MAX_Q, _K_STEPS = (
+    KERNEL_PARAMS.offset(n) for n in ("min_height", "cos_max_tilt", "trunk_contact", "max_height_error",
+                                      "max_posture_error_sq", "max_joint_error_sq", "episode_steps"))  # fmt: skip
 
 
 # observe_kernel_parallel: from this many rows. Measured on a 2-core AMD EPYC (workqueue layer, hot caches):
@@ -101,14 +104,10 @@ def use_threads(threads: int) -> None:
 
 
 def pack_params(task: TaskConfig, episode_steps: int) -> np.ndarray:
-    """The reward and termination constants as one float64 (KERNEL_PARAMS.dim,) array, filled by field name."""
-    r, w, t = task.reward, task.reward.weights, task.termination
+    """The termination constants as one float64 (KERNEL_PARAMS.dim,) array, filled by field name (the reward's:
+    envs/rewards.py pack)."""
+    t = task.termination
     values = {
-        "velocity_scale": r.velocity_scale, "height_scale": r.height_scale, "posture_scale": r.posture_scale,
-        "torque_coef": r.torque_coef, "torque_rate_coef": r.torque_rate_coef, "torque_mix": r.torque_mix,
-        "joint_pos_scale": r.joint_pos_scale, "joint_vel_scale": r.joint_vel_scale,
-        "joint_pos_weight": r.joint_pos_weight, "joint_vel_weight": r.joint_vel_weight,
-        "reward_weights": [getattr(w, term) for term in REWARD_TERMS],
         "min_height": t.min_height, "cos_max_tilt": np.cos(t.max_tilt), "trunk_contact": 1.0 if t.trunk_contact else 0.0,
         "max_height_error": t.max_height_error, "max_posture_error_sq": t.max_posture_error**2,
         "max_joint_error_sq": NUM_JOINTS * t.max_joint_error**2, "episode_steps": float(episode_steps),
@@ -191,28 +190,28 @@ def advance_kernel(clip_time: np.ndarray, step_count: np.ndarray, diverged: np.n
 
 @njit(cache=True, nogil=True)
 def _observe_rows(
-    lo: int, hi: int, rows: np.ndarray, tmp: np.ndarray, tau: np.ndarray, dtau: np.ndarray,
+    lo: int, hi: int, rows: np.ndarray, tmp: np.ndarray, meas: np.ndarray, tgt: np.ndarray,
     qpos: np.ndarray, qvel: np.ndarray, sensors: np.ndarray, cols: np.ndarray,
     tau_prev: np.ndarray, fresh: np.ndarray, use_prev_tau: bool, update_tau: bool, diverged: np.ndarray,
     clip_index: np.ndarray, clip_time: np.ndarray, step_count: np.ndarray, friction: np.ndarray, mass_scale: np.ndarray,
     offsets: np.ndarray, lengths: np.ndarray, loop: np.ndarray, skill_of_clip: np.ndarray,
     x_ref: np.ndarray, joint_vel: np.ndarray, ext: np.ndarray, starts: np.ndarray, horizon: int,
-    params: np.ndarray, drift_limit: np.ndarray, base_pos: np.ndarray, origin_xy: np.ndarray, with_reward: bool,
+    params: np.ndarray, reward_params: np.ndarray, reward_at: np.ndarray,
+    drift_limit: np.ndarray, base_pos: np.ndarray, origin_xy: np.ndarray, with_reward: bool,
     robot_state: np.ndarray, observation: np.ndarray, privileged: np.ndarray, reference: np.ndarray,
     base_velocity: np.ndarray, foot_contact: np.ndarray, out_clip_index: np.ndarray, out_clip_time: np.ndarray,
     out_skill: np.ndarray, out_step_count: np.ndarray, out_diverged: np.ndarray,
     terms: np.ndarray, total: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
     done: np.ndarray, out32: np.ndarray,
 ) -> None:  # fmt: skip
-    """Rows i = lo .. hi - 1 of :func:`observe_kernel` (env r = rows[i]), with scratch tmp (30,), tau and dtau (12,).
+    """Rows i = lo .. hi - 1 of :func:`observe_kernel` (env r = rows[i]), with scratch rows tmp (ROBOT_STATE), meas
+    (MEASUREMENT) and tgt (TARGET).
 
     One call per chunk of rows, the loop inside: a call per row passes ~45 arrays, whose reference counts and
     argument copies cost more than the row's arithmetic (measured: 306 against 135 us for 256 rows, hot).
     """
     width = observation.shape[1]
     n_win = horizon * X_REF_DIM
-    vs, hs, ps, tc, trc = params[_K_VS], params[_K_HS], params[_K_PS], params[_K_TC], params[_K_TRC]
-    mix, jps, jvs, jpw, jvw = params[_K_MIX], params[_K_JPS], params[_K_JVS], params[_K_JPW], params[_K_JVW]
     for i in range(lo, hi):
         r = rows[i]
         w, x, y, z = qpos[r, cols[_QUAT]], qpos[r, cols[_QUAT + 1]], qpos[r, cols[_QUAT + 2]], qpos[r, cols[_QUAT + 3]]
@@ -232,13 +231,22 @@ def _observe_rows(
         v0, v1, v2 = c * vx + s * vy, c * vy - s * vx, r20 * ox + r21 * oy + r22 * oz
         g0, g1, g2 = -r20, -r21, -r22  # r_g
         height = qpos[r, cols[_Z]]
+        # the measurement row (MEASUREMENT), which the reward terms read
+        meas[_M_V], meas[_M_V + 1], meas[_M_V + 2] = v0, v1, v2
+        meas[_M_H] = height
+        meas[_M_RG], meas[_M_RG + 1], meas[_M_RG + 2] = g0, g1, g2
+        meas[_M_OM], meas[_M_OM + 1], meas[_M_OM + 2] = ox, oy, oz
         for j in range(NUM_JOINTS):
-            tmp[_S_QJ + j] = qpos[r, cols[_QJ + j]]
-            tmp[_S_DQ + j] = qvel[r, cols[_DQ + j]]
-            tau[j] = sensors[r, cols[_TAU + j]]
-            dtau[j] = 0.0 if (fresh[r] or not use_prev_tau) else tau[j] - tau_prev[r, j]
+            meas[_M_QJ + j] = qpos[r, cols[_QJ + j]]
+            meas[_M_DQ + j] = qvel[r, cols[_DQ + j]]
+            tau = sensors[r, cols[_TAU + j]]
+            meas[_M_TAU + j] = tau
+            meas[_M_DTAU + j] = 0.0 if (fresh[r] or not use_prev_tau) else tau - tau_prev[r, j]
             if update_tau:
-                tau_prev[r, j] = tau[j]
+                tau_prev[r, j] = tau
+        for j in range(NUM_JOINTS):
+            tmp[_S_QJ + j] = meas[_M_QJ + j]
+            tmp[_S_DQ + j] = meas[_M_DQ + j]
         tmp[_S_OM], tmp[_S_OM + 1], tmp[_S_OM + 2] = ox, oy, oz
         tmp[_S_RG], tmp[_S_RG + 1], tmp[_S_RG + 2] = g0, g1, g2
         for j in range(ROBOT_STATE_DIM):
@@ -275,26 +283,20 @@ def _observe_rows(
         out_diverged[i, 0] = diverged[r]
         if not with_reward:
             continue
-        # eq. (2)-(6) against x_ref[g] (float64) and dq_j_hat = joint_vel[g]
-        e_v = (v0 - x_ref[g, _X_V]) ** 2 + (v1 - x_ref[g, _X_V + 1]) ** 2 + (v2 - x_ref[g, _X_V + 2]) ** 2
-        e_b = (g0 - x_ref[g, _X_RG]) ** 2 + (g1 - x_ref[g, _X_RG + 1]) ** 2 + (g2 - x_ref[g, _X_RG + 2]) ** 2
-        e_h = height - np.float64(x_ref[g, _X_H])
-        e_tau, e_dtau, e_q, e_dq = 0.0, 0.0, 0.0, 0.0
+        # the target row (TARGET): x_ref[g] (float64) and dqj_hat = joint_vel[g]; eq. (1)-(6) (envs/rewards.py)
+        for j in range(X_REF_DIM):
+            tgt[_T_XREF + j] = x_ref[g, j]
         for j in range(NUM_JOINTS):
-            e_tau += (tc * tau[j]) ** 2
-            e_dtau += (trc * dtau[j]) ** 2
-            e_q += (tmp[_S_QJ + j] - x_ref[g, _X_QJ + j]) ** 2
-            e_dq += (tmp[_S_DQ + j] - joint_vel[g, j]) ** 2
-        keep = not diverged[r]
-        t0 = np.exp(-vs * e_v) if keep else 0.0
-        t1 = np.exp(-hs * e_h**2) if keep else 0.0
-        t2 = np.exp(-ps * e_b) if keep else 0.0
-        t3 = mix * np.exp(-e_tau) + (1.0 - mix) * np.exp(-e_dtau) if keep else 0.0
-        t4 = jpw * np.exp(-jps * e_q) + jvw * np.exp(-jvs * e_dq) if keep else 0.0
-        terms[_T_V, i], terms[_T_H, i], terms[_T_B, i], terms[_T_TAU, i], terms[_T_J, i] = t0, t1, t2, t3, t4
-        total[i] = 0.0
-        for j in range(NUM_TERMS):  # eq. (1) in REWARD_TERMS order, the order numpy's sum takes
-            total[i] += params[_K_W + j] * terms[j, i]
+            tgt[_T_DQJ + j] = joint_vel[g, j]
+        if diverged[r]:
+            total[i] = 0.0
+            for j in range(NUM_TERMS):
+                terms[j, i] = 0.0
+        else:
+            total[i] = rewards.reward_row(meas, tgt, reward_params, reward_at, terms, i)
+        e_h = height - tgt[_T_H]
+        e_b = rewards.squared_error(meas, _M_RG, tgt, _T_RG, 3)
+        e_q = rewards.squared_error(meas, _M_QJ, tgt, _T_QJ, NUM_JOINTS)
         fall = (height < params[_K_MIN_H]) or (-g2 < params[_K_TILT]) or (params[_K_TRUNK] > 0.0 and trunk_touch)
         drift = (abs(e_h) > params[_K_MAX_H]) or (e_b > params[_K_MAX_B]) or (e_q > params[_K_MAX_Q])
         limit = drift_limit[ci]
@@ -332,7 +334,7 @@ def observe_kernel(rows: np.ndarray, *args) -> None:  # noqa: ANN002 (the argume
 
     Arguments after ``rows``: those of :func:`_observe_rows` after its scratch arrays, in its order.
     """
-    _observe_rows(0, rows.shape[0], rows, np.empty(ROBOT_STATE_DIM), np.empty(NUM_JOINTS), np.empty(NUM_JOINTS), *args)
+    _observe_rows(0, rows.shape[0], rows, np.empty(ROBOT_STATE_DIM), np.empty(MEASUREMENT_DIM), np.empty(TARGET_DIM), *args)
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -343,7 +345,7 @@ def observe_kernel_parallel(rows: np.ndarray, threads: int, *args) -> None:  # n
     chunks = max(1, min(k, threads))
     for c in prange(chunks):
         lo, hi = c * k // chunks, (c + 1) * k // chunks
-        _observe_rows(lo, hi, rows, np.empty(ROBOT_STATE_DIM), np.empty(NUM_JOINTS), np.empty(NUM_JOINTS), *args)
+        _observe_rows(lo, hi, rows, np.empty(ROBOT_STATE_DIM), np.empty(MEASUREMENT_DIM), np.empty(TARGET_DIM), *args)
 
 
 @njit(cache=True, nogil=True)
@@ -540,16 +542,19 @@ def sorted_in_range(ids: np.ndarray, n: int) -> bool:
 
 
 def compiled_in() -> str:
-    """The fingerprint of what the kernels compile in from other modules: the layouts and platform/actions.py."""
-    return layouts_fingerprint() + ":" + hashlib.sha256(Path(actions.__file__).read_bytes()).hexdigest()[:16]
+    """The fingerprint of what the kernels compile in from other modules: the layouts, platform/actions.py and the
+    reward terms (envs/rewards.py)."""
+    sources = "".join(hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest()[:16] for m in (actions, rewards))
+    return layouts_fingerprint() + ":" + sources
 
 
 def _check_cache() -> None:
-    """Empty the compiled cache of this module's kernels when the layouts or platform/actions.py changed since it
-    was written: numba keys its cache on this file and each function's bytecode, not on the module constants above
-    that it compiles in, nor on the functions of other files it compiles into a kernel. Their fingerprint is kept
-    beside the cache files (numba's own cache folder for this file)."""
-    dispatchers = [v for v in globals().values() if isinstance(v, numba.core.dispatcher.Dispatcher) and v._cache is not None]
+    """Empty the compiled cache of this module's kernels and of the reward terms when the layouts, platform/actions.py
+    or envs/rewards.py changed since it was written: numba keys its cache on each function's file and bytecode, not
+    on the module constants it compiles in, nor on the functions of other files it compiles into a kernel. Their
+    fingerprint is kept beside the cache files (numba's own cache folder for this file)."""
+    candidates = [*globals().values(), *vars(rewards).values(), *(t.fn for t in rewards.TERMS.values())]
+    dispatchers = [v for v in candidates if isinstance(v, numba.core.dispatcher.Dispatcher) and v._cache is not None]
     own = [d for d in dispatchers if d.py_func.__module__ == __name__]
     if not own:
         return

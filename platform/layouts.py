@@ -9,6 +9,7 @@ resizing a field here moves every reader with it:
 - :func:`observation`: the policy's observation, the robot state then ``pad_to`` reference frames;
 - :data:`PRIVILEGED`: the critic's privileged state;
 - :data:`MOTION_FRAME`: one frame of the state machine's pose output;
+- :data:`MEASUREMENT` and :data:`TARGET`: one env's measurement and reference target, as the reward terms read them;
 - :data:`STATE_COLUMNS` and :data:`KERNEL_PARAMS`: the env kernels' column table and constants.
 
 The lowest floor of the project (numpy only): ``python -m platform.layouts`` prints every layout as a
@@ -167,8 +168,22 @@ MOTION_FRAME = Layout("motion_frame", [
     Field("joint_pos", 12, "joint positions (rad)"),
 ])  # fmt: skip
 
-#: the reward's terms, eq. (2)-(6) of the paper, in the order of the config's weights, the logs and the kernels
-REWARD_TERMS: tuple[str, ...] = ("r_v", "r_h", "r_b", "r_tau", "r_j")
+#: one env's measurement after a policy step: the env kernel writes it once per row, and the reward terms
+#: (envs/rewards.py) read it
+MEASUREMENT = Layout("measurement", [
+    Field("v", 3, "forward, lateral velocity in the yaw frame (m/s), yaw rate (rad/s)"),
+    Field("height", 1, "trunk height (m)"),
+    Field("r_g", 3, "unit gravity direction in the trunk frame"),
+    Field("q_j", 12, "joint positions (rad)"),
+    Field("dq_j", 12, "joint velocities (rad/s)"),
+    Field("omega", 3, "trunk angular velocity, trunk frame (rad/s)"),
+    Field("tau", 12, "actuator torques at the last physics substep (N m)"),
+    Field("dtau", 12, "torque change since the previous policy step (N m per 0.01 s)"),
+])  # fmt: skip
+
+#: what the reward compares a measurement with: the reference frame x_ref at the step's clip time, then its joint
+#: velocities
+TARGET = Layout("target", [*X_REF.fields, Field("dqj_hat", 12, "reference joint velocities (rad/s)")])
 
 #: the env kernels' column table (envs/tasks/compiled.py builds it): where each quantity sits in MuJoCo's
 #: qpos / qvel / sensordata rows
@@ -184,19 +199,9 @@ STATE_COLUMNS = Layout("state_columns", [
     Field("base_xy", 2, "qpos: trunk x, y"),
 ])  # fmt: skip
 
-#: the env kernels' constants, one float64 each (envs/kernels.py pack_params fills them by name)
+#: the env kernels' termination constants, one float64 each (envs/kernels.py pack_params fills them by name; the
+#: reward's parameters are the terms' own: envs/rewards.py)
 KERNEL_PARAMS = Layout("kernel_params", [
-    Field("velocity_scale", 1, "eq. (2): exp(-scale |v - v_hat|^2)"),
-    Field("height_scale", 1, "eq. (3): exp(-scale (h - h_hat)^2)"),
-    Field("posture_scale", 1, "eq. (4): exp(-scale |r_g - rg_hat|^2)"),
-    Field("torque_coef", 1, "eq. (5): tau multiplier inside exp(-|c tau|^2)"),
-    Field("torque_rate_coef", 1, "eq. (5): dtau multiplier"),
-    Field("torque_mix", 1, "eq. (5): weight of the torque part against the torque-rate part"),
-    Field("joint_pos_scale", 1, "eq. (6): joint position scale"),
-    Field("joint_vel_scale", 1, "eq. (6): joint velocity scale"),
-    Field("joint_pos_weight", 1, "eq. (6): weight of the joint position part"),
-    Field("joint_vel_weight", 1, "eq. (6): weight of the joint velocity part"),
-    Field("reward_weights", len(REWARD_TERMS), "eq. (1): the terms' weights, in REWARD_TERMS order"),
     Field("min_height", 1, "fall: trunk lower than this (m)"),
     Field("cos_max_tilt", 1, "fall: trunk z axis below this cosine of tilt"),
     Field("trunk_contact", 1, "fall on trunk contact: 1, else 0"),
@@ -207,13 +212,13 @@ KERNEL_PARAMS = Layout("kernel_params", [
 ])  # fmt: skip
 
 #: every layout above, by name (observation at the default pad_to of conf/reference)
-LAYOUTS: tuple[Layout, ...] = (ROBOT_STATE, X_REF, PRIVILEGED, MOTION_FRAME, STATE_COLUMNS, KERNEL_PARAMS)
+LAYOUTS: tuple[Layout, ...] = (ROBOT_STATE, X_REF, PRIVILEGED, MOTION_FRAME, MEASUREMENT, TARGET, STATE_COLUMNS, KERNEL_PARAMS)
 
 
 def fingerprint() -> str:
-    """A short hash of every layout's names and sizes (and the reward terms): the numba cache of the env kernels,
-    which bakes these offsets in, is dropped when it changes (envs/kernels.py)."""
-    text = repr([(lay.name, list(lay.spans().items())) for lay in LAYOUTS] + [REWARD_TERMS])
+    """A short hash of every layout's names and sizes: the numba cache of the env kernels, which bakes these offsets
+    in, is dropped when it changes (envs/kernels.py)."""
+    text = repr([(lay.name, list(lay.spans().items())) for lay in LAYOUTS])
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

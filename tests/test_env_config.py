@@ -28,7 +28,8 @@ def _make(overrides: list[str], clips=None):  # noqa: ANN001, ANN202
         (["randomization.friction=[1.2,0.4]"], "randomization.friction: low 1.2 > high 0.4"),
         (["env.num_envs=0"], "env.num_envs must be >= 1, got 0"),
         (["+task.rewards=1"], "task.rewards: unknown key; allowed keys: name, init, init_start_prob, action_mode"),
-        (["+task.reward.weights.r_x=1"], "task.reward.weights.r_x: unknown key; allowed keys: r_v, r_h, r_b, r_tau, r_j"),
+        (["+task.reward.r_x.weight=1"], "task.reward.r_x: unknown reward term; terms: r_v, r_h, r_b, r_tau, r_j"),
+        (["+task.reward.r_v.gain=1"], "task.reward.r_v.gain: unknown key; allowed keys: weight, scale"),
         (["task.action_mode=delta"], "task.action_mode is 'delta'; allowed: absolute, residual"),
         (["task.init=middle"], "task.init is 'middle'; allowed: random, start"),
         (["reference.horizon=abc"], "reference.horizon: Value 'abc' of type 'str' could not be converted to Integer"),
@@ -71,13 +72,14 @@ def test_no_clips_and_bad_weights_are_clear_errors() -> None:
 
 def test_the_defaults_parse_to_the_paper_constants() -> None:
     settings = parse_env_settings(compose_config([]))
-    w = settings.task.reward.weights
-    assert (w.r_v, w.r_h, w.r_b, w.r_tau, w.r_j) == (0.2, 0.1, 0.1, 0.2, 0.4)
+    r = settings.task.reward
+    assert [r[name]["weight"] for name in ("r_v", "r_h", "r_b", "r_tau", "r_j")] == [0.2, 0.1, 0.1, 0.2, 0.4]
+    assert (r["r_v"]["scale"], r["r_h"]["scale"], r["r_b"]["scale"]) == (8.0, 80.0, 80.0)
     assert settings.randomization.friction == (0.4, 1.2) and settings.randomization.mass_std == 0.05
     assert (settings.reference.horizon, settings.reference.pad_to) == (32, 32)
 
 
-@pytest.mark.parametrize("group, key", [("task", "reward.height_scale"), ("task", "termination.max_tilt"),
+@pytest.mark.parametrize("group, key", [("task", "reward.r_h.scale"), ("task", "termination.max_tilt"),
                                         ("randomization", "push.interval"), ("reference", "pad_to")])
 def test_the_defaults_are_the_yaml_s_alone_a_key_it_leaves_out_is_named(group: str, key: str) -> None:
     cfg = compose_config([])
@@ -93,7 +95,7 @@ def test_the_defaults_are_the_yaml_s_alone_a_key_it_leaves_out_is_named(group: s
         parse_env_settings(OmegaConf.masked_copy(cfg, [g for g in ("env", "task", "reference", "randomization") if g != group]))
 
 
-@pytest.mark.parametrize("override, key", [("task.reward.weights=5", "task.reward.weights"), ("task.termination=3", "task.termination")])
+@pytest.mark.parametrize("override, key", [("task.reward.r_v=5", "task.reward.r_v"), ("task.termination=3", "task.termination")])
 def test_a_value_where_a_group_of_keys_belongs_is_named_by_its_key(override: str, key: str) -> None:
     cfg = compose_config([override])
     with pytest.raises(ConfigError, match=rf"^{re.escape(key)}: "):

@@ -58,9 +58,10 @@ BAD_CONFIGS = [
     (["algo.epochs=0"], "algo.epochs=0 must be > 0"),
     (["algo.minibatches=0"], "algo.minibatches=0 must be > 0"),
     (["algo.entropy_coeff=-1"], "algo.entropy_coeff=-1.0 must be >= 0"),
-    (["task.reward.weights.r_v=nan"], f"task.reward.weights.r_v=nan: {FINITE}"),
-    (["task.reward.weights.r_j=inf"], f"task.reward.weights.r_j=inf: {FINITE}"),
-    (["task.reward.weights.r_h=-1"], "task.reward.weights.r_h must be >= 0"),
+    (["task.reward.r_v.weight=nan"], f"task.reward.r_v.weight=nan: {FINITE}"),
+    (["task.reward.r_j.weight=inf"], f"task.reward.r_j.weight=inf: {FINITE}"),
+    (["task.reward.r_h.weight=-1"], "task.reward.r_h.weight must be >= 0"),
+    (["task.reward.r_tau.mix=2"], r"task.reward.r_tau.mix must be in \[0, 1.0\], got 2.0"),
     (["task.termination.min_height=nan"], f"task.termination.min_height=nan: {FINITE}"),
     (["task.termination.max_tilt=-inf"], f"task.termination.max_tilt=-inf: {FINITE}"),
     (["task.termination.max_tilt=0"], r"task.termination.max_tilt must be in \(0, pi\] \(rad\), got 0.0"),
@@ -107,7 +108,7 @@ def test_a_bad_config_is_refused_by_name_before_anything_is_written(overrides: l
 # --- the command line: one line, no traceback, Hydra's own errors too --------------------------------------------
 COMMAND_LINE = [
     ("trainer.foo=1", "trainer.foo: unknown key; allowed keys: total_frames, "),  # Hydra's composition
-    ("task.reward.weights.r_q=1", "task.reward.weights.r_q: unknown key; allowed keys: r_v, r_h, r_b, r_tau, r_j"),
+    ("task.reward.r_q.weight=1", "task.reward.r_q: unknown key; allowed keys: r_v, r_h, r_b, r_tau, r_j"),
     ("motion=nope", "Could not find 'motion/nope'; available: default, mocap, retarget"),
     ("trainer.x=[1", "override 'trainer.x=[1' does not parse"),
     ("algo.gamma=nan", f"algo.gamma=nan: {FINITE}"),  # ours, before Hydra makes the run folder
@@ -169,7 +170,7 @@ def _copy(run: Path, to: Path) -> Path:
     return to
 
 
-REFUSED_ON_RESUME = ["model.hidden_size=32", "reference.horizon=8", "env.num_envs=8", "task.reward.weights.r_v=0.5",
+REFUSED_ON_RESUME = ["model.hidden_size=32", "reference.horizon=8", "env.num_envs=8", "task.reward.r_v.weight=0.5",
                      "algo.gamma=0.9", "trainer.rollout_steps=16", "randomization=none", "seed=1", "+exp=kick"]
 
 

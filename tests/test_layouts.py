@@ -1,8 +1,8 @@
 """platform/layouts.py: the layouts' arithmetic, and that every reader follows a changed layout.
 
 The end-to-end test runs the env twice in fresh interpreters, once with the layouts as shipped and once with
-every field order reversed (robot state, x_ref, privileged state, the kernels' columns and constants, the
-reward terms), and compares each output field by name: the numbers must be the same, only their places move.
+every field order reversed (robot state, x_ref, privileged state, the measurement, the kernels' columns and
+constants, the reward terms), and compares each output field by name: the numbers must be the same, only their places move.
 """
 
 from __future__ import annotations
@@ -43,8 +43,9 @@ def test_a_wrong_field_is_named() -> None:
 def test_the_shipped_layouts() -> None:
     assert (layouts.ROBOT_STATE.dim, layouts.X_REF.dim, layouts.PRIVILEGED.dim) == (30, 19, 10)
     assert layouts.observation(32).dim == 638  # the paper's 30 + 19 x 32
-    assert layouts.MOTION_FRAME.dim == 19 and layouts.STATE_COLUMNS.dim == 54 and layouts.KERNEL_PARAMS.dim == 22
-    assert layouts.KERNEL_PARAMS.field("reward_weights").size == len(layouts.REWARD_TERMS)
+    assert layouts.MOTION_FRAME.dim == 19 and layouts.STATE_COLUMNS.dim == 54 and layouts.KERNEL_PARAMS.dim == 7
+    assert layouts.MEASUREMENT.dim == 58 and layouts.TARGET.dim == 19 + 12
+    assert list(layouts.TARGET)[: len(layouts.X_REF)] == list(layouts.X_REF)
 
 
 # what the child interpreter does: optionally reverse every layout, then step the env and print its outputs by name
@@ -56,11 +57,15 @@ import platform.layouts as L
 if sys.argv[1] == "reversed":
     rev = lambda lay: L.Layout(lay.name, list(reversed(lay.fields)))
     L.ROBOT_STATE, L.X_REF, L.PRIVILEGED = rev(L.ROBOT_STATE), rev(L.X_REF), rev(L.PRIVILEGED)
-    L.STATE_COLUMNS, L.KERNEL_PARAMS = rev(L.STATE_COLUMNS), rev(L.KERNEL_PARAMS)
-    L.REWARD_TERMS = tuple(reversed(L.REWARD_TERMS))
-    L.LAYOUTS = (L.ROBOT_STATE, L.X_REF, L.PRIVILEGED, L.MOTION_FRAME, L.STATE_COLUMNS, L.KERNEL_PARAMS)
+    L.STATE_COLUMNS, L.KERNEL_PARAMS, L.MEASUREMENT = rev(L.STATE_COLUMNS), rev(L.KERNEL_PARAMS), rev(L.MEASUREMENT)
+    L.TARGET = L.Layout("target", [*L.X_REF.fields, L.TARGET.field("dqj_hat")])  # x_ref's fields first, reversed
+    L.LAYOUTS = (L.ROBOT_STATE, L.X_REF, L.PRIVILEGED, L.MOTION_FRAME, L.MEASUREMENT, L.TARGET, L.STATE_COLUMNS, L.KERNEL_PARAMS)
+    import envs.rewards as R  # the reward terms in the reversed order, before the kernels read them
+    R.TERMS = dict(reversed(list(R.TERMS.items())))
+    R._FUNCTIONS = R.functions()
 
 import torch
+import envs.rewards as R
 from envs import demo_clips
 from envs.config import compose_config
 from envs.factory import make_env
@@ -87,11 +92,11 @@ for step in range(6):
     for name, s in L.PRIVILEGED.slices().items():
         rec[f"privileged.{name}"] = nxt[keys.PRIVILEGED][:, s].tolist()
     rec["reward"] = nxt[keys.REWARD].tolist()
-    for name in L.REWARD_TERMS:
+    for name in R.TERMS:
         rec[f"term.{name}"] = nxt[keys.REWARD_TERMS, name].tolist()
     rec["done"] = nxt[keys.DONE].tolist()
     out[step] = rec
-print(json.dumps({"terms": list(L.REWARD_TERMS), "robot_state": list(L.ROBOT_STATE), "out": out}))
+print(json.dumps({"terms": list(R.TERMS), "robot_state": list(L.ROBOT_STATE), "out": out}))
 """
 
 

@@ -82,6 +82,10 @@ def test_a_checkpoint_carrying_a_pickled_call_is_refused_and_the_call_never_runs
 def test_an_earlier_run_whose_config_lacks_the_keys_added_since_loads_and_resumes(run_dir: Path, tmp_path: Path) -> None:
     old = tmp_path / "earlier_run"  # the run as a version before these keys would have stored it
     (old / "checkpoints").mkdir(parents=True)
+    OLD_REWARD = {"weights": {"r_v": 0.3, "r_h": 0.1, "r_b": 0.1, "r_tau": 0.2, "r_j": 0.3}, "velocity_scale": 6.0,
+                  "height_scale": 80.0, "posture_scale": 80.0, "torque_coef": 0.05, "torque_rate_coef": 0.4,
+                  "torque_mix": 0.5, "joint_pos_scale": 2.0, "joint_vel_scale": 2.0, "joint_pos_weight": 0.25,
+                  "joint_vel_weight": 0.75}  # fmt: skip
     dropped = {"logger": ("video_every", "skill_videos"), "trainer": ("max_skipped_iterations", "base_drift_from"),
                "randomization": ("joint_damping",), "model": ("precision",)}
     for path in list_checkpoints(run_dir)[:1]:  # iteration 1 of 2: the resume has one to do
@@ -89,8 +93,10 @@ def test_an_earlier_run_whose_config_lacks_the_keys_added_since_loads_and_resume
         for group, keys in dropped.items():
             for key in keys:
                 del state["cfg"][group][key]
+        state["cfg"]["task"]["reward"] = OLD_REWARD  # the reward's shape before each term held its own keys
         torch.save(state, old / "checkpoints" / path.name)
     cfg = load_run(old).cfg
+    assert cfg.task.reward.r_v == {"weight": 0.3, "scale": 6.0} and cfg.task.reward.r_tau.rate_coef == 0.4
     assert cfg.model.precision == "fp32"  # what a run before the key meant (ADDED_KEYS), not the YAML's bf16
     assert cfg.trainer.max_skipped_iterations == 5 and cfg.randomization.joint_damping is None  # the YAML's
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):

@@ -5,18 +5,15 @@ init_start_prob: 0.0  # with init=random: this share of the episodes starts at f
 action_mode: absolute  # absolute: q_des = nominal pose + action_scale * a; residual: q_des = qj_hat[t+1] + action_scale * a
 action_scale: 0.5  # rad per unit action
 episode_seconds: 10.0  # time limit (truncated, not terminated)
-reward:
-  weights: {r_v: 0.2, r_h: 0.1, r_b: 0.1, r_tau: 0.2, r_j: 0.4}  # eq. (1)
-  velocity_scale: 8.0  # eq. (2) exp(-8 ||v - v_hat||^2)
-  height_scale: 80.0  # eq. (3)
-  posture_scale: 80.0  # eq. (4)
-  torque_coef: 0.05  # eq. (5) exp(-||0.05 tau||^2), tau in N m
-  torque_rate_coef: 0.5  # eq. (5) exp(-||0.5 dtau||^2), dtau in N m per policy step (0.01 s)
-  torque_mix: 0.5  # eq. (5) 0.5 / 0.5
-  joint_pos_scale: 2.0  # eq. (6)
-  joint_vel_scale: 2.0  # eq. (6)
-  joint_pos_weight: 0.25  # eq. (6) as printed: 0.25 on positions ...
-  joint_vel_weight: 0.75  # ... 0.75 on velocities (see envs/README.md)
+reward:  # eq. (1): r = sum of weight x term; each term's formula and parameters: envs/rewards.py
+  r_v: {weight: 0.2, scale: 8.0}  # eq. (2): exp(-8 ||v - v_hat||^2)
+  r_h: {weight: 0.1, scale: 80.0}  # eq. (3): exp(-80 (h - h_hat)^2)
+  r_b: {weight: 0.1, scale: 80.0}  # eq. (4): exp(-80 ||r_g - rg_hat||^2)
+  # eq. (5): 0.5 exp(-||0.05 tau||^2) + 0.5 exp(-||0.5 dtau||^2), tau in N m, dtau in N m per policy step (0.01 s)
+  r_tau: {weight: 0.2, torque_coef: 0.05, rate_coef: 0.5, mix: 0.5}
+  # eq. (6) as printed: 0.25 exp(-2 ||q_j - qj_hat||^2) on positions + 0.75 exp(-2 ||dq_j - dqj_hat||^2) on
+  # velocities (see envs/README.md)
+  r_j: {weight: 0.4, pos_scale: 2.0, vel_scale: 2.0, pos_weight: 0.25, vel_weight: 0.75}
 termination:
   min_height: 0.12  # m: trunk lower is a fall
   max_tilt: 1.2  # rad: trunk z axis further from world z is a fall

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from envs import kernels
+from envs import kernels, rewards
 from platform import go1
 from envs.reference import start_draws
 from envs.config import RandomizationConfig, ReferenceConfig, TaskConfig
@@ -24,7 +24,7 @@ from envs.reference import ClipBank
 from envs.tasks import register
 from envs.tasks.imitation import Imitation
 from envs.tasks.randomization import SCALE_BAND, joint_damping_scales
-from envs.tasks.rewards import TERMS
+from envs.rewards import TERMS
 from platform.layouts import PRIVILEGED, ROBOT_STATE, STATE_COLUMNS, WINDOW, X_REF, observation
 
 
@@ -44,6 +44,7 @@ class CompiledImitation(Imitation):
     def bind(self, physics) -> None:  # noqa: ANN001 (BatchedPhysics-like)
         super().bind(physics)
         self._params = kernels.pack_params(self.cfg, self.episode_steps)
+        self._reward_params, self._reward_at = rewards.pack(self.cfg.reward)
         self._ext, self._starts = self.bank.extended_frames(self.horizon)
         self._assembled: list[tuple[np.ndarray, np.ndarray]] = []
         self._col_array = _columns(physics.index, self._touch)
@@ -175,7 +176,7 @@ class CompiledImitation(Imitation):
             s.clip_index, s.clip_time, s.step_count, s.friction, s.trunk_mass_scale,
             bank.offsets, bank.lengths, bank.loop, bank.skill_index,
             bank.x_ref, bank.joint_vel, self._ext, self._starts, self.horizon,
-            self._params, self.drift_limit, bank.base_pos, s.origin_xy, with_reward,
+            self._params, self._reward_params, self._reward_at, self.drift_limit, bank.base_pos, s.origin_xy, with_reward,
             obs["robot_state"], buffer, obs["privileged"], obs["reference"], obs["base_velocity"], obs["foot_contact"],
             obs["clip_index"], obs["clip_time"], obs["skill_index"], obs["step_count"], obs["diverged"],
             terms, total, terminated, truncated, flags[2, :, 0], out32[:, :, 0],

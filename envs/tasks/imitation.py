@@ -31,11 +31,52 @@ from platform import actions, go1
 from envs.robot_state import DQ_J, OMEGA, Q_J, R_G, ROBOT_STATE_DIM  # noqa: F401 (importers read them here too)
 from envs.reference import POLICY_FPS, ClipBank, normalize_weights
 from envs.tasks.randomization import Pushes, sample_domain
-from envs.tasks.rewards import TERMS, ReferenceTarget, RobotMeasurement, compute_reward
-from platform.layouts import PRIVILEGED, ROBOT_STATE
+from envs.rewards import TERMS, compute_reward, pack
+from platform.layouts import MEASUREMENT, PRIVILEGED, ROBOT_STATE, TARGET, X_REF
 from platform.motion.clip import H_HAT, QJ_HAT, RG_HAT, X_REF_DIM
 
 PRIVILEGED_DIM = PRIVILEGED.dim  # the privileged state (keys.PRIVILEGED): platform/layouts.py PRIVILEGED
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotMeasurement:
+    """What the task reads from the simulator after a policy step (B envs, float64).
+
+    q_j, dq_j: (B, 12) rad, rad/s; omega: (B, 3) trunk angular velocity, trunk frame, rad/s;
+    r_g: (B, 3) unit gravity direction, trunk frame; height: (B,) m (trunk origin z);
+    v: (B, 3) forward and lateral velocity in the yaw frame (m/s) and yaw rate (rad/s);
+    lin_vel_trunk: (B, 3) m/s, trunk frame; tau: (B, 12) N m, actuator torques at the last
+    physics substep; dtau: (B, 12) N m per policy step, the change of tau since the previous step;
+    foot_contact: (B, 4) bool; trunk_contact: (B,) bool.
+    """
+
+    q_j: np.ndarray
+    dq_j: np.ndarray
+    omega: np.ndarray
+    r_g: np.ndarray
+    height: np.ndarray
+    v: np.ndarray
+    lin_vel_trunk: np.ndarray
+    tau: np.ndarray
+    dtau: np.ndarray
+    foot_contact: np.ndarray
+    trunk_contact: np.ndarray
+
+    def rows(self) -> np.ndarray:
+        """(B, MEASUREMENT.dim) float64: the measurement rows the reward terms read (envs/rewards.py)."""
+        return MEASUREMENT.pack({name: getattr(self, name) for name in MEASUREMENT}, np.float64)
+
+
+@dataclasses.dataclass(frozen=True)
+class ReferenceTarget:
+    """The reference the reward compares against: x_ref (B, 19) and joint velocities dq_j_hat (B, 12) rad/s."""
+
+    x_ref: np.ndarray
+    dq_j_hat: np.ndarray
+
+    def rows(self) -> np.ndarray:
+        """(B, TARGET.dim) float64: the target rows the reward terms read."""
+        return TARGET.pack({**{name: self.x_ref[:, X_REF[name]] for name in X_REF}, "dqj_hat": self.dq_j_hat}, np.float64)
 
 
 def _quat_to_matrix_coefficients() -> np.ndarray:
@@ -143,6 +184,7 @@ class Imitation:
         self.bank = bank
         self.clip_probs = normalize_weights(clip_weights, bank.num_clips)
         self.episode_steps = int(round(task.episode_seconds * POLICY_FPS))
+        self._reward_params, self._reward_at = pack(task.reward)  # eq. (1)'s weights and the terms' parameters
         self.diverged_count = 0
         self._drift_limits = base_drift_limits(task.termination.max_base_drift, bank)  # (C,) m, inf: off
         self.drift_limit = self._drift_limits  # what applies now (set_base_drift)
@@ -395,12 +437,7 @@ class Imitation:
 
     def get_reward(self, physics) -> tuple[np.ndarray, dict[str, np.ndarray]]:  # noqa: ANN001, ARG002
         """Eq. (1) total (B,) and each term (B,); 0 for envs that diverged this step."""
-        total, terms = compute_reward(self._m, self.target(), self.cfg.reward)
-        if self._diverged.any():
-            keep = ~self._diverged
-            total = total * keep
-            terms = {k: v * keep for k, v in terms.items()}
-        return total, terms
+        return compute_reward(self._m.rows(), self.target().rows(), self._reward_params, self._reward_at, ~self._diverged)
 
     def get_termination(self, physics) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001, ARG002
         """(terminated (B,), truncated (B,)) bool: falls, drift or divergence; time limit or clip end."""

@@ -242,6 +242,14 @@ ADDED_KEYS: dict[str, Any] = {
     "model.precision": "fp32",  # before the bf16 update
     "trainer.overlap": False,  # before the overlapped update
 }
+#: the reward's keys before each term held its own weight and parameters (task.reward.<term>.<key>): old key ->
+#: (term, key); task.reward.weights.<term> -> (term, weight)
+OLD_REWARD_KEYS: dict[str, tuple[str, str]] = {
+    "velocity_scale": ("r_v", "scale"), "height_scale": ("r_h", "scale"), "posture_scale": ("r_b", "scale"),
+    "torque_coef": ("r_tau", "torque_coef"), "torque_rate_coef": ("r_tau", "rate_coef"), "torque_mix": ("r_tau", "mix"),
+    "joint_pos_scale": ("r_j", "pos_scale"), "joint_vel_scale": ("r_j", "vel_scale"),
+    "joint_pos_weight": ("r_j", "pos_weight"), "joint_vel_weight": ("r_j", "vel_weight"),
+}  # fmt: skip
 #: the groups with a schema: the ones a stored config is completed in
 TYPED_GROUPS = ("model", "algo", "logger", "trainer", "task", "reference", "randomization", "env", "robot")
 
@@ -256,7 +264,8 @@ def _yaml_defaults() -> dict[str, Any]:
 def complete_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
     """A run's stored config (a plain dict) with the keys of the typed groups it lacks filled in: ADDED_KEYS' value
     where it has one, else the YAML's default; a key it holds is never changed. An earlier run so stays loadable
-    and resumable after a key is added to the config."""
+    and resumable after a key is added to the config. The reward's earlier shape (``task.reward.weights`` and flat
+    constants: OLD_REWARD_KEYS) is carried over to ``task.reward.<term>.<key>``."""
     def fill(node: dict[str, Any], default: dict[str, Any], path: str) -> None:
         for key, value in default.items():
             dotted = f"{path}.{key}" if path else key
@@ -266,6 +275,13 @@ def complete_stored_config(stored: dict[str, Any]) -> dict[str, Any]:
                 fill(node[key], value, dotted)
 
     out = copy.deepcopy(stored)
+    reward = out.get("task", {}).get("reward")
+    if isinstance(reward, dict) and isinstance(reward.get("weights"), dict):  # the reward's earlier shape
+        new: dict[str, dict[str, Any]] = {term: {"weight": w} for term, w in reward["weights"].items()}
+        for key, (term, param) in OLD_REWARD_KEYS.items():
+            if key in reward:
+                new.setdefault(term, {})[param] = reward[key]
+        out["task"]["reward"] = new
     defaults = _yaml_defaults()
     fill(out, {group: defaults[group] for group in TYPED_GROUPS}, "")
     return out
@@ -283,7 +299,7 @@ def _numbers(node: Any, path: str = "") -> Iterator[tuple[str, float]]:
 
 
 def check_finite(cfg: DictConfig) -> None:
-    """Every number of the config is finite: a NaN or an infinity (``task.reward.weights.r_v=nan``) is an error
+    """Every number of the config is finite: a NaN or an infinity (``task.reward.r_v.weight=nan``) is an error
     naming its key (a NaN passes every range check, and one reward weight of NaN makes every reward NaN)."""
     for key, value in _numbers(OmegaConf.to_container(cfg, resolve=True)):
         if not math.isfinite(value):
