@@ -236,7 +236,7 @@ class ImitationEnv(EnvBase):
 
     def _mark_assembled(self, obs: dict[str, np.ndarray], tensors: dict[str, torch.Tensor]) -> None:
         """If the task wrote this observation straight into keys.OBSERVATION's layout (the compiled task,
-        envs/tasks/compiled.py), mark the window tensor so that ReferenceWindow takes that buffer as is."""
+        envs/tasks/imitation.py), mark the window tensor so that ReferenceWindow takes that buffer as is."""
         find = getattr(self.task, "assembled_observation", None)
         window = obs.get("reference_window")
         buffer = None if find is None or window is None else find(window)

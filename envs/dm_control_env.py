@@ -88,6 +88,24 @@ class SinglePhysics:
         data.ctrl[self.index.actuators] = qpos[0, self.index.joint_qpos]
         mujoco.mj_forward(model, data)
 
+    def reset_envs(
+        self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray, *, mass_scale: np.ndarray | None = None,
+        size_scale: np.ndarray | None = None, friction: np.ndarray | None = None, damping_scale: np.ndarray | None = None,
+    ) -> None:  # fmt: skip
+        """As BatchedPhysics.reset_envs for env 0: the geom sizes, masses, floor friction and joint damping (each
+        when given, in that order: mj_setConst after the masses reads the sizes), then :meth:`set_state`."""
+        if len(env_ids) == 0:
+            return
+        if size_scale is not None:
+            self.scale_geom_sizes(env_ids, size_scale)
+        if mass_scale is not None:
+            self.scale_body_masses(env_ids, mass_scale)
+        if friction is not None:
+            self.set_floor_friction(env_ids, friction)
+        if damping_scale is not None:
+            self.scale_joint_damping(env_ids, damping_scale)
+        self.set_state(env_ids, qpos, qvel)
+
     def scale_body_masses(self, env_ids: np.ndarray, scale: np.ndarray) -> None:
         model = self._model
         model.body_mass[:] = self.nominal_body_mass * scale[0]

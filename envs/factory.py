@@ -8,7 +8,8 @@ and returns ``ImitationTransformedEnv(ImitationEnv, Compose(ReferenceWindow, [Ob
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 from omegaconf import DictConfig
 from torchrl.envs import Compose
@@ -32,6 +33,7 @@ def make_env(
     num_envs: int | None = None,
     seed: int | None = None,
     kernels: bool = True,
+    task_class: Callable[..., Any] | None = None,
 ) -> ImitationTransformedEnv:
     """The batched imitation env (TorchRL, batch_size [B]) with its transforms.
 
@@ -41,15 +43,17 @@ def make_env(
         clip_weights: per-clip sampling weights (C,) for the reset distribution; None: uniform.
         num_envs: B, overriding cfg.env.num_envs.
         seed: seed of the env's generators, overriding cfg.seed.
-        kernels: the task's and the observation noise's compiled kernels (envs/kernels.py, the default);
-            False: their numpy implementations, the reference (the same outputs, about 1 ms a step slower).
+        kernels: the observation noise's compiled kernel (envs/kernels.py, the default); False: its numpy
+            implementation, the reference.
+        task_class: the task's constructor instead of the registered task of ``task.name`` (the tests pass their
+            numpy oracle, tests/oracle/imitation.py).
     """
     settings = parse_env_settings(cfg)
     b = settings.env.num_envs if num_envs is None else num_envs
     if b < 1:
         raise ConfigError(f"num_envs must be >= 1, got {b}")
     seed = cfg.get("seed") if seed is None else seed
-    task = build_task(settings, clips, clip_weights, kernels=kernels)
+    task = build_task(settings, clips, clip_weights, task_class=task_class)
     physics = BatchedPhysics(cfg.get("robot"), b, settings.env.threads)
     base = ImitationEnv(physics, task, seed=seed)
     transforms = [ReferenceWindow(settings.reference.horizon, settings.reference.pad_to, settings.reference.keep_window)]

@@ -5,8 +5,8 @@ the task's ~150 calls a step cost ~2 ms of main-thread CPU. Each kernel here is 
 envs (``@njit(cache=True, nogil=True)``, compiled once per machine into ``envs/__pycache__``).
 
 The reward's terms are envs/rewards.py's row functions, which the observe kernel composes (one copy). The numpy
-implementations stay the reference (envs/tasks/imitation.py, envs/transforms.py, and tests/oracle/rewards.py for the
-reward's formulas); tests/test_env_kernels.py compares every output on a rollout with resets:
+implementations are the tests' oracle (tests/oracle/imitation.py and tests/oracle/rewards.py; the noise's in
+envs/transforms.py); tests/test_env_kernels.py compares every output on a rollout with resets:
 the same float64 formulas term by term (equal to ~1e-15), exactly equal flags and indices. Random
 draws stay outside (numpy's Generator and torch's), passed in, so seeding and determinism are as before.
 
@@ -317,7 +317,7 @@ def _observe_rows(
 def observe_kernel(rows: np.ndarray, *args) -> None:  # noqa: ANN002 (the arguments of _observe_rows after its scratch)
     """Measure, observe, and (``with_reward``) reward and terminate envs ``rows`` (k,), written into the outputs (k rows).
 
-    The task's ``_measure`` + ``get_observation`` + ``get_reward`` + ``get_termination`` (envs/tasks/imitation.py),
+    The numpy oracle's ``_measure`` + ``get_observation`` + ``get_reward`` + ``get_termination`` (tests/oracle/imitation.py),
     for row r = rows[i] of the (B, ...) state arrays:
     - rotation R(q) of the trunk quaternion; r_g = -R[2, :]; trunk-frame velocity R^T v; yaw-frame
       velocity (forward, lateral, yaw rate (R omega)_z); tau and dtau = tau - tau_prev[r] (0 where

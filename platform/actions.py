@@ -3,7 +3,7 @@
     q_des = clip(base + action_scale * a, joint_lower, joint_upper)
     base  = the default pose (task.action_mode absolute) | qj_hat[t+1], the reference's next joints (residual)
 
-One copy for every user of it: the training task's numpy step (envs/tasks/imitation.py), its numba kernel
+One copy for every user of it: the tests' numpy oracle of the task (tests/oracle/imitation.py), the task's numba kernel
 (envs/kernels.py compiles :func:`joint_targets`), the evaluation's torques and the controller runtime
 (platform/deploy/controller.py). numpy only, so the runtime imports it without the training stack.
 """

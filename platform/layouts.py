@@ -185,7 +185,7 @@ MEASUREMENT = Layout("measurement", [
 #: velocities
 TARGET = Layout("target", [*X_REF.fields, Field("dqj_hat", 12, "reference joint velocities (rad/s)")])
 
-#: the env kernels' column table (envs/tasks/compiled.py builds it): where each quantity sits in MuJoCo's
+#: the env kernels' column table (envs/tasks/imitation.py builds it): where each quantity sits in MuJoCo's
 #: qpos / qvel / sensordata rows
 STATE_COLUMNS = Layout("state_columns", [
     Field("base_z", 1, "qpos: trunk height"),

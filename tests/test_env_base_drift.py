@@ -13,6 +13,7 @@ from envs.config import ConfigError, compose_config
 from envs.factory import make_env
 from platform import keys
 from platform.learning.checkpoint import _with_overrides
+from tests.oracle.imitation import oracle_env
 from tests.test_env_kernels import _assert_close_runs, _run
 
 LIMIT = 0.1
@@ -28,7 +29,7 @@ def _clips() -> list:
 def _standing_run(overrides: list[str], steps: int, kernels: bool = True) -> tuple[list[bool], list[np.ndarray]]:
     """One env on trot_once from frame 0, the robot holding the nominal pose: (terminated, trunk x, y) per step."""
     cfg = compose_config(["env.threads=1", "randomization=none", "task.init=start", *overrides])
-    env = make_env(cfg, _clips(), clip_weights=[0, 0, 0, 1], num_envs=1, seed=0, kernels=kernels)
+    env = (make_env if kernels else oracle_env)(cfg, _clips(), clip_weights=[0, 0, 0, 1], num_envs=1, seed=0)
     td = env.reset()
     done, xy = [], []
     for _ in range(steps):

@@ -1,4 +1,5 @@
-"""The compiled kernels (envs/kernels.py, envs/tasks/compiled.py) give what the numpy reference gives."""
+"""The compiled kernels (envs/kernels.py, the task of envs/tasks/imitation.py) give what the numpy oracle
+(tests/oracle/imitation.py) gives."""
 
 from __future__ import annotations
 
@@ -9,10 +10,10 @@ import torch
 from envs import demo_clips
 from envs.config import NoiseConfig, compose_config
 from envs.factory import make_env
-from envs.tasks.compiled import CompiledImitation
 from envs.tasks.imitation import Imitation
 from envs.transforms import add_observation_noise
 from platform import keys
+from tests.oracle.imitation import NumpyImitation, oracle_env
 
 FLOAT_RTOL = 1e-6
 
@@ -23,8 +24,9 @@ def _run(kernels: bool, overrides: list[str], actions: torch.Tensor, num_envs: i
     clips: the demo clips."""
     cfg = compose_config(["env.threads=1", *overrides])
     clips = demo_clips.demo_clips() if clips is None else clips
-    env = make_env(cfg, clips, clip_weights, num_envs=num_envs, seed=3, kernels=kernels)
-    assert isinstance(env.base_env.task, CompiledImitation) is kernels
+    build = make_env if kernels else oracle_env
+    env = build(cfg, clips, clip_weights, num_envs=num_envs, seed=3)
+    assert isinstance(env.base_env.task, NumpyImitation) is not kernels
     td = env.reset()
     out = [td.clone()]
     for a in actions:
@@ -90,8 +92,10 @@ def test_noise_kernel_equals_numpy_noise() -> None:
     assert np.abs(fast[:, 27:30] - obs[:, 27:30]).max() > 0.01  # and r_g was rotated
 
 
-def test_task_classes_share_the_protocol() -> None:
-    assert issubclass(CompiledImitation, Imitation)
+def test_the_oracle_is_the_task_with_its_per_step_math_replaced() -> None:
+    assert issubclass(NumpyImitation, Imitation)
+    replaced = {"initialize_episode", "before_step", "after_step", "get_observation", "get_reward", "get_termination"}
+    assert all(getattr(NumpyImitation, name) is not getattr(Imitation, name) for name in replaced)
 
 
 def test_physics_reset_envs_equals_the_separate_calls_bit_for_bit() -> None:
@@ -210,7 +214,7 @@ def test_the_envs_reward_and_flags_are_the_tasks_own_values_cast_to_float32() ->
         done_steps += bool(nxt[keys.DONE].any())
     assert done_steps >= 5
 
-    class Doubled(CompiledImitation):
+    class Doubled(Imitation):
         def get_reward(self, physics):  # noqa: ANN001, ANN202
             total, terms = super().get_reward(physics)
             return 2.0 * total, terms
@@ -219,6 +223,6 @@ def test_the_envs_reward_and_flags_are_the_tasks_own_values_cast_to_float32() ->
     task.__class__ = Doubled
     td.set(keys.ACTION, actions[0])
     step, _ = env.step_and_maybe_reset(td)
-    reward, _ = CompiledImitation.get_reward(task, physics)
+    reward, _ = Imitation.get_reward(task, physics)
     assert task.step_rows(physics) is None
     assert torch.equal(step["next", keys.REWARD], torch.from_numpy((2.0 * reward).astype(np.float32)[:, None]))

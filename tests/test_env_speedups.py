@@ -14,7 +14,7 @@ from envs.batched_env import _write_rows
 from envs.config import compose_config
 from envs.factory import make_env
 from envs.reference import build_clip_bank
-from envs.tasks.imitation import rotation_matrices
+from tests.oracle.imitation import rotation_matrices
 from platform.motion.rotations import gravity_in_trunk, velocity_in_yaw_frame, world_to_trunk
 from platform import keys
 from tests.test_env_contract import assert_same_runs

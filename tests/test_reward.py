@@ -17,7 +17,7 @@ import pytest
 
 from envs import rewards
 from envs.config import ConfigError, TaskConfig, compose_config, parse
-from envs.tasks.imitation import ReferenceTarget, RobotMeasurement
+from tests.oracle.imitation import ReferenceTarget, RobotMeasurement
 from platform import go1
 from tests.oracle import rewards as oracle
 

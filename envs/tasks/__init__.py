@@ -30,12 +30,16 @@ def register(name: str) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     return add
 
 
-def build_task(settings: EnvSettings, clips: Sequence[Clip], clip_weights: Sequence[float] | None, *, kernels: bool = True) -> Any:  # noqa: ANN401
-    """The registered task of ``settings.task.name`` over a clip bank of ``clips`` (``kernels``: its compiled
-    implementation, envs/kernels.py; False: the numpy reference)."""
+def build_task(settings: EnvSettings, clips: Sequence[Clip], clip_weights: Sequence[float] | None, *,
+               task_class: Callable[..., Any] | None = None) -> Any:  # noqa: ANN401
+    """The registered task of ``settings.task.name`` over a clip bank of ``clips``; ``task_class``: this constructor
+    instead, with the same arguments (the tests' numpy oracle, tests/oracle/imitation.py)."""
     weights = None if clip_weights is None else np.asarray(clip_weights, dtype=np.float64)
-    return make_task(settings.task.name, task=settings.task, reference=settings.reference,
-                     randomization=settings.randomization, bank=build_clip_bank(clips), clip_weights=weights, kernels=kernels)
+    arguments = {"task": settings.task, "reference": settings.reference, "randomization": settings.randomization,
+                 "bank": build_clip_bank(clips), "clip_weights": weights}
+    if task_class is not None:
+        return task_class(**arguments)
+    return make_task(settings.task.name, **arguments)
 
 
 def make_task(name: str, **arguments: Any) -> Any:  # noqa: ANN401 (each task states its own arguments)
@@ -45,4 +49,4 @@ def make_task(name: str, **arguments: Any) -> Any:  # noqa: ANN401 (each task st
     return TASKS[name](**arguments)
 
 
-from envs.tasks import compiled as _compiled  # noqa: E402,F401  (registers "imitation")
+from envs.tasks import imitation as _imitation  # noqa: E402,F401  (registers "imitation")

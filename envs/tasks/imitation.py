@@ -1,23 +1,30 @@
 """The imitation task (paper section 3.5), batched over B environments, dm_control's task protocol.
 
-One implementation serves both doors: the batched TorchRL env (envs/batched_env.py) and the
-single dm_control ``control.Environment`` (envs/dm_control_env.py, B = 1). All math is numpy,
-vectorized over B; no per-environment Python loop.
+One implementation serves both doors: the batched TorchRL env (envs/batched_env.py) and the single dm_control
+``control.Environment`` (envs/dm_control_env.py, B = 1). The per-step math (q_des, the measurement, the
+observation, the reward of envs/rewards.py, the termination) runs in compiled kernels (envs/kernels.py), one call
+over the B envs; the episode starts draw with numpy's Generator and write in two compiled calls. A numpy
+implementation of the same protocol is the oracle the tests compare against (tests/oracle/imitation.py).
 
 Protocol (as dm_control's ``base.Task``, with explicit env ids and random generator for batching):
 ``initialize_episode(physics, env_ids, rng)``, ``before_step(action, physics, rng) -> (q_des, wrench)``,
 ``after_step(physics, diverged)``, ``get_observation(physics)``, ``get_reward(physics)``,
-``get_termination(physics)``.
+``get_termination(physics)``. ``after_step`` computes everything a step outputs in one kernel call; the getters
+hand out its arrays (fresh every step).
 
 Timing: an episode starts at clip frame t0 (reference state initialization). The observation
 at clip time t holds the robot state and the reference frames t+1 .. t+N; the action moves
 the robot for 0.01 s, the clip time becomes t+1 and the reward compares the robot with x_ref[t+1]
 (keys.REFERENCE).
 
+The observation buffer: the kernel writes the robot state and the reference window straight into a
+(k, observation(pad_to).dim) float32 array, the layout of keys.OBSERVATION (platform/layouts.py), and
+``reference_window`` is a view of its window columns; :meth:`Imitation.assembled_observation` gives that buffer
+back, so that ReferenceWindow (envs/transforms.py) need not copy the window again.
+
 ``physics`` is anything with the BatchedPhysics surface used here: ``num_envs``, ``index``
 (envs.go1.robot.RobotIndex), ``qpos`` (B, nq), ``qvel`` (B, nv), ``sensordata`` (B, nsensordata),
-``set_state``, ``scale_body_masses``, ``scale_geom_sizes``, ``set_floor_friction``, ``scale_joint_damping``,
-``foot_contact()``, ``trunk_contact()``, ``nominal_floor_friction``.
+``set_state``, ``reset_envs``, ``scale_joint_damping``, ``nominal_floor_friction``.
 """
 
 from __future__ import annotations
@@ -26,120 +33,27 @@ import dataclasses
 
 import numpy as np
 
+from envs import kernels, rewards
 from envs.config import ConfigError, RandomizationConfig, ReferenceConfig, TaskConfig
-from platform import actions, go1
+from envs.reference import POLICY_FPS, ClipBank, normalize_weights, start_draws
+from envs.rewards import TERMS
 from envs.robot_state import DQ_J, OMEGA, Q_J, R_G, ROBOT_STATE_DIM  # noqa: F401 (importers read them here too)
-from envs.reference import POLICY_FPS, ClipBank, normalize_weights
-from envs.tasks.randomization import Pushes, sample_domain
-from envs.rewards import TERMS, compute_reward, pack
-from platform.layouts import MEASUREMENT, PRIVILEGED, ROBOT_STATE, TARGET, X_REF
-from platform.motion.clip import H_HAT, QJ_HAT, RG_HAT, X_REF_DIM
+from envs.tasks import register
+from envs.tasks.randomization import SCALE_BAND, Pushes, joint_damping_scales
+from platform import go1
+from platform.layouts import PRIVILEGED, ROBOT_STATE, STATE_COLUMNS, WINDOW, X_REF, observation
+from platform.motion.clip import X_REF_DIM
 
 PRIVILEGED_DIM = PRIVILEGED.dim  # the privileged state (keys.PRIVILEGED): platform/layouts.py PRIVILEGED
 
-
-@dataclasses.dataclass(frozen=True)
-class RobotMeasurement:
-    """What the task reads from the simulator after a policy step (B envs, float64).
-
-    q_j, dq_j: (B, 12) rad, rad/s; omega: (B, 3) trunk angular velocity, trunk frame, rad/s;
-    r_g: (B, 3) unit gravity direction, trunk frame; height: (B,) m (trunk origin z);
-    v: (B, 3) forward and lateral velocity in the yaw frame (m/s) and yaw rate (rad/s);
-    lin_vel_trunk: (B, 3) m/s, trunk frame; tau: (B, 12) N m, actuator torques at the last
-    physics substep; dtau: (B, 12) N m per policy step, the change of tau since the previous step;
-    foot_contact: (B, 4) bool; trunk_contact: (B,) bool.
-    """
-
-    q_j: np.ndarray
-    dq_j: np.ndarray
-    omega: np.ndarray
-    r_g: np.ndarray
-    height: np.ndarray
-    v: np.ndarray
-    lin_vel_trunk: np.ndarray
-    tau: np.ndarray
-    dtau: np.ndarray
-    foot_contact: np.ndarray
-    trunk_contact: np.ndarray
-
-    def rows(self) -> np.ndarray:
-        """(B, MEASUREMENT.dim) float64: the measurement rows the reward terms read (envs/rewards.py)."""
-        return MEASUREMENT.pack({name: getattr(self, name) for name in MEASUREMENT}, np.float64)
-
-
-@dataclasses.dataclass(frozen=True)
-class ReferenceTarget:
-    """The reference the reward compares against: x_ref (B, 19) and joint velocities dq_j_hat (B, 12) rad/s."""
-
-    x_ref: np.ndarray
-    dq_j_hat: np.ndarray
-
-    def rows(self) -> np.ndarray:
-        """(B, TARGET.dim) float64: the target rows the reward terms read."""
-        return TARGET.pack({**{name: self.x_ref[:, X_REF[name]] for name in X_REF}, "dqj_hat": self.dq_j_hat}, np.float64)
-
-
-def _quat_to_matrix_coefficients() -> np.ndarray:
-    """(16, 9) C such that R(q).ravel() = (q q^T).ravel() @ C + I.ravel() for a unit quaternion (w x y z)."""
-    c = np.zeros((4, 4, 3, 3))
-    w, x, y, z = range(4)
-    for (a, b), entries in {
-        (y, y): {(0, 0): -2, (2, 2): -2},
-        (z, z): {(0, 0): -2, (1, 1): -2},
-        (x, x): {(1, 1): -2, (2, 2): -2},
-        (x, y): {(0, 1): 2, (1, 0): 2},
-        (w, z): {(0, 1): -2, (1, 0): 2},
-        (x, z): {(0, 2): 2, (2, 0): 2},
-        (w, y): {(0, 2): 2, (2, 0): -2},
-        (y, z): {(1, 2): 2, (2, 1): 2},
-        (w, x): {(1, 2): -2, (2, 1): 2},
-    }.items():
-        for (i, j), value in entries.items():
-            c[a, b, i, j] = value
-    return c.reshape(16, 9)
-
-
-_QUAT_TO_MATRIX = _quat_to_matrix_coefficients()
-_EYE9 = np.eye(3).ravel()
-
-
-def rotation_matrices(quat: np.ndarray) -> np.ndarray:
-    """R(q) (B, 3, 3) of unit quaternions (B, 4) (w x y z), body to world: three numpy calls for all B."""
-    qq = np.einsum("bi,bj->bij", quat, quat).reshape(-1, 16)
-    return (np.matmul(qq, _QUAT_TO_MATRIX) + _EYE9).reshape(-1, 3, 3)
-
-
-def as_slice(index: np.ndarray) -> slice | np.ndarray:
-    """A contiguous ascending index array as a slice (a view instead of a gather), else unchanged."""
-    index = np.asarray(index)
-    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
-        return slice(int(index[0]), int(index[0]) + index.size)
-    return index
-
-
-@dataclasses.dataclass(frozen=True)
-class StateColumns:
-    """Where the task's quantities sit in qpos / qvel / sensordata (slices when contiguous)."""
-
-    base_z: int
-    quat: slice | np.ndarray
-    q_j: slice | np.ndarray
-    lin_vel: slice | np.ndarray
-    omega: slice | np.ndarray
-    dq_j: slice | np.ndarray
-    tau: slice | np.ndarray
-
-    @classmethod
-    def from_index(cls, index) -> StateColumns:  # noqa: ANN001 (RobotIndex)
-        return cls(
-            base_z=int(index.root_qpos[2]),
-            quat=as_slice(index.root_qpos[3:]),
-            q_j=as_slice(index.joint_qpos),
-            lin_vel=as_slice(index.root_qvel[:3]),
-            omega=as_slice(index.root_qvel[3:]),
-            dq_j=as_slice(index.joint_qvel),
-            tau=as_slice(index.torque),
-        )
+def _columns(index, touch: np.ndarray) -> np.ndarray:  # noqa: ANN001 (RobotIndex)
+    """The kernels' ``cols`` (STATE_COLUMNS.dim,) int64: each quantity's columns in qpos / qvel / sensordata."""
+    parts = {
+        "base_z": [index.root_qpos[2]], "quat": index.root_qpos[3:], "q_j": index.joint_qpos,
+        "lin_vel": index.root_qvel[:3], "omega": index.root_qvel[3:], "dq_j": index.joint_qvel, "tau": index.torque,
+        "touch": touch, "base_xy": index.root_qpos[:2],
+    }  # fmt: skip
+    return STATE_COLUMNS.pack({k: np.asarray(v, dtype=np.int64).reshape(1, -1) for k, v in parts.items()}, np.int64)[0]
 
 
 @dataclasses.dataclass
@@ -184,14 +98,11 @@ class Imitation:
         self.bank = bank
         self.clip_probs = normalize_weights(clip_weights, bank.num_clips)
         self.episode_steps = int(round(task.episode_seconds * POLICY_FPS))
-        self._reward_params, self._reward_at = pack(task.reward)  # eq. (1)'s weights and the terms' parameters
         self.diverged_count = 0
         self._drift_limits = base_drift_limits(task.termination.max_base_drift, bank)  # (C,) m, inf: off
         self.drift_limit = self._drift_limits  # what applies now (set_base_drift)
         self._state: EpisodeState | None = None
-        self._m: RobotMeasurement | None = None
         self._stale = False  # a partial reset happened since the last full measurement
-        self._target: ReferenceTarget | None = None  # reference at the current clip times (cache)
         self._diverged: np.ndarray | None = None
 
     # --- shapes (the env builds its specs from these) -------------------------------------------
@@ -239,50 +150,31 @@ class Imitation:
 
     # --- episode start --------------------------------------------------------------------------
     def bind(self, physics) -> None:  # noqa: ANN001 (BatchedPhysics-like)
-        """Allocate the per-env state for ``physics.num_envs`` environments."""
+        """Allocate the per-env state and the kernels' constants for ``physics.num_envs`` environments."""
         self._state = EpisodeState.zeros(physics.num_envs, physics.nominal_floor_friction)
         self._pushes = Pushes(self.randomization.push, physics.num_envs, 1.0 / POLICY_FPS)
         index = physics.index
         self._fixed_bodies = np.arange(index.nbody) == 0  # the world body
         self._fixed_geoms = np.arange(index.ngeom) == index.floor_geom
         self._diverged = np.zeros(physics.num_envs, dtype=bool)
-        self._cols = StateColumns.from_index(index)
         # touch columns of the 4 feet (joint order), then the trunk's: one comparison per measurement
         self._touch = np.concatenate([np.asarray(index.foot_touch).reshape(-1), np.asarray(index.trunk_touch).reshape(-1)])
-
-    def initialize_episode(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
-        """Reset env_ids (k,): sample the domain, a clip and a start frame, and set the robot there."""
-        s = self._state
-        self._randomize_domain(physics, env_ids, rng)
-        # exactly rng.choice(C, size=k, p=clip_probs) (numpy's own recipe: the same draws), without its checks
-        clips = self._clip_cdf.searchsorted(rng.random(env_ids.shape[0]), side="right")
-        s.clip_index[env_ids] = clips
-        s.clip_time[env_ids] = self.bank.sample_start(clips, rng, self.cfg.init == "random", self.cfg.init_start_prob)
-        s.step_count[env_ids] = 0
-        s.fresh[env_ids] = True
-        self._target = None
-        self._set_reference_state(physics, env_ids)
-        if self.randomization.push.enabled:
-            self._pushes.reset(env_ids, rng)
-        self._diverged[env_ids] = False
-        if env_ids.shape[0] == physics.num_envs:
-            self._m = self._measure(physics)
-        else:  # measured lazily: get_observation(physics, rows=env_ids) observes just these
-            self._stale = True
-
-    def _randomize_domain(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
-        cfg = self.randomization
-        sample = sample_domain(cfg, env_ids.shape[0], self._fixed_bodies, self._fixed_geoms, rng)
-        if cfg.size_std > 0:  # first: mj_setConst (after the masses) reads the geom sizes too
-            physics.scale_geom_sizes(env_ids, sample.size_scale)
-        if cfg.mass_std > 0:
-            physics.scale_body_masses(env_ids, sample.mass_scale)
-            self._state.trunk_mass_scale[env_ids] = sample.mass_scale[:, physics.index.trunk_body]
-        if sample.friction is not None:
-            physics.set_floor_friction(env_ids, sample.friction)
-            self._state.friction[env_ids] = sample.friction
-        if sample.damping_scale is not None:
-            physics.scale_joint_damping(env_ids, sample.damping_scale)
+        self._params = kernels.pack_params(self.cfg, self.episode_steps)
+        self._reward_params, self._reward_at = rewards.pack(self.cfg.reward)
+        self._ext, self._starts = self.bank.extended_frames(self.horizon)
+        self._assembled: list[tuple[np.ndarray, np.ndarray]] = []
+        self._col_array = _columns(index, self._touch)
+        self._reference_columns = tuple(
+            np.asarray(c, dtype=np.int64) for c in (index.root_qpos, index.joint_qpos, index.root_qvel, index.joint_qvel)
+        )
+        self._tau_prev = np.zeros((physics.num_envs, go1.NUM_JOINTS))
+        self._have_tau = False  # no torque measured yet: dtau = 0 for every env
+        self._all_rows = np.arange(physics.num_envs)
+        # a full batch of at least kernels.PARALLEL_MIN_ROWS envs is observed on the physics' T threads
+        # (envs/kernels.py observe_kernel_parallel; the MuJoCo pool is idle while it runs); smaller batches and a
+        # reset's few rows stay on the calling thread
+        self._parallel_threads = kernels.parallel_threads(getattr(physics, "threads", 1))
+        self._outputs: tuple[dict, np.ndarray, dict, np.ndarray, np.ndarray, tuple] | None = None
 
     def reference_state(self, clip_index: np.ndarray, clip_time: np.ndarray, nq: int, nv: int, index) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
         """Simulator state (qpos (k, nq), qvel (k, nv)) of the reference at (clip_index, clip_time) (k,).
@@ -307,160 +199,170 @@ class Imitation:
         s.origin_xy[env_ids] = self.bank.base_pos[self.bank.frame_index(s.clip_index[env_ids], s.clip_time[env_ids]), :2]
         physics.set_state(env_ids, qpos, qvel)
 
-    # --- stepping -----------------------------------------------------------------------------------
-    def next_reference_joints(self) -> np.ndarray:
-        """qj_hat at clip time t+1 (B, 12): the residual action's base."""
-        s = self._state
-        return self.bank.x_ref[self.bank.frame_index(s.clip_index, s.clip_time + 1), QJ_HAT].astype(np.float64)
-
+    # --- stepping -------------------------------------------------------------------------------
     def before_step(self, action: np.ndarray, physics, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:  # noqa: ANN001
-        """Map the action (B, 12) to q_des (B, 12) rad, clipped to the joint ranges, and the push wrench (B, 6) or None.
-
-        absolute: q_des = nominal pose + action_scale * a; residual: q_des = qj_hat[t+1] + action_scale * a.
-        """
-        next_joints = self.next_reference_joints() if self.cfg.action_mode == "residual" else None
-        base = actions.action_base(self.cfg.action_mode, go1.STAND_JOINTS, next_joints)
-        q_des = actions.joint_targets(base, action, self.cfg.action_scale, go1.JOINT_LOWER, go1.JOINT_UPPER)
-        wrench = self._pushes.step(rng) if self.randomization.push.enabled else None
+        """Map the action (B, 12) to q_des (B, 12) rad (platform/actions.py joint_targets: clipped to the joint
+        ranges) and the push wrench (B, 6) or None, in compiled calls."""
+        s, bank = self._state, self.bank
+        q_des = kernels.q_des_kernel(
+            np.ascontiguousarray(action, dtype=np.float64), go1.STAND_JOINTS, self.cfg.action_mode == "residual",
+            float(self.cfg.action_scale), go1.JOINT_LOWER, go1.JOINT_UPPER, s.clip_index, s.clip_time,
+            bank.offsets, bank.lengths, bank.loop, bank.x_ref,
+        )  # fmt: skip
+        wrench = self._pushes.step_compiled(rng) if self.randomization.push.enabled else None
         return q_des, wrench
 
     def after_step(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
-        """Advance the clip time; put diverged envs (B,) back on their reference (counted), then measure."""
-        prev_tau = None if self._m is None else self._m.tau
+        """Advance the clip time, put diverged envs back on their reference, then measure, observe, reward
+        and terminate every env in one kernel call (the getters return its arrays)."""
         self._advance(physics, diverged)
-        self._m = self._measure(physics, prev_tau=prev_tau)
+        self._outputs = self._observe(physics, self._all_rows, use_prev_tau=self._have_tau, with_reward=True)
+        self._have_tau = True
         self._state.fresh[:] = False
         self._stale = False
 
+    def initialize_episode(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
+        """Reset env_ids (k,): sample the domain, a clip and a start frame, and set the robot there (the draws,
+        then two compiled calls)."""
+        self._start_episodes(physics, env_ids, rng)
+        if env_ids.shape[0] == physics.num_envs:  # everyone measured afresh, dtau = 0
+            self._outputs = self._observe(physics, self._all_rows, use_prev_tau=False, with_reward=True)
+            self._have_tau = True
+            self._stale = False
+
     def _advance(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
-        """after_step's bookkeeping: clip time and step count + 1; diverged envs (B,) back on their reference (counted)."""
+        """after_step's bookkeeping: clip time and step count + 1 and the divergence count in one compiled call;
+        diverged envs (B,) back on their reference (counted)."""
         s = self._state
-        s.clip_time += 1
-        s.step_count += 1
-        self._target = None
         self._diverged = diverged
-        bad = np.flatnonzero(diverged)
-        if bad.size:
+        if kernels.advance_kernel(s.clip_time, s.step_count, diverged):
+            bad = np.flatnonzero(diverged)
             self.diverged_count += int(bad.size)
             self._set_reference_state(physics, bad)
 
-    def _measure(self, physics, prev_tau: np.ndarray | None = None, rows: np.ndarray | None = None) -> RobotMeasurement:  # noqa: ANN001
-        """Read the robot (all B envs, or ``rows`` (k,)); dtau = tau - prev_tau, 0 where fresh or prev_tau is None.
+    def _start_episodes(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
+        """Start episodes on envs env_ids (k,) of a BatchedPhysics: the draws, then the two kernels."""
+        cfg, s, bank, index, k = self.randomization, self._state, self.bank, physics.index, env_ids.shape[0]
+        empty = np.zeros((0, 0))
+        # the draws of envs/tasks/randomization.py sample_domain, the clip choice, ClipBank.sample_start, in that order
+        mass_normal = rng.standard_normal((k, index.nbody)) if cfg.mass_std > 0 else empty
+        size_normal = rng.standard_normal((k, index.ngeom)) if cfg.size_std > 0 else empty
+        friction = rng.uniform(cfg.friction[0], cfg.friction[1], size=k) if cfg.friction is not None else np.zeros(0)
+        damping = joint_damping_scales(cfg, k, rng)
+        u_clip = rng.random(k)
+        u_start = start_draws(rng, k, self.cfg.init_start_prob) if self.cfg.init == "random" else np.zeros(0)
+        mass_scale, size_scale = np.empty((k, index.nbody)), np.empty((k, index.ngeom))
+        qpos, qvel = np.empty((k, index.nq)), np.empty((k, index.nv))
+        kernels.episode_start_kernel(
+            np.asarray(env_ids, dtype=np.int64), mass_normal, float(cfg.mass_std), self._fixed_bodies,
+            size_normal, float(cfg.size_std), self._fixed_geoms, SCALE_BAND[0], SCALE_BAND[1],
+            friction, u_clip, self._clip_cdf, u_start,
+            s.clip_index, s.clip_time, s.step_count, s.fresh, s.friction, s.trunk_mass_scale, int(index.trunk_body), s.origin_xy,
+            bank.offsets, bank.lengths, bank.loop, bank.start_span, bank.base_pos, bank.base_quat, bank.joint_pos,
+            bank.base_lin_vel, bank.base_ang_vel, bank.joint_vel, *self._reference_columns,
+            mass_scale, size_scale, qpos, qvel,
+        )  # fmt: skip
+        physics.reset_envs(
+            env_ids, qpos, qvel,
+            mass_scale=mass_scale if cfg.mass_std > 0 else None,
+            size_scale=size_scale if cfg.size_std > 0 else None,
+            friction=friction if cfg.friction is not None else None,
+            damping_scale=damping,
+        )  # fmt: skip
+        if self.randomization.push.enabled:
+            self._pushes.reset_compiled(env_ids, rng)
+        self._diverged[env_ids] = False
+        self._stale = True
 
-        One copy of each state array (the physics' live views change on the next reset), and one
-        rotation matrix per env for r_g, the trunk-frame velocity and the yaw-frame velocity
-        (the same quantities as :func:`gravity_in_trunk`, :func:`world_to_trunk` and
-        :func:`velocity_in_yaw_frame`, in fewer numpy calls).
-        """
-        col = self._cols
-        if rows is None:
-            qpos, qvel, sensors = physics.qpos.copy(), physics.qvel.copy(), physics.sensordata
-        else:
-            qpos, qvel, sensors = physics.qpos[rows], physics.qvel[rows], physics.sensordata[rows]
-        lin_vel, omega = qvel[:, col.lin_vel], qvel[:, col.omega]
-        tau = sensors[:, col.tau].copy()
-        if prev_tau is None:
-            dtau = np.zeros_like(tau)
-        else:
-            dtau = tau - prev_tau
-            dtau[self._state.fresh] = 0.0
-        touch = sensors[:, self._touch] > 0.0
-        rot = rotation_matrices(qpos[:, col.quat])
-        r_g = -rot[:, 2]
-        hx, hy = rot[:, 0, 0], rot[:, 1, 0]  # heading: the horizontal part of the trunk x axis
-        norm = np.maximum(np.hypot(hx, hy), 1e-12)  # 0 only with the trunk x axis vertical
-        c, s = hx / norm, hy / norm
-        vx, vy = lin_vel[:, 0], lin_vel[:, 1]
-        v = np.stack([c * vx + s * vy, c * vy - s * vx, np.einsum("bi,bi->b", rot[:, 2], omega)], axis=-1)
-        return RobotMeasurement(
-            q_j=qpos[:, col.q_j],
-            dq_j=qvel[:, col.dq_j],
-            omega=omega,
-            r_g=r_g,
-            height=qpos[:, col.base_z],
-            v=v,
-            lin_vel_trunk=np.einsum("bji,bj->bi", rot, lin_vel),
-            tau=tau,
-            dtau=dtau,
-            foot_contact=touch[:, :4],
-            trunk_contact=touch[:, 4],
-        )
-
-    # --- outputs ----------------------------------------------------------------------------------------
-    def _frames(self) -> tuple[np.ndarray, np.ndarray]:
-        """(local clip time, global frame) (B,) of every env at its current clip time (cached per step)."""
-        if self._target is None:
-            s = self._state
-            local = self.bank.local_time(s.clip_index, s.clip_time)
-            g = self.bank.offsets[s.clip_index] + local
-            self._target = ReferenceTarget(self.bank.x_ref[g].astype(np.float64), self.bank.joint_vel[g])
-            self._local_frame = local, g
-        return self._local_frame
-
-    def target(self) -> ReferenceTarget:
-        """The reference at the current clip time: x_ref (B, 19) and dq_j_hat (B, 12) (cached per step)."""
-        self._frames()
-        return self._target
-
-    def get_observation(self, physics, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:  # noqa: ANN001
-        """All per-step outputs (see :meth:`observation_shapes`), numpy, batch first.
-
-        rows: observe only these envs (k,) (each entry then has k rows), e.g. the envs just reset.
-        """
-        st, bank = self._state, self.bank
-        if rows is None:
-            if self._stale:  # after a partial reset, observing everyone: re-measure
-                self._m, self._stale = self._measure(physics), False
-            m, (local, g) = self._m, self._frames()
-            clip_index, clip_time, step_count = st.clip_index.copy(), st.clip_time.copy(), st.step_count.copy()
-            friction, mass_scale, diverged = st.friction, st.trunk_mass_scale, self._diverged.copy()
-        else:
-            m = self._measure(physics, rows=rows)
-            clip_index, clip_time, step_count = st.clip_index[rows], st.clip_time[rows], st.step_count[rows]
-            friction, mass_scale, diverged = st.friction[rows], st.trunk_mass_scale[rows], self._diverged[rows]
-            local = bank.local_time(clip_index, clip_time)
-            g = bank.offsets[clip_index] + local
-        return {
-            "robot_state": ROBOT_STATE.pack({"q_j": m.q_j, "dq_j": m.dq_j, "omega": m.omega, "r_g": m.r_g}),
-            "reference_window": bank.window_at(clip_index, local, self.horizon),
-            "privileged": PRIVILEGED.pack({"lin_vel_trunk": m.lin_vel_trunk, "height": m.height, "friction": friction,
-                                           "trunk_mass_scale": mass_scale, "foot_contact": m.foot_contact}),
-            "reference": bank.x_ref[g],
-            "base_velocity": m.v.astype(np.float32),
-            "foot_contact": m.foot_contact,
-            "clip_index": clip_index,
-            "clip_time": clip_time,
-            "skill_index": bank.skill_index[clip_index],
-            "step_count": step_count[:, None],
-            "diverged": diverged[:, None],
+    def _observe(self, physics, rows: np.ndarray, *, use_prev_tau: bool, with_reward: bool) -> tuple:  # noqa: ANN001
+        """One kernel call for envs ``rows`` (k,): (observation dict, total (k,), terms {name: (k,)},
+        terminated (k,), truncated (k,)); the last four are only filled ``with_reward``."""
+        k, s, bank = rows.shape[0], self._state, self.bank
+        f32 = np.float32
+        obs = {
+            "robot_state": np.empty((k, ROBOT_STATE.dim), f32),
+            "privileged": np.empty((k, PRIVILEGED.dim), f32),
+            "reference": np.empty((k, X_REF.dim), f32),
+            "base_velocity": np.empty((k, 3), f32),
+            "foot_contact": np.empty((k, 4), np.bool_),
+            "clip_index": np.empty(k, np.int64),
+            "clip_time": np.empty(k, np.int64),
+            "skill_index": np.empty(k, np.int64),
+            "step_count": np.empty((k, 1), np.int64),
+            "diverged": np.empty((k, 1), np.bool_),
         }
+        layout = observation(self.pad_to)
+        buffer = np.empty((k, layout.dim), f32)
+        terms, total = np.empty((kernels.NUM_TERMS, k)), np.empty(k)
+        # the env's (k, 1) outputs: total + terms as float32, and terminated / truncated / done
+        out32, flags = np.empty((1 + kernels.NUM_TERMS, k, 1), f32), np.empty((3, k, 1), np.bool_)
+        terminated, truncated = flags[0, :, 0], flags[1, :, 0]
+        kernel, lead = kernels.observe_kernel, (rows,)
+        if self._parallel_threads > 1 and k >= kernels.PARALLEL_MIN_ROWS:
+            kernels.use_threads(self._parallel_threads)
+            kernel, lead = kernels.observe_kernel_parallel, (rows, self._parallel_threads)
+        kernel(
+            *lead, physics.qpos, physics.qvel, physics.sensordata, self._col_array,
+            self._tau_prev, s.fresh, use_prev_tau, with_reward, self._diverged,
+            s.clip_index, s.clip_time, s.step_count, s.friction, s.trunk_mass_scale,
+            bank.offsets, bank.lengths, bank.loop, bank.skill_index,
+            bank.x_ref, bank.joint_vel, self._ext, self._starts, self.horizon,
+            self._params, self._reward_params, self._reward_at, self.drift_limit, bank.base_pos, s.origin_xy, with_reward,
+            obs["robot_state"], buffer, obs["privileged"], obs["reference"], obs["base_velocity"], obs["foot_contact"],
+            obs["clip_index"], obs["clip_time"], obs["skill_index"], obs["step_count"], obs["diverged"],
+            terms, total, terminated, truncated, flags[2, :, 0], out32[:, :, 0],
+        )  # fmt: skip
+        at = layout.offset(WINDOW)
+        window = buffer[:, at : at + X_REF.dim * self.horizon].reshape(k, self.horizon, X_REF.dim)
+        obs = {"robot_state": obs.pop("robot_state"), "reference_window": window, **obs}  # observation_shapes' order
+        self._assembled = [*self._assembled[-1:], (window, buffer)]
+        return obs, total, dict(zip(TERMS, terms)), terminated, truncated, (out32, flags)
 
-    def get_reward(self, physics) -> tuple[np.ndarray, dict[str, np.ndarray]]:  # noqa: ANN001, ARG002
-        """Eq. (1) total (B,) and each term (B,); 0 for envs that diverged this step."""
-        return compute_reward(self._m.rows(), self.target().rows(), self._reward_params, self._reward_at, ~self._diverged)
+    def assembled_observation(self, window: np.ndarray) -> np.ndarray | None:
+        """The (k, observation(pad_to).dim) float32 buffer of one of the last two observations whose
+        ``reference_window`` is ``window`` (the same object): that observation's robot state and window, zeros
+        after the window's N frames (keys.OBSERVATION's layout); None otherwise. Given
+        once: a second call for the same window gets None (each buffer is one output's, noised in place)."""
+        for i, (view, buffer) in enumerate(self._assembled):
+            if view is window:
+                del self._assembled[i]
+                return buffer
+        return None
 
-    def get_termination(self, physics) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001, ARG002
+    # --- outputs ----------------------------------------------------------------------------------
+    def get_observation(self, physics, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:  # noqa: ANN001
+        """All per-step outputs (see :meth:`observation_shapes`), numpy, batch first: the last step's (all envs),
+        or envs ``rows`` (k,) observed now (each entry then has k rows), e.g. the envs just reset."""
+        if rows is not None:
+            return self._observe(physics, np.asarray(rows, dtype=np.int64), use_prev_tau=False, with_reward=False)[0]
+        if self._stale or self._outputs is None:  # after a partial reset, observing everyone: re-measure
+            self._outputs = self._observe(physics, self._all_rows, use_prev_tau=False, with_reward=True)
+            self._have_tau, self._stale = True, False
+        return dict(self._outputs[0])
+
+    def get_reward(self, physics) -> tuple[np.ndarray, dict[str, np.ndarray]]:  # noqa: ANN001
+        """Eq. (1) total (B,) and each term (B,) (envs/rewards.py), 0 for envs that diverged this step."""
+        if self._outputs is None:
+            self.get_observation(physics)
+        return self._outputs[1], dict(self._outputs[2])
+
+    def get_termination(self, physics) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
         """(terminated (B,), truncated (B,)) bool: falls, drift or divergence; time limit or clip end."""
-        c, m, s = self.cfg.termination, self._m, self._state
-        x_ref = self.target().x_ref
-        fall = (m.height < c.min_height) | (-m.r_g[:, 2] < np.cos(c.max_tilt))
-        if c.trunk_contact:
-            fall |= m.trunk_contact
-        joint_err, posture_err = m.q_j - x_ref[:, QJ_HAT], m.r_g - x_ref[:, RG_HAT]
-        drift = (
-            (np.abs(m.height - x_ref[:, H_HAT.start]) > c.max_height_error)
-            | (np.einsum("bi,bi->b", posture_err, posture_err) > c.max_posture_error**2)  # |error| > max
-            | (np.einsum("bi,bi->b", joint_err, joint_err) > joint_err.shape[1] * c.max_joint_error**2)  # rms > max
-        )
-        limited = np.isfinite(self.drift_limit[s.clip_index])
-        if limited.any():  # the trunk's horizontal drift from the reference, both from the episode's origin
-            _, g = self._frames()
-            away = physics.qpos[:, physics.index.root_qpos[:2]] - (self.bank.base_pos[g, :2] - s.origin_xy)
-            drift |= limited & (np.einsum("bi,bi->b", away, away) > self.drift_limit[s.clip_index] ** 2)
-        terminated = fall | drift | self._diverged
-        clip_end = ~self.bank.loop[s.clip_index] & (s.clip_time >= self.bank.last_frame(s.clip_index))
-        truncated = (s.step_count >= self.episode_steps) | clip_end
-        return terminated, truncated
+        if self._outputs is None:
+            self.get_observation(physics)
+        return self._outputs[3], self._outputs[4]
+
+    def step_rows(self, physics) -> tuple[np.ndarray, np.ndarray] | None:  # noqa: ANN001
+        """The last step's outputs as the env emits them: (rewards (6, B, 1) float32: get_reward's total, then
+        its terms in ``reward_terms`` order, each cast to float32; flags (3, B, 1) bool: terminated,
+        truncated, done), written by the observe kernel, so the env makes no casts. None on a subclass that
+        overrides get_reward or get_termination: the env then casts what those return."""
+        cls = type(self)
+        if cls.get_reward is not Imitation.get_reward or cls.get_termination is not Imitation.get_termination:
+            return None
+        if self._outputs is None:
+            self.get_observation(physics)
+        return self._outputs[5]
 
 
 def base_drift_limits(max_base_drift: dict[str, float] | None, bank: ClipBank) -> np.ndarray:
@@ -479,3 +381,16 @@ def base_drift_limits(max_base_drift: dict[str, float] | None, bank: ClipBank) -
                               "limit is for non-looping clips (kick, jump) only")
         limits[clips] = float(limit)
     return limits
+
+
+@register("imitation")
+def imitation(
+    *,
+    task: TaskConfig,
+    reference: ReferenceConfig,
+    randomization: RandomizationConfig,
+    bank: ClipBank,
+    clip_weights: np.ndarray | None = None,
+) -> Imitation:
+    """The paper's imitation task (its variants: task.init, task.action_mode, ...)."""
+    return Imitation(task=task, reference=reference, randomization=randomization, bank=bank, clip_weights=clip_weights)

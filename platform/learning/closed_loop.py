@@ -78,8 +78,7 @@ def _long_enough(loaded: Any, reference: Clip) -> Any:
     """The run with its time limit (task.episode_seconds) raised to cover the whole reference,
     so that the episode ends at the reference's end (truncated), not at the training time limit."""
     cfg = OmegaConf.create(OmegaConf.to_container(loaded.cfg, resolve=True))
-    if "task" in cfg and cfg.task is not None:
-        cfg.task.episode_seconds = max(float(cfg.task.get("episode_seconds", 0.0)), reference.duration + 1.0)
+    cfg.task.episode_seconds = max(float(cfg.task.episode_seconds), reference.duration + 1.0)
     return dataclasses.replace(loaded, cfg=cfg)
 
 

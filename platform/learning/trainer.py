@@ -121,8 +121,8 @@ class Trainer:
         self.tr, self.mcfg, self.acfg = self.typed["trainer"], self.typed["model"], self.typed["algo"]
         self.seed = int(cfg.seed)
         self.env_factory = env_factory or default_env_factory
-        self.collect_threads = int(self.tr.torch_threads or cfg.env.get("threads", 1) or 1)
-        self.update_threads = int(self.tr.update_threads or cfg.env.get("threads", 1) or 1)
+        self.collect_threads = int(self.tr.torch_threads or cfg.env.threads)  # 0 / null: env.threads (checked >= 1)
+        self.update_threads = int(self.tr.update_threads or cfg.env.threads)
         torch.set_num_threads(self.collect_threads)
         self._seed_all(self.seed)
         all_clips = list(clips) if clips is not None else load_training_clips(cfg)
@@ -551,7 +551,7 @@ def plan_training(cfg: DictConfig, run_dir: Path, overrides: Sequence[str], anno
         stored = resuming.stored_config(run_dir, warn=announce)
         cfg = resuming.resumed_config(run_dir, stored, cfg, resuming.override_keys(overrides))
     elif ckpt.list_checkpoints(run_dir):
-        if not cfg.trainer.get("auto_resume", True):
+        if not cfg.trainer.auto_resume:
             raise ConfigError(f"{run_dir} already holds checkpoints and trainer.auto_resume=false: "
                               "pass resume=<run_dir> or another hydra.run.dir")
         stored = resuming.stored_config(run_dir, warn=announce)

@@ -1,18 +1,21 @@
 """The numpy oracle of the reward: eq. (1)-(6) of the paper written over batches, the formulas the row functions of
 envs/rewards.py must reproduce (tests/test_reward.py compares them on random inputs and on hand-worked numbers).
 
-Every term maps a batch of measurements (envs/tasks/imitation.py RobotMeasurement) and reference targets
+Every term maps a batch of measurements (tests/oracle/imitation.py RobotMeasurement) and reference targets
 (ReferenceTarget) to (B,) values in [0, 1]; ``c`` is one term's entry of ``task.reward`` ({weight, parameters}).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from envs.tasks.imitation import ReferenceTarget, RobotMeasurement
 from platform.layouts import X_REF
+
+if TYPE_CHECKING:
+    from tests.oracle.imitation import ReferenceTarget, RobotMeasurement
 
 
 def _sq(err: np.ndarray) -> np.ndarray:
