@@ -28,7 +28,7 @@ from torchrl.envs import EnvBase, InitTracker, StepCounter, TensorDictPrimer, Tr
 from torchrl.envs.transforms import Compose, Transform
 from torchrl.envs.utils import _replace_last
 
-from envs.transforms import ObservationNoise, ReferenceWindow, add_observation_noise, assemble_observation
+from envs.transforms import ObservationNoise, ReferenceWindow, assemble_observation
 from platform.go1 import NUM_JOINTS
 from envs.transforms import mark_assembled
 from platform import keys
@@ -682,12 +682,10 @@ def _fused_step_of(transform: Transform, env: TransformedEnv) -> Callable[[Tenso
                 del nxt[keys.REFERENCE_WINDOW]
 
         return window
-    if type(transform) is ObservationNoise:
+    if isinstance(transform, ObservationNoise):  # a subclass changes only ``noised`` (the tests' numpy oracle)
 
         def noise(root: TensorDictBase, nxt: dict) -> None:  # noqa: ARG001
-            nxt[keys.OBSERVATION] = add_observation_noise(
-                nxt[keys.OBSERVATION], transform.noise, transform.generator, in_place=transform.in_place, kernels=transform.kernels
-            )
+            nxt[keys.OBSERVATION] = transform.noised(nxt[keys.OBSERVATION], transform.in_place)
 
         return noise
     if type(transform) is InitTracker and list(transform.reset_keys) == ["_reset"]:

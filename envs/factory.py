@@ -32,7 +32,6 @@ def make_env(
     *,
     num_envs: int | None = None,
     seed: int | None = None,
-    kernels: bool = True,
     task_class: Callable[..., Any] | None = None,
 ) -> ImitationTransformedEnv:
     """The batched imitation env (TorchRL, batch_size [B]) with its transforms.
@@ -43,8 +42,6 @@ def make_env(
         clip_weights: per-clip sampling weights (C,) for the reset distribution; None: uniform.
         num_envs: B, overriding cfg.env.num_envs.
         seed: seed of the env's generators, overriding cfg.seed.
-        kernels: the observation noise's compiled kernel (envs/kernels.py, the default); False: its numpy
-            implementation, the reference.
         task_class: the task's constructor instead of the registered task of ``task.name`` (the tests pass their
             numpy oracle, tests/oracle/imitation.py).
     """
@@ -58,5 +55,5 @@ def make_env(
     base = ImitationEnv(physics, task, seed=seed)
     transforms = [ReferenceWindow(settings.reference.horizon, settings.reference.pad_to, settings.reference.keep_window)]
     if has_noise(settings.randomization.noise):
-        transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator, in_place=True, kernels=kernels))
+        transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator, in_place=True))
     return ImitationTransformedEnv(base, Compose(*transforms), step_threads=settings.env.torch_threads)

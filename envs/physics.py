@@ -161,8 +161,6 @@ class BatchedPhysics:
         self._act = slice(None) if np.array_equal(act, np.arange(self.index.nu)) else act
         self._actuator_ids = np.asarray(act, dtype=np.int64)
         self._no_wrench = np.zeros((self.num_envs, 6))
-        #: the per-step writes and flags in compiled calls (envs/kernels.py); False: numpy (the reference)
-        self.compiled = True
         self._joint_qpos_ids = np.asarray(self.index.joint_qpos, dtype=np.int64)
 
     def _expand_randomized_fields(self) -> None:
@@ -229,8 +227,6 @@ class BatchedPhysics:
             or the state holds NaN/inf. Those envs are left for the caller to reset (set_state).
         """
         b = self._batch
-        if not self.compiled:  # the numpy reference
-            return self._step_numpy(q_des, xfrc_trunk)
         q_des = _rows(q_des, (self.num_envs, self.index.nu))
         push = 1 if xfrc_trunk is not None else (2 if self._pushing else 0)
         wrench = _rows(xfrc_trunk, (self.num_envs, 6)) if push == 1 else self._no_wrench
@@ -242,31 +238,6 @@ class BatchedPhysics:
         except batch.SimulationError as error:  # those envs kept their previous state
             failed[error.ids] = True
         return divergence_kernel(b.warning, _WARNING_NUMBER, self._warnings_seen, failed, self._qpos, self._qvel)
-
-    def _step_numpy(self, q_des: np.ndarray, xfrc_trunk: np.ndarray | None) -> np.ndarray:
-        """:meth:`step` in numpy (the reference of its compiled writes and flags)."""
-        b = self._batch
-        self._ctrl[:, self._act] = q_des
-        if xfrc_trunk is not None:
-            self._xfrc[:, self.index.trunk_body] = xfrc_trunk
-            self._pushing = True
-        elif self._pushing:
-            self._xfrc[:, self.index.trunk_body] = 0.0
-            self._pushing = False
-        failed = np.zeros(self.num_envs, dtype=bool)
-        try:
-            b.step(None, self.substeps, self._stage)
-        except batch.SimulationError as error:  # those envs kept their previous state
-            failed[error.ids] = True
-        warnings = b.warning[:, :, _WARNING_NUMBER].sum(axis=1)
-        diverged = warnings > self._warnings_seen
-        self._warnings_seen[:] = warnings
-        diverged |= failed
-        # NaN/inf anywhere in an env's state makes its sum non-finite (so does a sum past 1e308);
-        # one total first: the per-env sums only when it is not finite (the same flags, fewer calls)
-        if not np.isfinite(self._qpos.sum() + self._qvel.sum()):
-            diverged |= ~np.isfinite(self._qpos.sum(axis=1) + self._qvel.sum(axis=1))
-        return diverged
 
     def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray) -> None:
         """Reset envs ``env_ids`` (k,) to the state qpos (k, nq), qvel (k, nv), then mj_forward.

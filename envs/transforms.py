@@ -68,23 +68,6 @@ def assemble_observation(
     return (observation[:, win].view(b, pad_to, X_REF_DIM) if with_window else None), observation
 
 
-_CROSS_A = np.array([1, 2, 0])  # (a x b)_i = a_{i+1} b_{i+2} - a_{i+2} b_{i+1}
-_CROSS_B = np.array([2, 0, 1])
-
-
-def _rotate(v: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
-    """Rotate vectors v (B, 3) by rotation vectors (B, 3) (Rodrigues), numpy.
-
-    v cos(a) + (k x v) sin(a) + k (k . v)(1 - cos(a)), k the unit axis and a the angle.
-    """
-    angle = np.sqrt(np.einsum("bi,bi->b", rotvec, rotvec))[:, None]
-    axis = rotvec / np.maximum(angle, 1e-12)
-    cos = np.cos(angle)
-    cross = axis[:, _CROSS_A] * v[:, _CROSS_B] - axis[:, _CROSS_B] * v[:, _CROSS_A]
-    dot = np.einsum("bi,bi->b", axis, v)[:, None]
-    return v * cos + cross * np.sin(angle) + axis * (dot * (1.0 - cos))
-
-
 def _noise_std(noise: NoiseConfig) -> np.ndarray:
     """Per-column standard deviations (30,) over the robot state: q_j, dq_j, omega, then r_g's rotation vector."""
     std = np.empty(ROBOT_STATE_DIM)
@@ -92,7 +75,7 @@ def _noise_std(noise: NoiseConfig) -> np.ndarray:
     return std
 
 
-def _noise_scale(noise: NoiseConfig) -> np.ndarray:
+def noise_scale(noise: NoiseConfig) -> np.ndarray:
     """:func:`_noise_std` as float32 (the draw's dtype), built once per noise setting."""
     key = (noise.joint_pos, noise.joint_vel, noise.angular_velocity, noise.posture)
     if key not in _NOISE_SCALES:
@@ -104,29 +87,20 @@ _NOISE_SCALES: dict[tuple[float, ...], np.ndarray] = {}
 
 
 def add_observation_noise(
-    observation: torch.Tensor, noise: NoiseConfig, generator: torch.Generator, *, in_place: bool = False, kernels: bool = True
+    observation: torch.Tensor, noise: NoiseConfig, generator: torch.Generator, *, in_place: bool = False
 ) -> torch.Tensor:
     """A noisy copy of observation (B, D >= 30) (CPU): Table 2's sensor noises on the robot state.
 
     q_j += N(0, joint_pos^2), dq_j += N(0, joint_vel^2), trunk angular velocity += N(0, angular_velocity^2);
     r_g is rotated by a rotation vector with i.i.d. N(0, posture^2) components (trunk frame) and
     renormalized, so it stays a unit vector and its angle error is the posture noise. One torch
-    draw of (B, 30) standard normals per call (seeded by ``generator``); the arithmetic is numpy
-    (single-threaded, see :func:`assemble_observation`). ``in_place``: write into ``observation``
-    (a buffer nothing else holds) instead of a copy. ``kernels``: the arithmetic in one compiled call
-    (envs/kernels.py noise_kernel; the same draw), else numpy (the reference).
+    draw of (B, 30) standard normals per call (seeded by ``generator``); the arithmetic is one compiled call
+    (envs/kernels.py noise_kernel; its numpy oracle: tests/oracle/noise.py). ``in_place``: write into
+    ``observation`` (a buffer nothing else holds) instead of a copy.
     """
     out = observation.numpy() if in_place else observation.numpy().copy()
     draw = torch.randn((out.shape[0], ROBOT_STATE_DIM), generator=generator).numpy()
-    if kernels:
-        noise_kernel(out, draw, _noise_scale(noise), noise.posture > 0)
-        return torch.from_numpy(out)
-    draw *= _noise_scale(noise)
-    for field in (Q_J, DQ_J, OMEGA):  # additive noise; r_g is rotated below
-        out[:, field] += draw[:, field]
-    if noise.posture > 0:
-        r_g = _rotate(out[:, R_G].astype(np.float64), draw[:, R_G].astype(np.float64))
-        out[:, R_G] = r_g / np.maximum(np.sqrt(np.einsum("bi,bi->b", r_g, r_g)), 1e-12)[:, None]
+    noise_kernel(out, draw, noise_scale(noise), noise.posture > 0)
     return torch.from_numpy(out)
 
 
@@ -192,21 +166,23 @@ class ReferenceWindow(Transform):
 class ObservationNoise(Transform):
     """Table 2's observation noise on the robot-state part of keys.OBSERVATION (in place of the key).
 
-    ``generator`` is the env's ``torch_generator`` (reseeded by ``env.set_seed``). ``kernels``: the compiled
-    noise arithmetic (the default), else numpy. ``in_place``:
+    ``generator`` is the env's ``torch_generator`` (reseeded by ``env.set_seed``). ``in_place``:
     noise the step's observation in its own buffer, for use right after ReferenceWindow, whose
     observation is a fresh buffer every call (make_env composes them so; saves a (B, 638) copy).
     """
 
-    def __init__(self, noise: NoiseConfig, generator: torch.Generator, *, in_place: bool = False, kernels: bool = True) -> None:
+    def __init__(self, noise: NoiseConfig, generator: torch.Generator, *, in_place: bool = False) -> None:
         super().__init__(in_keys=[keys.OBSERVATION], out_keys=[keys.OBSERVATION])
         self.noise = noise
         self.generator = generator
         self.in_place = in_place
-        self.kernels = kernels
+
+    def noised(self, observation: torch.Tensor, in_place: bool) -> torch.Tensor:
+        """:func:`add_observation_noise` with this transform's noise and generator (every path noises here)."""
+        return add_observation_noise(observation, self.noise, self.generator, in_place=in_place)
 
     def _apply_transform(self, observation: torch.Tensor) -> torch.Tensor:
-        return add_observation_noise(observation, self.noise, self.generator, in_place=self.in_place, kernels=self.kernels)
+        return self.noised(observation, self.in_place)
 
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         """Transform._call for the one key, without its generic key loop."""
@@ -220,16 +196,14 @@ class ObservationNoise(Transform):
             return self._call(tensordict_reset)
         ids = reset.reshape(-1).nonzero().squeeze(-1)
         observation = tensordict_reset.get(keys.OBSERVATION).clone()
-        observation[ids] = add_observation_noise(observation[ids], self.noise, self.generator, kernels=self.kernels)
+        observation[ids] = self.noised(observation[ids], False)
         tensordict_reset.set(keys.OBSERVATION, observation)
         return tensordict_reset
 
     def reset_rows(self, rows: dict) -> dict:
         """Noise just the k reset rows (a flat dict {key: (k, ...) tensor}, or a TensorDict): the same
         (k, 30) draw as :meth:`_reset` makes."""
-        rows[keys.OBSERVATION] = add_observation_noise(
-            rows[keys.OBSERVATION], self.noise, self.generator, in_place=self.in_place, kernels=self.kernels
-        )
+        rows[keys.OBSERVATION] = self.noised(rows[keys.OBSERVATION], self.in_place)
         return rows
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:

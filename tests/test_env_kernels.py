@@ -14,6 +14,8 @@ from envs.tasks.imitation import Imitation
 from envs.transforms import add_observation_noise
 from platform import keys
 from tests.oracle.imitation import NumpyImitation, oracle_env
+from tests.oracle.noise import numpy_observation_noise
+from tests.oracle.physics import NumpyPhysics
 
 FLOAT_RTOL = 1e-6
 
@@ -84,7 +86,7 @@ def test_noise_kernel_equals_numpy_noise() -> None:
     obs[:, 27:30] /= np.linalg.norm(obs[:, 27:30], axis=1, keepdims=True)
     noise = NoiseConfig(joint_pos=0.002, joint_vel=0.3, posture=0.1, angular_velocity=0.3)
     fast, ref = (
-        add_observation_noise(torch.from_numpy(obs), noise, torch.Generator().manual_seed(1), kernels=k).numpy() for k in (True, False)
+        f(torch.from_numpy(obs), noise, torch.Generator().manual_seed(1)).numpy() for f in (add_observation_noise, numpy_observation_noise)
     )
     np.testing.assert_array_equal(fast[:, :27], ref[:, :27])  # float32 adds of the same draw: bit for bit
     np.testing.assert_allclose(fast[:, 27:30], ref[:, 27:30], rtol=1e-6, atol=1e-7)
@@ -132,8 +134,7 @@ def test_physics_step_compiled_equals_numpy_with_pushes_and_a_divergence() -> No
     from envs.physics import BatchedPhysics
 
     cfg = compose_config(["env.threads=1"])
-    fast, ref = (BatchedPhysics(cfg.robot, num_envs=4, threads=1) for _ in range(2))
-    ref.compiled = False
+    fast, ref = BatchedPhysics(cfg.robot, num_envs=4, threads=1), NumpyPhysics(cfg.robot, num_envs=4, threads=1)
     rng = np.random.default_rng(2)
     stand = fast.stand_qpos[fast.index.joint_qpos]
     flags = []

@@ -209,7 +209,7 @@ class Imitation:
             float(self.cfg.action_scale), go1.JOINT_LOWER, go1.JOINT_UPPER, s.clip_index, s.clip_time,
             bank.offsets, bank.lengths, bank.loop, bank.x_ref,
         )  # fmt: skip
-        wrench = self._pushes.step_compiled(rng) if self.randomization.push.enabled else None
+        wrench = self._pushes.step(rng) if self.randomization.push.enabled else None
         return q_des, wrench
 
     def after_step(self, physics, diverged: np.ndarray) -> None:  # noqa: ANN001
@@ -270,7 +270,7 @@ class Imitation:
             damping_scale=damping,
         )  # fmt: skip
         if self.randomization.push.enabled:
-            self._pushes.reset_compiled(env_ids, rng)
+            self._pushes.reset(env_ids, rng)
         self._diverged[env_ids] = False
         self._stale = True
 

@@ -85,13 +85,8 @@ class Pushes:
         return np.maximum(1, np.round(rng.uniform(span[0], span[1], size=k) / self.dt)).astype(np.int64)
 
     def reset(self, env_ids: np.ndarray, rng: np.random.Generator) -> None:
-        """A fresh schedule for env_ids (k,): no push now, the first after U(interval)."""
-        self.left[env_ids] = 0
-        self.wrench[env_ids] = 0.0
-        self.wait[env_ids] = self._steps(self.cfg.interval, env_ids.shape[0], rng)
-
-    def reset_compiled(self, env_ids: np.ndarray, rng: np.random.Generator) -> None:
-        """:meth:`reset` in one compiled call (envs/kernels.py); the same draw."""
+        """A fresh schedule for env_ids (k,): no push now, the first after max(1, round(U(interval) / dt)) steps
+        (one draw, the writes in one compiled call: envs/kernels.py push_reset_kernel)."""
         u = rng.uniform(self.cfg.interval[0], self.cfg.interval[1], size=env_ids.shape[0])
         push_reset_kernel(np.asarray(env_ids, dtype=np.int64), u, self.dt, self.wait, self.left, self.wrench)
 
@@ -104,14 +99,9 @@ class Pushes:
         return np.concatenate([np.stack([force * np.cos(angle), force * np.sin(angle), np.zeros(k)], -1), torque], 1)
 
     def step(self, rng: np.random.Generator) -> np.ndarray:
-        """Advance one policy step; return the wrench (B, 6) to apply during it."""
-        self.left = np.maximum(self.left - 1, 0)
-        self.wrench[self.left == 0] = 0.0
-        self.wait -= 1
-        return self._start(np.flatnonzero(self.wait <= 0), rng)
-
-    def step_compiled(self, rng: np.random.Generator) -> np.ndarray:
-        """:meth:`step` with its schedule arithmetic in one compiled call (envs/kernels.py); the same draws."""
+        """Advance one policy step (the schedule's arithmetic in one compiled call: envs/kernels.py
+        push_schedule_kernel: a finished push's wrench is zeroed, the waits count down); the pushes that start
+        now draw their wrench and duration. Returns the wrench (B, 6) to apply during the step."""
         return self._start(push_schedule_kernel(self.wait, self.left, self.wrench), rng)
 
     def _start(self, start: np.ndarray, rng: np.random.Generator) -> np.ndarray:

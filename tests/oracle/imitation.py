@@ -2,7 +2,8 @@
 
 :class:`NumpyImitation` is envs/tasks/imitation.py's ``Imitation`` with its per-step math written in vectorized numpy
 over the B envs: the episode start (the domain draws, the clip and start frame, the reference state), q_des, the
-measurement, the observation, the reward (tests/oracle/rewards.py) and the termination. It draws the same random
+measurement, the observation, the reward (tests/oracle/rewards.py), the termination and the pushes' schedule;
+:func:`oracle_env` adds the numpy observation noise (tests/oracle/noise.py). It draws the same random
 numbers in the same order, so tests/test_env_kernels.py compares the two env by env on rollouts with resets. Build
 an env on it with :func:`oracle_env`.
 """
@@ -17,11 +18,13 @@ from omegaconf import DictConfig
 
 from envs.factory import make_env
 from envs.tasks.imitation import Imitation
-from envs.tasks.randomization import sample_domain
+from envs.tasks.randomization import Pushes, sample_domain
+from envs.transforms import ObservationNoise
 from platform import actions, go1
 from platform.layouts import MEASUREMENT, PRIVILEGED, ROBOT_STATE, TARGET, X_REF
 from platform.motion.clip import H_HAT, QJ_HAT, RG_HAT
 from tests.oracle import rewards as oracle_rewards
+from tests.oracle.noise import NumpyObservationNoise
 
 
 @dataclasses.dataclass(frozen=True)
@@ -129,6 +132,21 @@ class StateColumns:
 
 
 
+class NumpyPushes(Pushes):
+    """Pushes with the schedule's arithmetic in numpy (the same draws in the same order)."""
+
+    def reset(self, env_ids: np.ndarray, rng: np.random.Generator) -> None:
+        self.left[env_ids] = 0
+        self.wrench[env_ids] = 0.0
+        self.wait[env_ids] = self._steps(self.cfg.interval, env_ids.shape[0], rng)
+
+    def step(self, rng: np.random.Generator) -> np.ndarray:
+        self.left = np.maximum(self.left - 1, 0)
+        self.wrench[self.left == 0] = 0.0
+        self.wait -= 1
+        return self._start(np.flatnonzero(self.wait <= 0), rng)
+
+
 class NumpyImitation(Imitation):
     """Imitation with its per-step math in numpy (the module docstring); the constructor takes Imitation's."""
 
@@ -140,6 +158,7 @@ class NumpyImitation(Imitation):
     def bind(self, physics) -> None:  # noqa: ANN001 (BatchedPhysics-like)
         super().bind(physics)
         self._cols = StateColumns.from_index(physics.index)
+        self._pushes = NumpyPushes(self.randomization.push, physics.num_envs, self._pushes.dt)
 
     def initialize_episode(self, physics, env_ids: np.ndarray, rng: np.random.Generator) -> None:  # noqa: ANN001
         """Reset env_ids (k,): sample the domain, a clip and a start frame, and set the robot there."""
@@ -346,4 +365,8 @@ def oracle_env(cfg: DictConfig, clips: Sequence, clip_weights: Sequence[float] |
                seed: int):  # noqa: ANN201 (ImitationTransformedEnv)
     """make_env with the numpy task and the numpy observation noise: the reference the compiled env is tested
     against."""
-    return make_env(cfg, clips, clip_weights, num_envs=num_envs, seed=seed, kernels=False, task_class=NumpyImitation)
+    env = make_env(cfg, clips, clip_weights, num_envs=num_envs, seed=seed, task_class=NumpyImitation)
+    for transform in env.transform:
+        if isinstance(transform, ObservationNoise):  # the same transform, its noise arithmetic in numpy
+            transform.__class__ = NumpyObservationNoise
+    return env
