@@ -46,6 +46,7 @@ from platform.motion.clip import X_REF_DIM
 
 PRIVILEGED_DIM = PRIVILEGED.dim  # the privileged state (keys.PRIVILEGED): platform/layouts.py PRIVILEGED
 
+
 def _columns(index, touch: np.ndarray) -> np.ndarray:  # noqa: ANN001 (RobotIndex)
     """The kernels' ``cols`` (STATE_COLUMNS.dim,) int64: each quantity's columns in qpos / qvel / sensordata."""
     parts = {
