@@ -40,7 +40,9 @@ NUM_JOINTS = ROBOT_STATE.field("q_j").size
 NUM_TERMS = rewards.NUM_TERMS
 
 # offsets, compiled in as constants: the robot state's fields, x_ref's, the privileged state's
-_S_QJ, _S_DQ, _S_OM, _S_RG = (ROBOT_STATE.offset(n) for n in ("q_j", "dq_j", "omega", "r_g"))
+_S_RG = ROBOT_STATE.offset("r_g")
+# each robot-state column's column in the measurement row (every robot-state field is a measurement field)
+_STATE_FROM_MEAS = np.array([MEASUREMENT.offset(f.name) + k for f in ROBOT_STATE.fields for k in range(f.size)], dtype=np.int64)
 _M_V, _M_H, _M_RG, _M_QJ, _M_DQ, _M_OM, _M_TAU, _M_DTAU = (
     MEASUREMENT.offset(n) for n in ("v", "height", "r_g", "q_j", "dq_j", "omega", "tau", "dtau"))
 _X_QJ = X_REF.offset("qj_hat")
@@ -190,7 +192,7 @@ def advance_kernel(clip_time: np.ndarray, step_count: np.ndarray, diverged: np.n
 
 @njit(cache=True, nogil=True)
 def _observe_rows(
-    lo: int, hi: int, rows: np.ndarray, tmp: np.ndarray, meas: np.ndarray, tgt: np.ndarray,
+    lo: int, hi: int, rows: np.ndarray, meas: np.ndarray, tgt: np.ndarray,
     qpos: np.ndarray, qvel: np.ndarray, sensors: np.ndarray, cols: np.ndarray,
     tau_prev: np.ndarray, fresh: np.ndarray, use_prev_tau: bool, update_tau: bool, diverged: np.ndarray,
     clip_index: np.ndarray, clip_time: np.ndarray, step_count: np.ndarray, friction: np.ndarray, mass_scale: np.ndarray,
@@ -204,8 +206,8 @@ def _observe_rows(
     terms: np.ndarray, total: np.ndarray, terminated: np.ndarray, truncated: np.ndarray,
     done: np.ndarray, out32: np.ndarray,
 ) -> None:  # fmt: skip
-    """Rows i = lo .. hi - 1 of :func:`observe_kernel` (env r = rows[i]), with scratch rows tmp (ROBOT_STATE), meas
-    (MEASUREMENT) and tgt (TARGET).
+    """Rows i = lo .. hi - 1 of :func:`observe_kernel` (env r = rows[i]), with scratch rows meas (MEASUREMENT)
+    and tgt (TARGET).
 
     One call per chunk of rows, the loop inside: a call per row passes ~45 arrays, whose reference counts and
     argument copies cost more than the row's arithmetic (measured: 306 against 135 us for 256 rows, hot).
@@ -244,14 +246,9 @@ def _observe_rows(
             meas[_M_DTAU + j] = 0.0 if (fresh[r] or not use_prev_tau) else tau - tau_prev[r, j]
             if update_tau:
                 tau_prev[r, j] = tau
-        for j in range(NUM_JOINTS):
-            tmp[_S_QJ + j] = meas[_M_QJ + j]
-            tmp[_S_DQ + j] = meas[_M_DQ + j]
-        tmp[_S_OM], tmp[_S_OM + 1], tmp[_S_OM + 2] = ox, oy, oz
-        tmp[_S_RG], tmp[_S_RG + 1], tmp[_S_RG + 2] = g0, g1, g2
-        for j in range(ROBOT_STATE_DIM):
-            robot_state[i, j] = tmp[j]
-            observation[i, _O_STATE + j] = tmp[j]
+        for j in range(ROBOT_STATE_DIM):  # the robot state: its fields as the measurement holds them
+            robot_state[i, j] = meas[_STATE_FROM_MEAS[j]]
+            observation[i, _O_STATE + j] = meas[_STATE_FROM_MEAS[j]]
         # the reference: window, frame, target
         ci = clip_index[r]
         local = local_time(ci, clip_time[r], lengths, loop)
@@ -334,7 +331,7 @@ def observe_kernel(rows: np.ndarray, *args) -> None:  # noqa: ANN002 (the argume
 
     Arguments after ``rows``: those of :func:`_observe_rows` after its scratch arrays, in its order.
     """
-    _observe_rows(0, rows.shape[0], rows, np.empty(ROBOT_STATE_DIM), np.empty(MEASUREMENT_DIM), np.empty(TARGET_DIM), *args)
+    _observe_rows(0, rows.shape[0], rows, np.empty(MEASUREMENT_DIM), np.empty(TARGET_DIM), *args)
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -345,7 +342,7 @@ def observe_kernel_parallel(rows: np.ndarray, threads: int, *args) -> None:  # n
     chunks = max(1, min(k, threads))
     for c in prange(chunks):
         lo, hi = c * k // chunks, (c + 1) * k // chunks
-        _observe_rows(lo, hi, rows, np.empty(ROBOT_STATE_DIM), np.empty(MEASUREMENT_DIM), np.empty(TARGET_DIM), *args)
+        _observe_rows(lo, hi, rows, np.empty(MEASUREMENT_DIM), np.empty(TARGET_DIM), *args)
 
 
 @njit(cache=True, nogil=True)
