@@ -4,7 +4,8 @@ At B = 256 each numpy call costs 1-3 us whatever it computes (measured with `tim
 the task's ~150 calls a step cost ~2 ms of main-thread CPU. Each kernel here is one loop over the
 envs (``@njit(cache=True, nogil=True)``, compiled once per machine into ``envs/__pycache__``).
 
-The reward's terms are envs/rewards.py's row functions, which the observe kernel composes (one copy). The numpy
+The reward's terms are envs/rewards.py's row functions and the termination conditions envs/terminations.py's,
+which the observe kernel composes (one copy each). The numpy
 implementations are the tests' oracle (tests/oracle/imitation.py and tests/oracle/rewards.py; the noise's in
 envs/transforms.py); tests/test_env_kernels.py compares every output on a rollout with resets:
 the same float64 formulas term by term (equal to ~1e-15), exactly equal flags and indices. Random
@@ -26,7 +27,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from envs import rewards
+from envs import rewards, terminations
 from envs.config import TaskConfig
 from platform import actions
 from platform.files import written_whole
@@ -47,7 +48,6 @@ _M_V, _M_H, _M_RG, _M_QJ, _M_DQ, _M_OM, _M_TAU, _M_DTAU = (
     MEASUREMENT.offset(n) for n in ("v", "height", "r_g", "q_j", "dq_j", "omega", "tau", "dtau"))
 _X_QJ = X_REF.offset("qj_hat")
 _T_XREF, _T_DQJ = TARGET.offset(X_REF.fields[0].name), TARGET.offset("dqj_hat")
-_T_RG, _T_H, _T_QJ = (TARGET.offset(n) for n in ("rg_hat", "h_hat", "qj_hat"))
 assert [f.name for f in TARGET.fields[:len(X_REF.fields)]] == list(X_REF), "the target starts with x_ref's fields"
 _P_LIN, _P_H, _P_MU, _P_MASS, _P_FOOT = (
     PRIVILEGED.offset(n) for n in ("lin_vel_trunk", "height", "friction", "trunk_mass_scale", "foot_contact"))
@@ -57,10 +57,6 @@ assert observation(2).offset(WINDOW) == _O_WIN, "the kernels need the window aft
 # the columns of ``cols``
 _Z, _QUAT, _QJ, _LV, _OM, _DQ, _TAU, _TOUCH, _XY = (
     STATE_COLUMNS.offset(n) for n in ("base_z", "quat", "q_j", "lin_vel", "omega", "dq_j", "tau", "touch", "base_xy"))
-# the entries of ``params``
-_K_MIN_H, _K_TILT, _K_TRUNK, _K_MAX_H, _K_MAX_B, _K_MAX_Q, _K_STEPS = (
-    KERNEL_PARAMS.offset(n) for n in ("min_height", "cos_max_tilt", "trunk_contact", "max_height_error",
-                                      "max_posture_error_sq", "max_joint_error_sq", "episode_steps"))  # fmt: skip
 
 
 # observe_kernel_parallel: from this many rows. Measured on a 2-core AMD EPYC (workqueue layer, hot caches):
@@ -291,19 +287,17 @@ def _observe_rows(
                 terms[j, i] = 0.0
         else:
             total[i] = rewards.reward_row(meas, tgt, reward_params, reward_at, terms, i)
-        e_h = height - tgt[_T_H]
-        e_b = rewards.squared_error(meas, _M_RG, tgt, _T_RG, 3)
-        e_q = rewards.squared_error(meas, _M_QJ, tgt, _T_QJ, NUM_JOINTS)
-        fall = (height < params[_K_MIN_H]) or (-g2 < params[_K_TILT]) or (params[_K_TRUNK] > 0.0 and trunk_touch)
-        drift = (abs(e_h) > params[_K_MAX_H]) or (e_b > params[_K_MAX_B]) or (e_q > params[_K_MAX_Q])
+        # the termination conditions (envs/terminations.py)
+        fall = terminations.fell(meas, params, trunk_touch)
+        drift = terminations.drifted(meas, tgt, params)
         limit = drift_limit[ci]
-        if limit < np.inf:  # the trunk's horizontal drift from the reference, both from the episode's origin
-            ax = qpos[r, cols[_XY]] - (base_pos[g, 0] - origin_xy[r, 0])
-            ay = qpos[r, cols[_XY + 1]] - (base_pos[g, 1] - origin_xy[r, 1])
-            drift = drift or (ax * ax + ay * ay > limit * limit)
+        if limit < np.inf:  # the clip's skill has a horizontal drift limit: base_pos is read only then
+            x_hat, y_hat = base_pos[g, 0] - origin_xy[r, 0], base_pos[g, 1] - origin_xy[r, 1]
+            far = terminations.drifted_from_reference(qpos[r, cols[_XY]], qpos[r, cols[_XY + 1]], x_hat, y_hat, limit)
+            drift = drift or far
         terminated[i] = fall or drift or diverged[r]
-        clip_end = (not loop[ci]) and clip_time[r] >= lengths[ci] - 1
-        truncated[i] = step_count[r] >= params[_K_STEPS] or clip_end
+        clip_end = terminations.clip_ended(clip_time[r], lengths[ci], loop[ci])
+        truncated[i] = terminations.timed_out(step_count[r], params) or clip_end
         done[i] = terminated[i] or truncated[i]
         out32[0, i] = total[i]  # float64 -> float32, rounded to nearest as numpy's astype
         for j in range(NUM_TERMS):
@@ -539,18 +533,20 @@ def sorted_in_range(ids: np.ndarray, n: int) -> bool:
 
 
 def compiled_in() -> str:
-    """The fingerprint of what the kernels compile in from other modules: the layouts, platform/actions.py and the
-    reward terms (envs/rewards.py)."""
-    sources = "".join(hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest()[:16] for m in (actions, rewards))
+    """The fingerprint of what the kernels compile in from other modules: the layouts, platform/actions.py, the
+    reward terms (envs/rewards.py) and the termination conditions (envs/terminations.py)."""
+    sources = "".join(hashlib.sha256(Path(m.__file__).read_bytes()).hexdigest()[:16] for m in (actions, rewards, terminations))
     return layouts_fingerprint() + ":" + sources
 
 
 def _check_cache() -> None:
-    """Empty the compiled cache of this module's kernels and of the reward terms when the layouts, platform/actions.py
-    or envs/rewards.py changed since it was written: numba keys its cache on each function's file and bytecode, not
-    on the module constants it compiles in, nor on the functions of other files it compiles into a kernel. Their
-    fingerprint is kept beside the cache files (numba's own cache folder for this file)."""
-    candidates = [*globals().values(), *vars(rewards).values(), *(t.fn for t in rewards.TERMS.values())]
+    """Empty the compiled cache of this module's kernels, of the reward terms and of the termination conditions when
+    the layouts, platform/actions.py, envs/rewards.py or envs/terminations.py changed since it was written: numba
+    keys its cache on each function's file and bytecode, not on the module constants it compiles in, nor on the
+    functions of other files it compiles into a kernel. Their fingerprint is kept beside the cache files (numba's
+    own cache folder for this file)."""
+    candidates = [*globals().values(), *vars(rewards).values(), *(t.fn for t in rewards.TERMS.values()),
+                  *vars(terminations).values()]
     dispatchers = [v for v in candidates if isinstance(v, numba.core.dispatcher.Dispatcher) and v._cache is not None]
     own = [d for d in dispatchers if d.py_func.__module__ == __name__]
     if not own:
