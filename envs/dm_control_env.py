@@ -8,11 +8,10 @@ surface the task reads. ``n_sub_steps`` = 4 (400 Hz physics, 100 Hz control). Us
 dm_control's viewer (``from dm_control import viewer; viewer.launch(env)``) or TorchRL's
 ``DMControlWrapper``.
 
-Observation dict: the task's entries (robot_state, reference_window padded to pad_to, ...) plus
-``observation`` (30 + 19 * pad_to), assembled and noised by the same functions as the TorchRL
-transforms. The episode ends as in the batched env: termination gives discount 0, truncation
-(time limit, end of a non-looping clip) discount 1. Divergence raises dm_control's PhysicsError
-(its own convention; the batched env recovers instead).
+Observation dict: the task's entries (observation (30 + 19 * pad_to), robot_state, reference_window padded to
+pad_to, ...), the observation noised by the same function as the TorchRL transform. The episode ends as in the
+batched env: termination gives discount 0, truncation (time limit, end of a non-looping clip) discount 1.
+Divergence raises dm_control's PhysicsError (its own convention; the batched env recovers instead).
 """
 
 from __future__ import annotations
@@ -33,9 +32,8 @@ from envs.config import has_noise, parse_env_settings
 from envs.tasks import build_task
 from platform.go1 import NUM_JOINTS
 from envs.go1.robot import RobotConfig, RobotIndex, load_model
-from envs.transforms import add_observation_noise, assemble_observation
-from platform.layouts import observation as observation_layout
-from platform.motion.clip import X_REF_DIM, Clip
+from envs.transforms import add_observation_noise
+from platform.motion.clip import Clip
 
 SUBSTEPS = 4
 
@@ -147,10 +145,9 @@ class SinglePhysics:
 class ImitationTaskAdapter(base.Task):
     """dm_control ``base.Task`` calling a batched task (envs/tasks) with B = 1."""
 
-    def __init__(self, task, pad_to: int, noise, seed: int | None) -> None:  # noqa: ANN001
+    def __init__(self, task, noise, seed: int | None) -> None:  # noqa: ANN001
         super().__init__(random=seed)
         self.task = task
-        self.pad_to = pad_to
         self.noise = noise
         self.rng = np.random.default_rng(seed)
         self.torch_generator = torch.Generator()
@@ -182,23 +179,14 @@ class ImitationTaskAdapter(base.Task):
         return specs.Array((NUM_JOINTS,), np.float64, name="action")
 
     def observation_spec(self, physics: dm_mujoco.Physics) -> dict[str, specs.Array]:  # noqa: ARG002
-        """Shapes and dtypes from the task (no size typed twice), window padded, plus ``observation``."""
-        out = {name: specs.Array(shape, dtype, name=name) for name, (shape, dtype) in self.task.observation_shapes().items()}
-        out["reference_window"] = specs.Array((self.pad_to, X_REF_DIM), np.float32, name="reference_window")
-        out["observation"] = specs.Array((observation_layout(self.pad_to).dim,), np.float32, name="observation")
-        return out
+        """Shapes and dtypes from the task (no size typed twice)."""
+        return {name: specs.Array(shape, dtype, name=name) for name, (shape, dtype) in self.task.observation_shapes().items()}
 
     def get_observation(self, physics: dm_mujoco.Physics) -> dict[str, np.ndarray]:
         obs = self.task.get_observation(self._bind(physics))
-        window, observation = assemble_observation(
-            torch.from_numpy(obs["robot_state"]), torch.from_numpy(obs["reference_window"]), self.pad_to
-        )
         if self.noise is not None:
-            observation = add_observation_noise(observation, self.noise, self.torch_generator)
-        out = {name: value[0] for name, value in obs.items()}
-        out["reference_window"] = window[0].numpy().copy()
-        out["observation"] = observation[0].numpy()
-        return out
+            obs["observation"] = add_observation_noise(torch.from_numpy(obs["observation"]), self.noise, self.torch_generator).numpy()
+        return {name: value[0].copy() for name, value in obs.items()}
 
     def get_reward(self, physics: dm_mujoco.Physics) -> float:
         total, _ = self.task.get_reward(self._bind(physics))
@@ -223,5 +211,5 @@ def make_dm_control_env(cfg: DictConfig, clips: Sequence[Clip], seed: int | None
     task = build_task(settings, clips, None)
     physics = dm_mujoco.Physics.from_model(DmMjModel(load_model(RobotConfig.from_cfg(cfg.get("robot")))))
     noise = settings.randomization.noise if has_noise(settings.randomization.noise) else None
-    adapter = ImitationTaskAdapter(task, settings.reference.pad_to, noise, seed)
+    adapter = ImitationTaskAdapter(task, noise, seed)
     return control.Environment(physics, adapter, n_sub_steps=SUBSTEPS, legacy_step=False)

@@ -2,7 +2,7 @@
 
 ``make_env`` reads cfg.env (num_envs, threads, device), cfg.task, cfg.robot, cfg.reference and
 cfg.randomization, checks them (envs/config.py: an unknown key or a bad value names the key),
-and returns ``ImitationTransformedEnv(ImitationEnv, Compose(ReferenceWindow, [ObservationNoise]))``
+and returns ``ImitationTransformedEnv(ImitationEnv, Compose([ObservationNoise]))``
 (a TorchRL ``TransformedEnv`` whose step and reset run on ``env.torch_threads`` torch threads).
 """
 
@@ -19,7 +19,7 @@ from envs.config import ConfigError, has_noise, parse_env_settings
 from envs.dm_control_env import make_dm_control_env
 from envs.physics import BatchedPhysics
 from envs.tasks import build_task
-from envs.transforms import ObservationNoise, ReferenceWindow
+from envs.transforms import ObservationNoise
 from platform.motion.clip import Clip
 
 __all__ = ["make_env", "make_dm_control_env", "build_task"]
@@ -52,8 +52,8 @@ def make_env(
     seed = cfg.get("seed") if seed is None else seed
     task = build_task(settings, clips, clip_weights, task_class=task_class)
     physics = BatchedPhysics(cfg.get("robot"), b, settings.env.threads)
-    base = ImitationEnv(physics, task, seed=seed)
-    transforms = [ReferenceWindow(settings.reference.horizon, settings.reference.pad_to, settings.reference.keep_window)]
+    base = ImitationEnv(physics, task, seed=seed, keep_window=settings.reference.keep_window)
+    transforms = []
     if has_noise(settings.randomization.noise):
         transforms.append(ObservationNoise(settings.randomization.noise, base.torch_generator, in_place=True))
     return ImitationTransformedEnv(base, Compose(*transforms), step_threads=settings.env.torch_threads)

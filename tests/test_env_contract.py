@@ -8,6 +8,7 @@ import torch
 from torchrl.envs.utils import check_env_specs
 
 from envs import demo_clips
+from envs.autoreset import row_resets
 from envs.config import compose_config
 from envs.factory import make_env
 from envs.tasks import TASKS
@@ -233,7 +234,7 @@ def test_fast_partial_reset_merge_equals_torchrl_merge_with_user_transforms() ->
         env = _env(["randomization=paper"], clips=clips, num_envs=8, seed=11)
         env.append_transform(InitTracker())
         env.append_transform(StepCounter())
-        env.fast_reset_merge = fast
+        env.lean = fast
         runs.append(_rollout(env, actions))
     partial = [bool(s["next", keys.DONE].any() and not s["next", keys.DONE].all()) for s in runs[0]]
     assert sum(partial) > 5  # partial resets happened
@@ -288,8 +289,8 @@ def test_lean_partial_reset_equals_torchrl_with_the_trainers_transforms() -> Non
         env = _env(["randomization=paper"], clips=[demo_clips.crouch(seconds=0.15), demo_clips.trot()], num_envs=8, seed=11)
         env.append_transform(InitTracker(init_key=keys.IS_INIT))
         env.append_transform(lstm.make_tensordict_primer())
-        env.fast_reset_merge = lean
-        assert env._row_resets() is not None  # every transform has its k-row form
+        env.lean = lean
+        assert row_resets(env) is not None  # every transform has its k-row form
         td, out = env.reset(), []
         for a, h in zip(actions, states):
             td.set(keys.ACTION, a)

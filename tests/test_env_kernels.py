@@ -67,17 +67,18 @@ def test_compiled_task_equals_the_numpy_task_on_a_rollout_with_resets(action_mod
     assert not torch.equal(last[keys.OBSERVATION][:, :30], last[keys.ROBOT_STATE])
 
 
-def test_compiled_observation_is_the_assembled_window_without_a_copy_once() -> None:
-    cfg = compose_config(["env.threads=1", "randomization=paper"])
+def test_compiled_observation_holds_the_robot_state_and_the_padded_window_it_hands_out() -> None:
+    cfg = compose_config(["env.threads=1", "randomization=paper", "reference.horizon=8"])
     env = make_env(cfg, demo_clips.demo_clips(), num_envs=4, seed=0)
     task, physics = env.base_env.task, env.base_env.physics
     obs = task.get_observation(physics)
-    buffer = task.assembled_observation(obs["reference_window"])
-    assert buffer is not None and buffer.shape == (4, 638)
+    buffer, window = obs["observation"], obs["reference_window"]
+    assert buffer.shape == (4, 638) and window.shape == (4, 32, 19)
     np.testing.assert_array_equal(buffer[:, :30], obs["robot_state"])
-    np.testing.assert_array_equal(buffer[:, 30:].reshape(4, 32, 19), obs["reference_window"])
-    assert task.assembled_observation(obs["reference_window"]) is None  # handed out once
-    assert task.assembled_observation(obs["reference_window"].copy()) is None  # only the task's own view
+    np.testing.assert_array_equal(buffer[:, 30:].reshape(4, 32, 19), window)
+    assert np.shares_memory(window, buffer)  # the window is the observation's tail, not a copy
+    assert not np.any(window[:, 8:])  # frames after the horizon are exactly zero
+    assert task.get_observation(physics, rows=np.array([1]))["observation"] is not buffer  # a fresh buffer each call
 
 
 def test_noise_kernel_equals_numpy_noise() -> None:

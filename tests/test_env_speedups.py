@@ -10,7 +10,7 @@ from tensordict import TensorDict
 from torchrl.envs import EnvBase
 
 from envs import demo_clips
-from envs.batched_env import _write_rows
+from envs.autoreset import write_rows
 from envs.config import compose_config
 from envs.factory import make_env
 from envs.reference import build_clip_bank
@@ -91,7 +91,7 @@ def test_row_merge_follows_torchrls_rules_by_hand() -> None:
         [2],
     )
     before = root.clone()
-    out = _write_rows(root, rows, torch.tensor([1, 3]))
+    out = write_rows(root, dict(rows.items(True, True)), np.array([1, 3]))
     assert torch.equal(out["a"], torch.tensor([[0.0, 1.0], [-1, -1], [4, 5], [-1, -1]]))
     assert torch.equal(out["b"], torch.tensor([[0.0], [7], [0], [7]]))  # only in the reset
     assert torch.equal(out["c"], torch.tensor([[1.0], [0], [1], [0]]))  # only in the input
@@ -101,24 +101,35 @@ def test_row_merge_follows_torchrls_rules_by_hand() -> None:
 
 
 def test_steady_state_steps_take_the_lean_path(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Every step_and_maybe_reset from a reset on runs the env's own lean path, not TorchRL's generic
-    one (its outputs carry the env's device, so no step needs TorchRL's device move)."""
-    generic = []
-    original = EnvBase._step_and_maybe_reset
-    monkeypatch.setattr(EnvBase, "_step_and_maybe_reset", lambda self, td: generic.append(1) or original(self, td))
+    """Every step_and_maybe_reset from a reset on runs the env's lean step and its k-row reset, not TorchRL's
+    generic step and reset (its outputs carry the env's device, so no step needs TorchRL's device move)."""
+    generic = {"step": 0, "reset": 0}
+    step, reset = EnvBase.step, EnvBase.reset
+
+    def counted(name, fn):  # noqa: ANN001, ANN202
+        return lambda self, *a, **k: generic.__setitem__(name, generic[name] + 1) or fn(self, *a, **k)
+
     env = make_env(compose_config(["env.threads=1", "randomization=paper"]), demo_clips.demo_clips(), num_envs=8, seed=0)
     td = env.reset()
+    monkeypatch.setattr(EnvBase, "step", counted("step", step))
+    monkeypatch.setattr(EnvBase, "reset", counted("reset", reset))
     assert td.device == torch.device("cpu")
+    resets = 0
     for _ in range(10):
         td.set(keys.ACTION, 1.5 * torch.randn(8, 12))
-        _, td = env.step_and_maybe_reset(td)
-    assert len(generic) == 0
+        out, td = env.step_and_maybe_reset(td)
+        resets += int(out["next", keys.DONE].sum())
+    assert resets > 0  # the k-row reset ran
+    assert generic == {"step": 0, "reset": 0}
     assert td.device == torch.device("cpu")
 
 
-def test_lean_path_with_an_lstm_policy_equals_torchrls_path() -> None:
-    """A real LSTMModule policy (it writes its next recurrent state into "next" before the step, as
-    the trainer's actor does) through the lean step and reset gives TorchRL's generic path, key by key."""
+@pytest.mark.parametrize("policy", ["none", "lstm"])
+def test_lean_step_and_row_reset_equal_torchrls_path(policy: str) -> None:
+    """The lean step and the k-row reset give TorchRL's generic TensorDicts, key by key (torch.equal, 1 thread),
+    on a rollout with partial resets under randomization=paper: the env's own transforms alone ("none"), and with
+    the trainer's InitTracker and a real LSTMModule policy's recurrent-state primer, which writes its next
+    recurrent state into "next" before the step as the trainer's actor does ("lstm")."""
     from tensordict.nn import TensorDictModule, TensorDictSequential
     from torchrl.envs import InitTracker
     from torchrl.modules import LSTMModule
@@ -126,51 +137,13 @@ def test_lean_path_with_an_lstm_policy_equals_torchrls_path() -> None:
     runs = []
     for lean in (True, False):
         torch.manual_seed(0)
-        lstm = LSTMModule(input_size=30, hidden_size=8, in_key=keys.ROBOT_STATE, out_key="features")
-        head = TensorDictModule(torch.nn.Linear(8, 12), in_keys=["features"], out_keys=["raw"])
-        wild = TensorDictModule(lambda x: 3.0 * torch.tanh(x), in_keys=["raw"], out_keys=[keys.ACTION])  # falls
-        policy = TensorDictSequential(lstm, head, wild)  # sequential (step by step) by default
         env = make_env(compose_config(["env.threads=1", "randomization=paper"]), [demo_clips.crouch(seconds=0.15), demo_clips.trot()], num_envs=8, seed=11)
-        env.append_transform(InitTracker(init_key=keys.IS_INIT))
-        env.append_transform(lstm.make_tensordict_primer())
-        env.fast_reset_merge = lean
-        td, out = env.reset(), []
-        with torch.no_grad():
-            for _ in range(30):
-                policy(td)
-                assert "next" in td.keys()  # the preset next the lean step must merge
-                step, td = env.step_and_maybe_reset(td)
-                out += [step.clone(), td.clone()]
-        runs.append(out)
-    assert_same_runs(runs, num_envs=8, min_partial=3)
-
-
-@pytest.mark.parametrize("policy", ["none", "lstm"])
-def test_fused_step_equals_the_lean_step_and_torchrls_path(policy: str, monkeypatch: pytest.MonkeyPatch) -> None:
-    """The fused step_and_maybe_reset (one pass over flat dicts) gives the lean path's and TorchRL's
-    generic TensorDicts, key by key (torch.equal, 1 thread), on a rollout with partial resets under
-    randomization=paper: the env's own transforms alone ("none"), and with the trainer's InitTracker
-    and a real LSTM policy's recurrent-state primer and preset "next" ("lstm"). Every step of the
-    default env takes the fused path."""
-    from tensordict.nn import TensorDictModule, TensorDictSequential
-    from torchrl.envs import InitTracker
-    from torchrl.modules import LSTMModule
-
-    from envs.batched_env import ImitationTransformedEnv
-
-    fused_calls = []
-    original = ImitationTransformedEnv._fused_step_and_maybe_reset
-    monkeypatch.setattr(ImitationTransformedEnv, "_fused_step_and_maybe_reset", lambda self, td, plan, device: fused_calls.append(1) or original(self, td, plan, device))
-    runs = []
-    for fused, lean in ((True, True), (False, True), (False, False)):  # fused, lean, TorchRL
-        torch.manual_seed(0)
-        env = make_env(compose_config(["env.threads=1", "randomization=paper"]), [demo_clips.crouch(seconds=0.15), demo_clips.trot()], num_envs=8, seed=11)
-        env.fused_step, env.fast_reset_merge = fused, lean
+        env.lean = lean
         if policy == "lstm":
             lstm = LSTMModule(input_size=30, hidden_size=8, in_key=keys.ROBOT_STATE, out_key="features")
             head = TensorDictModule(torch.nn.Linear(8, 12), in_keys=["features"], out_keys=["raw"])
             wild = TensorDictModule(lambda x: 3.0 * torch.tanh(x), in_keys=["raw"], out_keys=[keys.ACTION])  # falls
-            act = TensorDictSequential(lstm, head, wild)
+            act = TensorDictSequential(lstm, head, wild)  # sequential (step by step) by default
             env.append_transform(InitTracker(init_key=keys.IS_INIT))
             env.append_transform(lstm.make_tensordict_primer())
         else:
@@ -180,9 +153,9 @@ def test_fused_step_equals_the_lean_step_and_torchrls_path(policy: str, monkeypa
         with torch.no_grad():
             for _ in range(30):
                 act(td)
+                if policy == "lstm":
+                    assert "next" in td.keys()  # the preset next the lean step must merge
                 step, td = env.step_and_maybe_reset(td)
                 out += [step.clone(), td.clone()]
         runs.append(out)
-    assert len(fused_calls) == 30  # the first run, every step
-    assert_same_runs(runs[:2], num_envs=8, min_partial=3)
-    assert_same_runs(runs[::2], num_envs=8, min_partial=3)
+    assert_same_runs(runs, num_envs=8, min_partial=3)

@@ -17,10 +17,9 @@ at clip time t holds the robot state and the reference frames t+1 .. t+N; the ac
 the robot for 0.01 s, the clip time becomes t+1 and the reward compares the robot with x_ref[t+1]
 (keys.REFERENCE).
 
-The observation buffer: the kernel writes the robot state and the reference window straight into a
-(k, observation(pad_to).dim) float32 array, the layout of keys.OBSERVATION (platform/layouts.py), and
-``reference_window`` is a view of its window columns; :meth:`Imitation.assembled_observation` gives that buffer
-back, so that ReferenceWindow (envs/transforms.py) need not copy the window again.
+The observation: the kernel writes the robot state and the reference window, zero-padded to pad_to frames,
+straight into a fresh (k, observation(pad_to).dim) float32 array every call, the layout of keys.OBSERVATION
+(platform/layouts.py): ``observation``. ``reference_window`` (k, pad_to, 19) is a view of its window columns.
 
 ``physics`` is anything with the BatchedPhysics surface used here: ``num_envs``, ``index``
 (envs.go1.robot.RobotIndex), ``qpos`` (B, nq), ``qvel`` (B, nv), ``sensordata`` (B, nsensordata),
@@ -110,8 +109,9 @@ class Imitation:
     def observation_shapes(self) -> dict[str, tuple[tuple[int, ...], type]]:
         """Per-env shape and numpy dtype of every entry of :meth:`get_observation`."""
         return {
+            "observation": ((observation(self.pad_to).dim,), np.float32),
             "robot_state": ((ROBOT_STATE_DIM,), np.float32),
-            "reference_window": ((self.horizon, X_REF_DIM), np.float32),
+            "reference_window": ((self.pad_to, X_REF_DIM), np.float32),
             "privileged": ((PRIVILEGED_DIM,), np.float32),
             "reference": ((X_REF_DIM,), np.float32),
             "base_velocity": ((3,), np.float32),
@@ -163,7 +163,6 @@ class Imitation:
         self._params = kernels.pack_params(self.cfg, self.episode_steps)
         self._reward_params, self._reward_at = rewards.pack(self.cfg.reward)
         self._ext, self._starts = self.bank.extended_frames(self.horizon)
-        self._assembled: list[tuple[np.ndarray, np.ndarray]] = []
         self._col_array = _columns(index, self._touch)
         self._reference_columns = tuple(
             np.asarray(c, dtype=np.int64) for c in (index.root_qpos, index.joint_qpos, index.root_qvel, index.joint_qvel)
@@ -313,22 +312,9 @@ class Imitation:
             obs["clip_index"], obs["clip_time"], obs["skill_index"], obs["step_count"], obs["diverged"],
             terms, total, terminated, truncated, flags[2, :, 0], out32[:, :, 0],
         )  # fmt: skip
-        at = layout.offset(WINDOW)
-        window = buffer[:, at : at + X_REF.dim * self.horizon].reshape(k, self.horizon, X_REF.dim)
-        obs = {"robot_state": obs.pop("robot_state"), "reference_window": window, **obs}  # observation_shapes' order
-        self._assembled = [*self._assembled[-1:], (window, buffer)]
+        window = buffer[:, layout[WINDOW]].reshape(k, self.pad_to, X_REF.dim)
+        obs = {"observation": buffer, "robot_state": obs.pop("robot_state"), "reference_window": window, **obs}  # observation_shapes' order
         return obs, total, dict(zip(TERMS, terms)), terminated, truncated, (out32, flags)
-
-    def assembled_observation(self, window: np.ndarray) -> np.ndarray | None:
-        """The (k, observation(pad_to).dim) float32 buffer of one of the last two observations whose
-        ``reference_window`` is ``window`` (the same object): that observation's robot state and window, zeros
-        after the window's N frames (keys.OBSERVATION's layout); None otherwise. Given
-        once: a second call for the same window gets None (each buffer is one output's, noised in place)."""
-        for i, (view, buffer) in enumerate(self._assembled):
-            if view is window:
-                del self._assembled[i]
-                return buffer
-        return None
 
     # --- outputs ----------------------------------------------------------------------------------
     def get_observation(self, physics, rows: np.ndarray | None = None) -> dict[str, np.ndarray]:  # noqa: ANN001

@@ -307,9 +307,13 @@ class NumpyImitation(Imitation):
             friction, mass_scale, diverged = st.friction[rows], st.trunk_mass_scale[rows], self._diverged[rows]
             local = bank.local_time(clip_index, clip_time)
             g = bank.offsets[clip_index] + local
+        robot_state = ROBOT_STATE.pack({"q_j": m.q_j, "dq_j": m.dq_j, "omega": m.omega, "r_g": m.r_g})
+        window = np.zeros((robot_state.shape[0], self.pad_to, X_REF.dim), np.float32)  # zeros after the N frames
+        window[:, : self.horizon] = bank.window_at(clip_index, local, self.horizon)
         return {
-            "robot_state": ROBOT_STATE.pack({"q_j": m.q_j, "dq_j": m.dq_j, "omega": m.omega, "r_g": m.r_g}),
-            "reference_window": bank.window_at(clip_index, local, self.horizon),
+            "observation": np.concatenate([robot_state, window.reshape(window.shape[0], -1)], axis=1),
+            "robot_state": robot_state,
+            "reference_window": window,
             "privileged": PRIVILEGED.pack({"lin_vel_trunk": m.lin_vel_trunk, "height": m.height, "friction": friction,
                                            "trunk_mass_scale": mass_scale, "foot_contact": m.foot_contact}),
             "reference": bank.x_ref[g],
@@ -351,13 +355,8 @@ class NumpyImitation(Imitation):
         truncated = (s.step_count >= self.episode_steps) | clip_end
         return terminated, truncated
 
-
     def step_rows(self, physics) -> None:  # noqa: ANN001, ARG002
         """No kernel outputs: the env casts what get_reward and get_termination return."""
-        return None
-
-    def assembled_observation(self, window: np.ndarray) -> None:  # noqa: ARG002
-        """No kernel buffer: ReferenceWindow pads the window itself."""
         return None
 
 
