@@ -54,7 +54,7 @@ def test_policy_json_states_the_training_layout(tiny_policy_dir: Path) -> None:
     assert spec.joint_names == go1.JOINT_NAMES
     np.testing.assert_array_equal(spec.default_pose, go1.STAND_JOINTS)
     np.testing.assert_array_equal(spec.kp, np.full(12, 150.0))  # conf/robot/go1.yaml
-    assert (spec.action_mode, spec.action_scale) == ("residual", 0.1)  # conf/exp/multi_skill.yaml
+    assert (spec.action_mode, spec.action_scale) == ("residual", 0.05)  # conf/exp/multi_skill.yaml
     assert (spec.control_hz, spec.physics_hz, spec.lstm_layers, spec.lstm_hidden) == (100.0, 400.0, 2, 64)
     assert spec.skills == ("locomotion", "kick", "jump") and "stand" in spec.states and "fast-left" in spec.states
     assert spec.training["weights"] in ("swa", "ema", "live") and spec.training["iteration"] == 2
@@ -118,7 +118,7 @@ def test_onnx_policy_refuses_a_file_without_metadata(policy_copy: Path) -> None:
 
 def test_onnx_policy_refuses_another_exports_fingerprint(policy_copy: Path) -> None:
     spec = load_spec(policy_copy)
-    write_spec(policy_copy, dataclasses.replace(spec, action_scale=0.05))  # a policy.json of another layout
+    write_spec(policy_copy, dataclasses.replace(spec, action_scale=2 * spec.action_scale))  # a policy.json of another layout
     with pytest.raises(PolicyFileError, match="metadata 'layout_fingerprint'.*different exports"):
         OnnxPolicy(policy_copy)
 
