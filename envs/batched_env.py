@@ -1,6 +1,6 @@
 """The batched imitation environment: ONE TorchRL ``EnvBase`` with ``batch_size=[B]``.
 
-It holds E1's :class:`envs.physics.BatchedPhysics` (B MuJoCo models and datas, stepped on T
+It holds :class:`envs.physics.BatchedPhysics` (B MuJoCo models and datas, stepped on T
 threads in one call) and a task (envs/tasks, dm_control's task protocol, vectorized over B).
 Specs are built from the task's :meth:`observation_shapes`, so no size is typed twice.
 
@@ -147,20 +147,10 @@ class ImitationEnv(EnvBase):
             terms.set(name, torch.zeros((self.num_envs, 1)))
         return out
 
-    def reset_rows(self, ids: np.ndarray) -> TensorDictBase:
-        """Reset envs ``ids`` (k,) and return only their outputs, a TensorDict of batch size [k].
-
-        What :meth:`_reset` gives for these rows (observations, done flags and reward terms 0),
-        without the other B - k rows (envs/autoreset.py merges them).
-        """
-        entries = self.reset_row_entries(ids)
-        k = ids.shape[0]
-        terms = {key[1]: entries.pop(key) for key in [key for key in entries if isinstance(key, tuple)]}
-        entries[keys.REWARD_TERMS] = unchecked(terms, (k,), self.device)
-        return unchecked(entries, (k,), self.device)
-
     def reset_row_entries(self, ids: np.ndarray) -> dict:
-        """:meth:`reset_rows` as a flat dict {key: (k, ...) tensor}; reward terms under (REWARD_TERMS, name)."""
+        """Reset envs ``ids`` (k,) and return only their outputs, as a flat dict {key: (k, ...) tensor}: what
+        :meth:`_reset` gives for these rows (observations, done flags and reward terms 0, the terms under
+        (REWARD_TERMS, name)), without the other B - k rows (envs/autoreset.py merges them)."""
         self.task.initialize_episode(self.physics, ids, self._np_rng)
         k = ids.shape[0]
         entries = self._tensors(self.task.get_observation(self.physics, rows=ids))
